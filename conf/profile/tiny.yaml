@@ -1,0 +1,7 @@
+# @package _global_
+# CI-sized: every stage runs, in a few minutes on 2 cores.
+profile_name: tiny
+scene:
+  n_train: 20
+  n_eval_per_family: 2
+  problems_per_scene: 4

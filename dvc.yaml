@@ -1,0 +1,56 @@
+# The pipeline. Each stage declares the params it reads key by key, so a change re-runs only what it touches.
+# Commands call `python` from the project's venv (`make run` puts .venv/bin first on PATH).
+stages:
+  synth_scenes:
+    cmd: python pipeline/synth_scenes.py
+    deps:
+      - pipeline/synth_scenes.py
+      - pipeline/_stage.py
+      - src/brrt/synthesis.py
+      - src/brrt/settings.py
+      - src/brrt/geometry
+      - src/brrt/robots
+      - src/brrt/scenes
+      - src/brrt/sensing
+      - src/brrt/planning/collision.py
+    params:
+      - seed
+      - robot.name
+      - robot.tool_radius
+      - robot.home
+      - grid.voxel_size
+      - grid.center
+      - grid.shape
+      - octree.resolution
+      - scene.families
+      - scene.train_families
+      - scene.n_train
+      - scene.n_eval_per_family
+      - scene.problems_per_scene
+      - scene.min_distance
+      - scene.max_tries
+      - scene.train_seed
+      - scene.eval_seed
+      - sensor.width
+      - sensor.height
+      - sensor.hfov_deg
+      - sensor.vfov_deg
+      - sensor.min_range
+      - sensor.max_range
+      - sensor.position
+      - sensor.look_at
+      - sensor.tilt_deg
+      - sensor.noise
+      - preprocess.voxel_size
+      - preprocess.self_filter
+      - preprocess.kinematic_padding
+      - paths.data
+      - paths.reports
+    outs:
+      - data/synth_scenes
+    metrics:
+      - reports/scenes.json:
+          cache: false
+    plots:
+      - reports/figures/synth_scenes:
+          cache: false

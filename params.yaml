@@ -1,0 +1,60 @@
+seed: 0
+paths:
+  data: data
+  reports: reports
+workers: 2
+sensor:
+  width: 512
+  height: 424
+  hfov_deg: 70.6
+  vfov_deg: 60.0
+  min_range: 0.5
+  max_range: 4.5
+  position:
+  - 1.9
+  - 0.0
+  - 1.6
+  look_at:
+  - 0.4
+  - 0.0
+  - 0.3
+  tilt_deg: 45.0
+  noise: true
+preprocess:
+  voxel_size: 0.01
+  self_filter: kinematic
+  kinematic_padding: 0.02
+robot:
+  name: ur5
+  tool_radius: 0.05
+  home: null
+grid:
+  voxel_size: 0.06
+  center:
+  - 0.0
+  - 0.0
+  - 0.4
+  shape:
+  - 32
+  - 32
+  - 32
+octree:
+  resolution: 0.02
+scene:
+  families:
+  - elongated_human
+  - narrow_circular
+  - short_cluttered
+  train_families:
+  - elongated_human
+  - narrow_circular
+  - short_cluttered
+  - random_clutter
+  n_train: 1000
+  n_eval_per_family: 20
+  problems_per_scene: 5
+  min_distance: 0.2
+  max_tries: 4000
+  train_seed: 1
+  eval_seed: 2
+profile_name: default

@@ -1,0 +1,85 @@
+"""Shared entry point of the pipeline stages: a Hydra app over ``params.yaml``.
+
+``python pipeline/<stage>.py key=value ...`` and ``-m`` multiruns work outside DVC too. The wrapper
+
+* points Hydra at the repository's ``params.yaml`` (the composition of ``conf/``),
+* keeps Hydra from creating timestamped run folders in the repository (run dir ``.``, no ``.hydra/``
+  output subdir, multirun sweeps under the system temp dir),
+* rejects an override of a key that does not exist with one line naming the key (exit 2),
+* turns :class:`brrt.errors.BrrtInputError` into one line on stderr and exit code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from brrt.errors import BrrtInputError
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = REPO / "params.yaml"
+
+
+def _known(params: dict, dotted: str) -> bool:
+    node: Any = params
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def check_overrides(argv: list[str], params: dict) -> None:
+    """Raise BrrtInputError for ``key=value`` overrides whose key is not in ``params``."""
+    for arg in argv:
+        if arg.startswith("-") or "=" not in arg:
+            continue
+        key = arg.split("=", 1)[0]
+        if key.startswith(("+", "~", "hydra.", "hydra/")):
+            continue
+        if not _known(params, key):
+            top = key.split(".")[0]
+            where = sorted(params[top]) if isinstance(params.get(top), dict) and "." in key else sorted(params)
+            raise BrrtInputError(f"unknown config key '{key}' (known here: {', '.join(map(str, where))})")
+
+
+def fail(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def stage_main(run: Callable[[dict, Path], None], name: str) -> None:
+    """Run ``run(cfg_dict, repo_root)`` as a Hydra app over params.yaml."""
+    import hydra
+    from omegaconf import OmegaConf
+
+    if not PARAMS.exists():
+        fail(f"{PARAMS}: missing; compose it with `make params`")
+    params = yaml.safe_load(PARAMS.read_text()) or {}
+    try:
+        check_overrides(sys.argv[1:], params)
+    except BrrtInputError as exc:
+        fail(str(exc))
+    sweep_dir = Path(tempfile.gettempdir()) / "brrt-multirun" / name
+    sys.argv[1:1] = [
+        "hydra.run.dir=.",
+        "hydra.output_subdir=null",
+        f"hydra.sweep.dir={sweep_dir}",
+        "hydra/job_logging=stdout",
+        "hydra/hydra_logging=none",
+    ]
+
+    @hydra.main(config_path=str(REPO), config_name="params", version_base=None)
+    def _app(cfg: Any) -> None:
+        try:
+            run(OmegaConf.to_container(cfg, resolve=True), REPO)  # type: ignore[arg-type]
+        except BrrtInputError as exc:
+            fail(str(exc))
+
+    os.environ.setdefault("HYDRA_FULL_ERROR", "0")
+    _app()

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Install brrt into .venv with pinned versions (requirements/lock.txt). Idempotent: with nothing changed a
+# second run only checks the stamp and returns in seconds. Called by `make install`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON=${PYTHON:-python3.11}
+command -v "$PYTHON" >/dev/null 2>&1 || PYTHON=python3
+VENV=.venv
+STAMP=$VENV/.brrt-installed
+
+# System library open3d needs (Debian: libusb-1.0-0).
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "install: libusb-1.0-0 missing (open3d needs it); installing it with apt-get" >&2
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0) >/dev/null
+  else
+    echo "install: missing system library libusb-1.0.so.0 needed by open3d: run 'sudo apt-get install libusb-1.0-0'" >&2
+    exit 1
+  fi
+fi
+
+want=$(cat requirements/lock.txt pyproject.toml | sha256sum | cut -d' ' -f1)
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ] && [ -x "$VENV/bin/brrt" ]; then
+  exit 0
+fi
+[ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+"$VENV/bin/python" -m pip install -q --upgrade pip wheel
+# torch==2.13.0 (CPU build) is pinned in the lock; a looser spec would pull a multi-GB CUDA build.
+"$VENV/bin/python" -m pip install -q -r requirements/lock.txt
+"$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e .
+"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra" \
+  || { echo "install: an installed package fails to import (see above)" >&2; exit 1; }
+echo "$want" > "$STAMP"
+echo "install: .venv ready" >&2

@@ -1,0 +1,138 @@
+"""Typed settings of the scene-synthesis and sensing chain, one frozen dataclass per config section.
+
+Defaults live here, in one place; ``conf/`` sets the values a profile uses. Build them from plain dicts with
+:func:`brrt.config.from_mapping`, which rejects unknown keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Optional
+
+from brrt.errors import ConfigError
+
+FAMILY_NAMES = ("elongated_human", "narrow_circular", "short_cluttered", "random_clutter")
+
+
+@dataclass(frozen=True)
+class RobotSettings:
+    name: str = "ur5"
+    tool_radius: float = 0.05
+    home: Optional[tuple[float, ...]] = None
+
+    def __post_init__(self) -> None:
+        if self.tool_radius <= 0:
+            raise ConfigError(f"config key 'robot.tool_radius' must be positive, got {self.tool_radius}")
+
+
+@dataclass(frozen=True)
+class GridSettings:
+    voxel_size: float = 0.06
+    center: tuple[float, float, float] = (0.0, 0.0, 0.4)
+    shape: tuple[int, int, int] = (32, 32, 32)
+
+    def __post_init__(self) -> None:
+        if self.voxel_size <= 0:
+            raise ConfigError(f"config key 'grid.voxel_size' must be positive, got {self.voxel_size}")
+        if any(n <= 0 for n in self.shape):
+            raise ConfigError(f"config key 'grid.shape' must be positive, got {list(self.shape)}")
+
+
+@dataclass(frozen=True)
+class OctreeSettings:
+    resolution: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.resolution <= 0:
+            raise ConfigError(f"config key 'octree.resolution' must be positive, got {self.resolution}")
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    width: int = 512
+    height: int = 424
+    hfov_deg: float = 70.6
+    vfov_deg: float = 60.0
+    min_range: float = 0.5
+    max_range: float = 4.5
+    position: tuple[float, float, float] = (1.9, 0.0, 1.6)
+    look_at: tuple[float, float, float] = (0.4, 0.0, 0.3)
+    tilt_deg: Optional[float] = 45.0
+    noise: bool = True
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ConfigError("config keys 'sensor.width'/'sensor.height' must be positive")
+        if not 0 < self.min_range < self.max_range:
+            raise ConfigError("config keys 'sensor.min_range' < 'sensor.max_range' must both be positive")
+
+
+@dataclass(frozen=True)
+class PreprocessSettings:
+    voxel_size: float = 0.01
+    self_filter: Literal["kinematic", "colour"] = "kinematic"
+    kinematic_padding: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.voxel_size <= 0:
+            raise ConfigError(f"config key 'preprocess.voxel_size' must be positive, got {self.voxel_size}")
+
+
+@dataclass(frozen=True)
+class SceneSettings:
+    families: tuple[str, ...] = ("elongated_human", "narrow_circular", "short_cluttered")
+    train_families: tuple[str, ...] = FAMILY_NAMES
+    n_train: int = 1000
+    n_eval_per_family: int = 20
+    problems_per_scene: int = 5
+    min_distance: float = 0.2
+    max_tries: int = 4000
+    train_seed: int = 1
+    eval_seed: int = 2
+
+    def __post_init__(self) -> None:
+        for key in ("families", "train_families"):
+            for fam in getattr(self, key):
+                if fam not in FAMILY_NAMES:
+                    raise ConfigError(f"config key 'scene.{key}': unknown family {fam!r} (known: {list(FAMILY_NAMES)})")
+        for key in ("n_train", "n_eval_per_family", "problems_per_scene", "max_tries"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"config key 'scene.{key}' must be at least 1, got {getattr(self, key)}")
+        if self.train_seed == self.eval_seed:
+            raise ConfigError("config keys 'scene.train_seed' and 'scene.eval_seed' must differ")
+
+
+# Per-robot defaults of the robot-dependent sections, for the CLI (which runs without params.yaml).
+# conf/robot/<name>.yaml holds the same values for the pipeline; tests/test_config.py keeps the two equal.
+ROBOT_DEFAULTS: dict[str, dict[str, dict]] = {
+    "ur5": {
+        "robot": {"name": "ur5", "tool_radius": 0.05, "home": None},
+        "grid": {"voxel_size": 0.06, "center": [0.0, 0.0, 0.40], "shape": [32, 32, 32]},
+        "octree": {"resolution": 0.02},
+        "sensor": {},
+    },
+    "abb_irb1410": {
+        "robot": {"name": "abb_irb1410", "tool_radius": 0.06, "home": None},
+        "grid": {"voxel_size": 0.10, "center": [0.0, 0.0, 0.70], "shape": [32, 32, 32]},
+        "octree": {"resolution": 0.03},
+        "sensor": {"position": [3.0, 0.0, 2.4]},
+    },
+}
+
+
+def robot_defaults(name: str, reach: float | None = None) -> dict[str, dict]:
+    """The robot-dependent config sections for catalog robot ``name``; for any other robot (a URDF path)
+    they are scaled from its ``reach`` like the UR5's (grid side 2.25 x reach, camera 2.2 x reach away)."""
+    if name in ROBOT_DEFAULTS:
+        return ROBOT_DEFAULTS[name]
+    if reach is None:
+        raise ConfigError(f"robot {name!r}: not a catalog robot, its reach is needed to derive defaults")
+    k = reach / 0.85
+    return {
+        "robot": {"name": name, "tool_radius": round(0.05 * k, 3), "home": None},
+        "grid": {"voxel_size": round(2.25 * reach / 32, 3), "center": [0.0, 0.0, round(0.47 * reach, 2)],
+                 "shape": [32, 32, 32]},
+        "octree": {"resolution": round(0.02 * k, 3)},
+        "sensor": {"position": [round(1.9 * k, 2), 0.0, round(1.6 * k, 2)],
+                   "look_at": [round(0.4 * k, 2), 0.0, round(0.3 * k, 2)]},
+    }

@@ -1,0 +1,307 @@
+"""Scene synthesis for the pipeline's first stage: scenes, problems and sensed descriptors of a whole dataset.
+
+Library code (no DVC, no Hydra): :func:`synthesize` takes typed settings and output paths. Each scene is an
+independent job seeded from ``(seed stream, family, index, attempt)``, so results do not depend on the number
+of worker processes or their scheduling, and the same settings give byte-identical files.
+
+Layout of ``out_dir``::
+
+    manifest.json                 robot, tool radius, sensing configuration, grid spec, counts
+    problems.json                 {"train": [...], "eval": [...]}: id, scene, family, start, goal, seed
+    scenes/<scene_id>/scene.json  obstacles (brrt scene format), metadata: family, passages, regions
+    scenes/<scene_id>/cloud.ply   sensed cloud, robot frame, cropped, down-sampled, robot removed
+    scenes/<scene_id>/grid.npy    float32 32x32x32 in [-1, 1]  (+ grid.json: origin, voxel_size, shape)
+    scenes/<scene_id>/octree.bt   OctoMap binary of the cloud
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from brrt.atomic import atomic_directory, atomic_write_json
+from brrt.errors import BrrtInputError
+from brrt.settings import (
+    FAMILY_NAMES,
+    GridSettings,
+    OctreeSettings,
+    PreprocessSettings,
+    RobotSettings,
+    SceneSettings,
+    SensorSettings,
+)
+
+SPLIT_STREAM = {"train": 1, "eval": 2}
+MAX_SCENE_ATTEMPTS = 20
+
+
+@dataclass(frozen=True)
+class SynthSettings:
+    seed: int
+    robot: RobotSettings
+    scene: SceneSettings
+    sensor: SensorSettings
+    preprocess: PreprocessSettings
+    grid: GridSettings
+    octree: OctreeSettings
+
+
+@dataclass(frozen=True)
+class SceneJob:
+    split: str
+    family: str
+    index: int
+    n_problems: int
+
+    @property
+    def scene_id(self) -> str:
+        return f"{self.split}-{self.family}-{self.index:04d}"
+
+
+def split_counts(total: int, families: Iterable[str]) -> dict[str, int]:
+    """Spread ``total`` problems evenly over ``families`` (the first ones take the remainder)."""
+    fams = list(families)
+    base, extra = divmod(total, len(fams))
+    return {f: base + (1 if i < extra else 0) for i, f in enumerate(fams)}
+
+
+def plan_jobs(scene: SceneSettings) -> list[SceneJob]:
+    """Every scene the dataset needs, in a fixed order."""
+    jobs: list[SceneJob] = []
+    per_split = {
+        "train": split_counts(scene.n_train, scene.train_families),
+        "eval": {f: scene.n_eval_per_family for f in scene.families},
+    }
+    for split, counts in per_split.items():
+        for family, n in counts.items():
+            n_scenes = math.ceil(n / scene.problems_per_scene)
+            for i in range(n_scenes):
+                k = min(scene.problems_per_scene, n - i * scene.problems_per_scene)
+                if k > 0:
+                    jobs.append(SceneJob(split, family, i, k))
+    return jobs
+
+
+def job_rng(settings: SynthSettings, job: SceneJob, attempt: int) -> np.random.Generator:
+    stream = settings.scene.train_seed if job.split == "train" else settings.scene.eval_seed
+    return np.random.default_rng(
+        [settings.seed, stream, SPLIT_STREAM[job.split], FAMILY_NAMES.index(job.family), job.index, attempt]
+    )
+
+
+# --- per-process state: each worker loads the robot once -------------------------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def _context(settings: SynthSettings) -> dict[str, Any]:
+    key = (settings.robot.name,)
+    if _WORKER.get("key") != key:
+        from brrt.robots.catalog import load_robot
+        from brrt.scenes.problems import ik_reachable
+
+        robot = load_robot(settings.robot.name)
+        q_home = robot.q_home if settings.robot.home is None else np.asarray(settings.robot.home, dtype=float)
+        if len(q_home) != robot.nq:
+            raise BrrtInputError(f"config key 'robot.home': expected {robot.nq} joint values, got {len(q_home)}")
+        rotation = robot.default_tool_rotation()
+        _WORKER.update(
+            key=key,
+            robot=robot,
+            q_home=q_home,
+            rotation=rotation,
+            reachable=ik_reachable(robot, rotation, q0=q_home),
+        )
+    return _WORKER
+
+
+def family_params(robot: Any, settings: SynthSettings) -> Any:
+    from brrt.scenes.families import FamilyParams
+
+    # The reach is estimated by FK sampling; its last bits differ between processes with different BLAS
+    # threading, so it is rounded to the micrometre to keep scenes byte-identical across worker counts.
+    reach = round(float(robot.reach_radius()), 6)
+    shoulder_z = round(float(np.asarray(robot.shoulder_position(), dtype=float)[2]), 6)
+    return FamilyParams.for_robot(robot, tool_radius=settings.robot.tool_radius, reach=reach,
+                                  shoulder_height=shoulder_z)
+
+
+def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str, Any]:
+    """Generate one scene with its problems, sense it, write its files; return its record for the report."""
+    from brrt.geometry.scene_io import save_scene
+    from brrt.planning.collision import SceneChecker
+    from brrt.scenes.families import generate_scene
+    from brrt.scenes.problems import sample_problems
+    from brrt.sensing.sense import sense_scene, write_sensed
+
+    ctx = _context(settings)
+    params = family_params(ctx["robot"], settings)
+    t_start = time.perf_counter()
+    problems: list[Any] = []
+    scene = None
+    for attempt in range(MAX_SCENE_ATTEMPTS):
+        rng = job_rng(settings, job, attempt)
+        scene = generate_scene(job.family, rng, params, name=job.scene_id)
+        checker = SceneChecker(scene, settings.robot.tool_radius)
+        problems = sample_problems(
+            scene,
+            job.n_problems,
+            rng,
+            checker=checker,
+            reachable=ctx["reachable"],
+            tool_radius=settings.robot.tool_radius,
+            min_distance=settings.scene.min_distance,
+            max_tries=settings.scene.max_tries,
+            scene_id=job.scene_id,
+        )
+        if len(problems) == job.n_problems:
+            break
+    else:
+        raise RuntimeError(
+            f"{job.scene_id}: no scene of family {job.family!r} gave {job.n_problems} non-trivial problems "
+            f"in {MAX_SCENE_ATTEMPTS} attempts (scene.max_tries={settings.scene.max_tries})"
+        )
+    t_scene = time.perf_counter() - t_start
+    assert scene is not None
+    scene = type(scene)(scene.obstacles, name=scene.name, metadata={**scene.metadata, "attempt": attempt})
+
+    sensed = sense_scene(
+        scene, ctx["robot"], ctx["q_home"], settings.sensor, settings.preprocess, settings.grid, settings.octree,
+        rng,
+    )
+    scene_dir = out_root / "scenes" / job.scene_id
+    scene_dir.mkdir(parents=True, exist_ok=True)
+    save_scene(scene, scene_dir / "scene.json")
+    write_sensed(sensed, scene_dir)
+    grid = sensed.grid
+    return {
+        "scene_id": job.scene_id,
+        "split": job.split,
+        "family": job.family,
+        "n_obstacles": len(scene.obstacles),
+        "n_points_raw": int(sensed.n_raw),
+        "n_points": int(len(sensed.points)),
+        "grid_occupied_fraction": float(np.mean(grid > 0)),
+        "grid_free_fraction": float(np.mean(grid < 0)),
+        "self_filter": sensed.self_filter,
+        "problems": [p.to_dict() for p in problems],
+        "timings": {**sensed.timings, "scene_and_problems_s": t_scene},
+    }
+
+
+def _run_job_star(args: tuple[SynthSettings, SceneJob, Path]) -> dict[str, Any]:
+    return run_job(*args)
+
+
+def _map_jobs(settings: SynthSettings, jobs: list[SceneJob], out_root: Path, workers: int) -> Iterator[dict]:
+    args = [(settings, job, out_root) for job in jobs]
+    if workers <= 1 or len(jobs) <= 1:
+        yield from map(_run_job_star, args)
+        return
+    # spawn, not fork: open3d and coal hold threads that do not survive a fork.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        yield from pool.map(_run_job_star, args, chunksize=1)
+
+
+def _summary(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return {"mean": float("nan"), "min": float("nan"), "max": float("nan")}
+    return {"mean": float(a.mean()), "median": float(np.median(a)), "min": float(a.min()), "max": float(a.max())}
+
+
+def build_report(settings: SynthSettings, records: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
+    from brrt.scenes.problems import Problem, problem_stats
+
+    report: dict[str, Any] = {"splits": {}, "self_filter": {}, "timings": {}}
+    for split in ("train", "eval"):
+        recs = [r for r in records if r["split"] == split]
+        fams: dict[str, Any] = {}
+        for fam in sorted({r["family"] for r in recs}):
+            fr = [r for r in recs if r["family"] == fam]
+            probs = [Problem.from_dict(p) for r in fr for p in r["problems"]]
+            fams[fam] = {
+                "n_scenes": len(fr),
+                "n_problems": len(probs),
+                "obstacles_per_scene": _summary([r["n_obstacles"] for r in fr]),
+                "points_per_cloud": _summary([r["n_points"] for r in fr]),
+                "grid_occupied_fraction": _summary([r["grid_occupied_fraction"] for r in fr]),
+                "problems": problem_stats(probs),
+            }
+        report["splits"][split] = {
+            "n_scenes": len(recs),
+            "n_problems": sum(len(r["problems"]) for r in recs),
+            "families": fams,
+        }
+    for method in ("colour", "kinematic"):
+        report["self_filter"][method] = {
+            k: _summary([r["self_filter"][method][k] for r in records])["mean"] for k in ("precision", "recall")
+        }
+    report["self_filter"]["used"] = settings.preprocess.self_filter
+    keys = sorted({k for r in records for k in r["timings"]})
+    report["timings"] = {
+        "note": "wall-clock seconds; the only part of this report that differs between identical runs",
+        "total_s": wall_s,
+        "per_scene": {k: _summary([r["timings"][k] for r in records]) for k in keys},
+    }
+    return report
+
+
+def synthesize(
+    settings: SynthSettings,
+    out_dir: Path,
+    report_path: Path,
+    figures_dir: Path | None = None,
+    workers: int = 2,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Build the whole dataset into ``out_dir`` (replaced atomically), write the report and previews."""
+    jobs = plan_jobs(settings.scene)
+    workers = max(1, min(workers, os.cpu_count() or 1))
+    t0 = time.perf_counter()
+    records: list[dict[str, Any]] = []
+    with atomic_directory(out_dir) as tmp:
+        bar = tqdm(total=len(jobs), desc="synth_scenes", unit="scene", disable=None if progress is None else not progress)
+        for rec in _map_jobs(settings, jobs, tmp, workers):
+            records.append(rec)
+            bar.update(1)
+        bar.close()
+        ctx = _context(settings)
+        problems = {
+            split: [{**p, "scene": r["scene_id"]} for r in records if r["split"] == split for p in r["problems"]]
+            for split in ("train", "eval")
+        }
+        atomic_write_json(tmp / "problems.json", problems)
+        from brrt.sensing.sense import grid_spec
+
+        atomic_write_json(
+            tmp / "manifest.json",
+            {
+                "robot": asdict(settings.robot),
+                "q_home": [float(v) for v in ctx["q_home"]],
+                "tool_rotation": np.asarray(ctx["rotation"], dtype=float).round(12).tolist(),
+                "grid": grid_spec(settings.grid).to_dict(),
+                "octree_resolution": settings.octree.resolution,
+                "sensor": asdict(settings.sensor),
+                "preprocess": asdict(settings.preprocess),
+                "seed": settings.seed,
+                "scenes": [r["scene_id"] for r in records],
+                "counts": {s: len(v) for s, v in problems.items()},
+            },
+        )
+    wall = time.perf_counter() - t0
+    report = build_report(settings, records, wall)
+    atomic_write_json(report_path, report)
+    if figures_dir is not None:
+        from brrt.sensing.figures import write_previews
+
+        write_previews(out_dir, records, figures_dir)
+    return report

@@ -1,0 +1,30 @@
+"""Shared fixtures: the real config composed with the tiny profile, outputs under tmp_path."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sibling `_stage`
+    sys.path.insert(0, str(REPO / "pipeline"))
+
+
+def compose(*overrides: str, tmp_path: Path) -> dict:
+    """Compose conf/ exactly as DVC does (its own composer) and return a plain dict."""
+    from dvc.utils.hydra import compose_and_dump
+
+    out = tmp_path / "params.yaml"
+    compose_and_dump(out, str(REPO / "conf"), None, "config", str(REPO), list(overrides))
+    return yaml.safe_load(out.read_text())
+
+
+@pytest.fixture
+def tiny_cfg(tmp_path: Path) -> dict:
+    """The tiny profile, with data/ and reports/ redirected into tmp_path."""
+    cfg = compose("profile=tiny", tmp_path=tmp_path)
+    cfg["paths"] = {"data": str(tmp_path / "data"), "reports": str(tmp_path / "reports")}
+    return cfg

@@ -1,0 +1,112 @@
+"""Config composition, typed settings and the stage wrapper's handling of bad keys."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from brrt.config import from_mapping
+from brrt.errors import ConfigError
+from brrt.settings import (
+    GridSettings,
+    OctreeSettings,
+    PreprocessSettings,
+    RobotSettings,
+    SceneSettings,
+    SensorSettings,
+)
+from tests.conftest import REPO, compose
+
+SECTIONS = {
+    "robot": RobotSettings,
+    "grid": GridSettings,
+    "octree": OctreeSettings,
+    "scene": SceneSettings,
+    "sensor": SensorSettings,
+    "preprocess": PreprocessSettings,
+}
+
+
+def test_committed_params_equal_the_composition_of_conf(tmp_path):
+    fresh = compose(tmp_path=tmp_path)
+    committed = yaml.safe_load((REPO / "params.yaml").read_text())
+    assert committed == fresh, "params.yaml is stale: run `make params`"
+
+
+@pytest.mark.parametrize("robot", ["ur5", "abb_irb1410"])
+@pytest.mark.parametrize("profile", ["tiny", "default", "paper"])
+def test_every_config_group_instantiates(tmp_path, robot, profile):
+    cfg = compose(f"robot={robot}", f"profile={profile}", tmp_path=tmp_path)
+    assert cfg["profile_name"] == profile
+    assert cfg["robot"]["name"] == robot
+    for key, cls in SECTIONS.items():
+        settings = from_mapping(cls, cfg[key], key)
+        assert dataclasses.is_dataclass(settings)
+
+
+def test_profile_changes_sizes(tmp_path):
+    tiny = compose("profile=tiny", tmp_path=tmp_path)
+    default = compose(tmp_path=tmp_path)
+    assert tiny["scene"]["n_train"] < default["scene"]["n_train"]
+
+
+def test_unknown_key_names_the_key():
+    with pytest.raises(ConfigError, match=r"scene\.n_trian"):
+        from_mapping(SceneSettings, {"n_trian": 5}, "scene")
+
+
+def test_mistyped_value_names_the_key():
+    with pytest.raises(ConfigError, match=r"scene\.n_train"):
+        from_mapping(SceneSettings, {"n_train": "many"}, "scene")
+    with pytest.raises(ConfigError, match=r"preprocess\.self_filter"):
+        from_mapping(PreprocessSettings, {"self_filter": "magic"}, "preprocess")
+    with pytest.raises(ConfigError, match=r"grid\.center"):
+        from_mapping(GridSettings, {"center": [0, 0]}, "grid")
+
+
+def test_dvc_yaml_declares_every_setting_the_stage_reads():
+    stage = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["synth_scenes"]
+    declared = set(stage["params"])
+    for key, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            assert f"{key}.{f.name}" in declared, f"dvc.yaml synth_scenes does not declare {key}.{f.name}"
+
+
+def _stage(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(REPO / "pipeline" / "synth_scenes.py"), *args],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )
+
+
+def test_stage_rejects_unknown_override_with_one_line_and_exit_2():
+    res = _stage("scene.n_trian=10")
+    assert res.returncode == 2
+    assert "scene.n_trian" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_stage_rejects_mistyped_value_with_exit_2(tmp_path):
+    res = _stage("scene.n_train=many", f"paths.data={tmp_path}/d", f"paths.reports={tmp_path}/r")
+    assert res.returncode == 2, res.stderr
+    assert "scene.n_train" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("robot", ["ur5", "abb_irb1410"])
+def test_cli_robot_defaults_match_conf(tmp_path, robot):
+    from brrt.settings import ROBOT_DEFAULTS
+
+    cfg = compose(f"robot={robot}", tmp_path=tmp_path)
+    table = ROBOT_DEFAULTS[robot]
+    for section in ("robot", "grid", "octree"):
+        assert cfg[section] == table[section], section
+    base = compose("robot=ur5", tmp_path=tmp_path)["sensor"]
+    assert cfg["sensor"] == {**base, **table["sensor"]}
