@@ -22,6 +22,9 @@ import numpy as np
 from brrt.errors import BrrtInputError
 
 
+_UNIT_TOL = 1e-15  # |q| within this of 1 counts as already normalised (a few ulp)
+
+
 def _finite_tuple(values: Any, n: int, what: str) -> tuple[float, ...]:
     try:
         out = tuple(float(v) for v in values)
@@ -57,7 +60,10 @@ class Pose:
         norm = float(np.linalg.norm(q))
         if norm < 1e-9:
             raise BrrtInputError("pose orientation: zero quaternion")
-        q = q / norm
+        if abs(norm - 1.0) > _UNIT_TOL:
+            # Only rescale quaternions that are not already unit to rounding: this keeps normalisation
+            # idempotent, so a pose written to a file and read back compares equal bit for bit.
+            q = q / norm
         object.__setattr__(self, "position", p)
         object.__setattr__(self, "orientation", tuple(float(v) for v in q))
 
