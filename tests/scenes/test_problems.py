@@ -1,0 +1,211 @@
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from brrt.errors import BrrtInputError
+from brrt.geometry.scene import Scene
+from brrt.planning.collision import SceneChecker
+from brrt.scenes.families import FAMILIES, generate_scene
+from brrt.scenes.problems import (
+    Problem,
+    ProblemSamplingError,
+    ProblemSamplingWarning,
+    ik_reachable,
+    problem_stats,
+    sample_problems,
+    sampling_regions,
+)
+
+N = 6
+
+
+def _setup(family, seed, params):
+    sc = generate_scene(family, np.random.default_rng(seed), params)
+    return sc, SceneChecker(sc, params.tool_radius)
+
+
+def _sample(sc, ch, params, reachable, seed=0, n=N, **kw):
+    return sample_problems(sc, n, np.random.default_rng(seed), checker=ch, reachable=reachable,
+                           tool_radius=params.tool_radius, **kw)
+
+
+def _in_box(p, box) -> bool:
+    lo, hi = box
+    return bool(np.all(np.asarray(p) >= lo - 1e-12) and np.all(np.asarray(p) <= hi + 1e-12))
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_problems_are_free_reachable_far_apart_and_blocked(family, params, reachable):
+    for seed in range(2):
+        sc, ch = _setup(family, seed, params)
+        probs = _sample(sc, ch, params, reachable, seed=seed, min_distance=0.2)
+        assert len(probs) == N
+        S = np.array([p.start for p in probs])
+        G = np.array([p.goal for p in probs])
+        assert ch.points_free(S).all() and ch.points_free(G).all()
+        assert reachable(S).all() and reachable(G).all()
+        assert not ch.segments_free(S, G).any()  # every straight start-goal segment is blocked
+        assert np.all(np.linalg.norm(G - S, axis=1) >= 0.2)
+        A, B = sampling_regions(sc)
+        for p in probs:
+            assert (_in_box(p.start, A) and _in_box(p.goal, B)) or (_in_box(p.start, B) and _in_box(p.goal, A))
+            assert p.family == family and p.scene_id == sc.name
+        assert len({p.id for p in probs}) == N and len({p.seed for p in probs}) == N
+
+
+def test_which_region_is_the_start_is_random(params, reachable):
+    sc, ch = _setup("narrow_circular", 0, params)
+    probs = _sample(sc, ch, params, reachable, n=16)
+    A, _ = sampling_regions(sc)
+    in_a = [_in_box(p.start, A) for p in probs]
+    assert any(in_a) and not all(in_a)
+
+
+def test_sampling_is_deterministic(params, reachable):
+    sc, ch = _setup("short_cluttered", 2, params)
+    a = _sample(sc, ch, params, reachable, seed=7)
+    b = _sample(sc, SceneChecker(sc, params.tool_radius), params, reachable, seed=7)
+    c = _sample(sc, ch, params, reachable, seed=8)
+    assert a == b
+    assert a != c
+
+
+def test_random_clutter_falls_back_to_the_workspace(params, reachable):
+    sc, ch = _setup("random_clutter", 1, params)
+    A, B = sampling_regions(sc)
+    np.testing.assert_allclose(A[0], params.workspace[0])
+    np.testing.assert_allclose(B[1], params.workspace[1])
+    bare = Scene(sc.obstacles, name="bare", metadata={"family": "random_clutter"})
+    with pytest.raises(BrrtInputError, match="workspace"):
+        sampling_regions(bare)
+
+
+def test_reachability_is_enforced(params):
+    sc, ch = _setup("elongated_human", 0, params)
+    calls = []
+
+    def only_low(P):  # reachable only below z = 0.3
+        calls.append(len(P))
+        return np.asarray(P)[:, 2] < 0.3
+
+    probs = _sample(sc, ch, params, only_low)
+    assert calls and len(probs) == N
+    assert all(p.start[2] < 0.3 and p.goal[2] < 0.3 for p in probs)
+
+
+def test_shortfall_warns_or_raises(params, reachable):
+    empty = Scene((), name="empty", metadata={"family": "random_clutter",
+                                              "workspace": [list(params.workspace[0]), list(params.workspace[1])]})
+    ch = SceneChecker(empty, params.tool_radius)
+    with pytest.warns(ProblemSamplingWarning, match="found 0 of 3"):
+        assert _sample(empty, ch, params, reachable, n=3, max_tries=200) == []
+    with pytest.raises(ProblemSamplingError, match="found 0 of 3"):
+        _sample(empty, ch, params, reachable, n=3, max_tries=200, strict=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _sample(empty, ch, params, reachable, n=0) == []
+
+
+def test_bad_arguments(params, reachable):
+    sc, ch = _setup("narrow_circular", 0, params)
+    with pytest.raises(BrrtInputError, match="tool_radius"):
+        sample_problems(sc, 2, np.random.default_rng(0), checker=ch, reachable=reachable, tool_radius=0.08)
+    with pytest.raises(BrrtInputError, match="n must be"):
+        _sample(sc, ch, params, reachable, n=-1)
+
+
+def test_checker_with_only_segment_free_works(params, reachable):
+    sc, ch = _setup("narrow_circular", 1, params)
+
+    class Minimal:  # only the single-segment API
+        tool_radius = ch.tool_radius
+
+        def points_free(self, P):
+            return ch.points_free(P)
+
+        def segment_free(self, a, b):
+            return ch.segment_free(a, b)
+
+    assert _sample(sc, Minimal(), params, reachable, seed=3) == _sample(sc, ch, params, reachable, seed=3)
+
+
+def test_problem_dict_round_trip_and_validation():
+    p = Problem("s-000", "s", "narrow_circular", (0.3, 0.1, 0.4), (0.7, -0.1, 0.3), 12345)
+    d = p.to_dict()
+    assert d == {"id": "s-000", "scene_id": "s", "family": "narrow_circular", "start": [0.3, 0.1, 0.4],
+                 "goal": [0.7, -0.1, 0.3], "seed": 12345}
+    assert Problem.from_dict(d) == p
+    assert Problem.from_dict({**d, "scene": "s"}) == p  # the alias synthesis writes into problems.json
+    assert p.distance == pytest.approx(np.linalg.norm([0.4, -0.2, -0.1]))
+    with pytest.raises(BrrtInputError, match="unknown keys"):
+        Problem.from_dict({**d, "colour": 1})
+    with pytest.raises(BrrtInputError, match="missing keys"):
+        Problem.from_dict({k: v for k, v in d.items() if k != "goal"})
+    with pytest.raises(BrrtInputError, match="disagree"):
+        Problem.from_dict({**d, "scene": "other"})
+    with pytest.raises(BrrtInputError, match="'start'"):
+        Problem.from_dict({**d, "start": [0, 0, float("nan")]})
+    with pytest.raises(BrrtInputError, match="seed"):
+        Problem.from_dict({**d, "seed": -1})
+
+
+def test_problem_stats():
+    ps = [Problem(f"a-{i}", "a" if i < 2 else "b", "x", (0, 0, 0), (i + 1.0, 0, 0), i) for i in range(3)]
+    st = problem_stats(ps)
+    assert st["count"] == 3 and st["n_scenes"] == 2 and st["families"] == {"x": 3}
+    assert (st["distance_min"], st["distance_mean"], st["distance_max"]) == pytest.approx((1.0, 2.0, 3.0))
+    empty = problem_stats([])
+    assert empty["count"] == 0 and empty["distance_mean"] is None
+
+
+def test_ik_reachable_prefers_batch_and_falls_back_to_single():
+    class Single:
+        def __init__(self):
+            self.calls = 0
+
+        def default_tool_rotation(self):
+            return np.eye(3)
+
+        def ik_position(self, p, rotation, q0=None, rng=None):
+            self.calls += 1
+            return np.zeros(6), bool(p[0] > 0)
+
+    class Batch(Single):
+        def ik_batch(self, P, rotation, q0s=None, rng=None):
+            return np.zeros((len(P), 6)), np.asarray(P)[:, 0] > 0
+
+    P = np.array([[0.5, 0, 0.2], [-0.5, 0, 0.2]])
+    s, b = Single(), Batch()
+    assert ik_reachable(s)(P).tolist() == [True, False] and s.calls == 2
+    assert ik_reachable(b)(P).tolist() == [True, False] and b.calls == 0
+    assert ik_reachable(b)(np.zeros((0, 3))).shape == (0,)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    from brrt.robots.catalog import load_robot
+
+    return load_robot("ur5")
+
+
+def test_real_ur5_ik_problems(ur5):
+    from brrt.scenes.families import FamilyParams
+
+    params = FamilyParams.for_robot(ur5, tool_radius=0.05)
+    assert params.reach == pytest.approx(ur5.reach_radius())
+    reach = ik_reachable(ur5, q0=ur5.q_home)
+    home = ur5.tool_position(ur5.q_home)
+    assert reach(np.array([home, [3.0, 0.0, 0.0]])).tolist() == [True, False]
+    rot = ur5.default_tool_rotation()
+    for family in ("narrow_circular", "elongated_human"):
+        sc, ch = _setup(family, 0, params)
+        probs = _sample(sc, ch, params, reach, n=3)
+        assert len(probs) == 3
+        for p in probs:
+            for pt in (p.start, p.goal):
+                q, ok = ur5.ik_position(np.array(pt), rot, q0=ur5.q_home)
+                assert ok
+                np.testing.assert_allclose(ur5.tool_position(q), pt, atol=1e-3)
