@@ -40,6 +40,7 @@ stages:
       - sensor.position
       - sensor.look_at
       - sensor.tilt_deg
+      - sensor.yaw_deg
       - sensor.noise
       - preprocess.voxel_size
       - preprocess.self_filter

@@ -19,6 +19,7 @@ sensor:
   - 0.0
   - 0.3
   tilt_deg: 45.0
+  yaw_deg: 0.0
   noise: true
 preprocess:
   voxel_size: 0.01

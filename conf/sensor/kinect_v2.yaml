@@ -10,6 +10,7 @@ sensor:
   position: [1.9, 0.0, 1.6]      # in the robot base frame, m
   look_at: [0.4, 0.0, 0.3]       # sets the heading (the camera faces this point's direction)
   tilt_deg: 45.0                 # pitched down 45 degrees, as in the paper's set-up
+  yaw_deg: 0.0                   # camera heading about the base z axis (the families stand at +x)
   noise: true                    # range-dependent depth noise
 preprocess:
   voxel_size: 0.01               # down-sampling leaf, m

@@ -34,6 +34,16 @@ def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
     return values  # type: ignore[return-value]
 
 
+def parse_number(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise BrrtInputError(f"{what}: expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise BrrtInputError(f"{what}: non-finite value {text!r}")
+    return value
+
+
 def _robot_sections(robot_name: str):
     """Typed robot-dependent settings for the CLI: the catalog's defaults (as in conf/robot/)."""
     from brrt.config import from_mapping
@@ -66,15 +76,24 @@ def cmd_sense(args: argparse.Namespace) -> int:
     from brrt.geometry.scene_io import load_scene
     from brrt.sensing.sense import sense_scene, write_sensed
 
+    import dataclasses
+
+    from brrt.sensing.sense import facing_yaw_deg, grid_spec
+
     scene = load_scene(args.scene)
     robot, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
+    if args.camera_yaw == "auto":
+        yaw = facing_yaw_deg(scene, grid_spec(grid))
+    else:
+        yaw = float(parse_number(args.camera_yaw, "--camera-yaw"))
+    sensor = dataclasses.replace(sensor, yaw_deg=yaw)
     sensed = sense_scene(scene, robot, robot.q_home, sensor, pre, grid, octree, np.random.default_rng(args.seed))
     out = Path(args.out)
     with atomic_directory(out) as tmp:
         write_sensed(sensed, tmp)
     m = sensed.self_filter
     print(
-        f"{out}: {len(sensed.points)} points, grid {list(sensed.grid.shape)} "
+        f"{out}: {len(sensed.points)} points (camera yaw {yaw:.0f} deg), grid {list(sensed.grid.shape)} "
         f"(occupied {float((sensed.grid > 0).mean()):.1%}); robot removal "
         f"kinematic P={m['kinematic']['precision']:.3f} R={m['kinematic']['recall']:.3f}, "
         f"colour P={m['colour']['precision']:.3f} R={m['colour']['recall']:.3f}"
@@ -91,6 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (cloud.ply, grid.npy, grid.json, octree.bt)")
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
+    p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
+                   help="camera heading about the base z axis; auto (default) faces the scene's obstacles")
     p.set_defaults(func=cmd_sense)
     return parser
 

@@ -58,6 +58,7 @@ class SensorSettings:
     position: tuple[float, float, float] = (1.9, 0.0, 1.6)
     look_at: tuple[float, float, float] = (0.4, 0.0, 0.3)
     tilt_deg: Optional[float] = 45.0
+    yaw_deg: float = 0.0      # rotates position and look_at about the base z axis
     noise: bool = True
 
     def __post_init__(self) -> None:

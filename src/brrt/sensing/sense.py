@@ -25,6 +25,8 @@ from brrt.sensing.self_filter import colour_self_filter, kinematic_self_filter, 
 def camera_config(s: SensorSettings) -> CameraConfig:
     """The simulated Kinect v2 from the ``sensor`` config section."""
     extra: dict[str, Any] = {} if s.noise else {"noise_a": 0.0, "noise_b": 0.0, "color_noise": 0.0}
+    yaw = np.radians(s.yaw_deg)
+    rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
     return CameraConfig(
         width=s.width,
         height=s.height,
@@ -32,11 +34,25 @@ def camera_config(s: SensorSettings) -> CameraConfig:
         vfov_deg=s.vfov_deg,
         min_range=s.min_range,
         max_range=s.max_range,
-        position=tuple(s.position),
-        look_at=tuple(s.look_at),
+        position=tuple(float(v) for v in rz @ np.asarray(s.position, dtype=float)),
+        look_at=tuple(float(v) for v in rz @ np.asarray(s.look_at, dtype=float)),
         tilt_deg=s.tilt_deg,
         **extra,
     )
+
+
+def facing_yaw_deg(scene: Scene, spec: GridSpec) -> float:
+    """Camera yaw that puts the scene's obstacles (those centred inside the grid, else all) between camera and robot,
+    as in the default set-up where they stand in front of the robot (+x) and the camera faces it."""
+    centres = np.array([o.center for o in scene.obstacles]) if scene.obstacles else np.zeros((0, 3))
+    inside = spec.contains(centres) if len(centres) else np.zeros(0, bool)
+    centres = centres[inside] if inside.any() else centres  # none centred inside: use them all
+    if len(centres) == 0:
+        return 0.0
+    c = centres.mean(axis=0)
+    if np.hypot(c[0], c[1]) < 1e-6:
+        return 0.0
+    return float(np.degrees(np.arctan2(c[1], c[0])))
 
 
 def grid_spec(g: GridSettings) -> GridSpec:

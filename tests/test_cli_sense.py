@@ -1,0 +1,105 @@
+"""`brrt sense`: outputs, determinism and bad input, through the installed console script."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from brrt.geometry.octree import parse_octree
+from brrt.geometry.scene import Box, Obstacle, Pose, Scene
+from brrt.geometry.scene_io import read_point_cloud, save_scene
+
+BRRT = shutil.which("brrt") or str(Path(__file__).resolve().parents[1] / ".venv" / "bin" / "brrt")
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([BRRT, *args], capture_output=True, text=True, timeout=180)
+
+
+@pytest.fixture(scope="module")
+def scene_file(tmp_path_factory) -> Path:
+    scene = Scene(
+        (
+            Obstacle("table", Box((0.8, 1.2, 0.04)), Pose((0.6, 0.0, -0.02))),
+            Obstacle("crate", Box((0.2, 0.3, 0.25)), Pose((0.55, 0.25, 0.125))),
+            Obstacle("wall", Box((0.02, 0.6, 0.6)), Pose((0.75, -0.2, 0.3))),
+        ),
+        name="cli_scene",
+    )
+    path = tmp_path_factory.mktemp("scene") / "scene.json"
+    save_scene(scene, path)
+    return path
+
+
+def _digest(d: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.iterdir())}
+
+
+def test_sense_writes_cloud_grid_and_octree(scene_file, tmp_path):
+    out = tmp_path / "out"
+    res = _run("sense", str(scene_file), "--out", str(out), "--seed", "3")
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["cloud.ply", "grid.json", "grid.npy", "octree.bt"]
+    grid = np.load(out / "grid.npy")
+    assert grid.dtype == np.float32 and grid.shape == (32, 32, 32)
+    assert -1.0 <= grid.min() < 0.0 < grid.max() <= 1.0
+    meta = json.loads((out / "grid.json").read_text())
+    assert set(meta) == {"origin", "voxel_size", "shape"} and meta["shape"] == [32, 32, 32]
+    points, colors = read_point_cloud(out / "cloud.ply")
+    lo = np.array(meta["origin"])
+    hi = lo + meta["voxel_size"] * 32
+    assert np.all(points >= lo) and np.all(points <= hi)
+    # the crate's top face (z = 0.25) is seen and lands in an occupied voxel
+    top = points[(np.abs(points[:, 2] - 0.25) < 0.01) & (np.abs(points[:, 0] - 0.55) < 0.08)]
+    assert len(top) > 20
+    ijk = np.floor((top - lo) / meta["voxel_size"]).astype(int)
+    assert np.mean(grid[ijk[:, 0], ijk[:, 1], ijk[:, 2]] > 0) > 0.9
+    # robot removed: nothing orange left
+    orange = (colors[:, 0] > 0.8) & (np.abs(colors[:, 1] - 0.5) < 0.15) & (colors[:, 2] < 0.2)
+    assert orange.mean() < 0.01
+    assert parse_octree(out / "octree.bt").size > 0
+
+
+def test_sense_same_seed_is_byte_identical(scene_file, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert _run("sense", str(scene_file), "--out", str(a), "--seed", "5").returncode == 0
+    assert _run("sense", str(scene_file), "--out", str(b), "--seed", "5").returncode == 0
+    assert _digest(a) == _digest(b)
+
+
+@pytest.mark.parametrize(
+    "content, suffix, needle",
+    [
+        ("{not json", ".json", "scene.json"),
+        ('{"format": "brrt-scene", "version": 1, "name": "x", "metadata": {}, "obstacles": '
+         '[{"name": "a", "type": "cone", "radius": 1, "height": 1, "position": [0,0,0], "orientation": [0,0,0,1]}]}',
+         ".json", "cone"),
+        ("world:\n  collision_objects:\n    - id: box\n      primitives:\n        - type: box\n"
+         "          dimensions: [.nan, 0.1, 0.1]\n      primitive_poses:\n        - position: [0, 0, 0]\n"
+         "          orientation: [0, 0, 0, 1]\n", ".yaml", "box"),
+    ],
+)
+def test_sense_bad_scene_is_one_line_exit_2_no_output(tmp_path, content, suffix, needle):
+    bad = tmp_path / f"scene{suffix}"
+    bad.write_text(content)
+    out = tmp_path / "out"
+    res = _run("sense", str(bad), "--out", str(out))
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr
+    assert needle in lines[0]
+    assert not out.exists()
+
+
+def test_sense_missing_file_and_unknown_robot(tmp_path, scene_file):
+    res = _run("sense", str(tmp_path / "nope.json"), "--out", str(tmp_path / "o"))
+    assert res.returncode == 2 and "nope.json" in res.stderr
+    res = _run("sense", str(scene_file), "--out", str(tmp_path / "o"), "--robot", "r2d2")
+    assert res.returncode == 2 and "r2d2" in res.stderr
+    assert not (tmp_path / "o").exists()
