@@ -1,0 +1,423 @@
+"""Collision checking of the tool sphere (radius ``tool_radius``) against a scene or an octree.
+
+Two checkers with one interface (:class:`CollisionChecker`):
+
+* :class:`SceneChecker` -- python-fcl objects for every obstacle of a :class:`~brrt.geometry.scene.Scene`
+  in a ``DynamicAABBTreeCollisionManager``.
+* :class:`OctreeChecker` -- an occupancy octree, either a ``coal.OcTree`` (coal's hpp-fcl bindings) or a
+  ``fcl.OcTree`` (python-fcl, built from OctoMap binary data).
+
+Edge checks are *exact* for the swept sphere: the segment ``a -> b`` swept by the sphere is a capsule of the tool
+radius, collided as one object (no discretisation). Before any fcl call, a vectorised numpy broad phase tests the
+query's axis-aligned box against every obstacle's inflated world AABB, so queries far from obstacles cost no fcl
+call at all (fcl calls from Python cost about a microsecond each plus the Python around them).
+
+Meshes are triangle *surfaces* to fcl (a sphere entirely inside a closed mesh does not touch it); a path that
+starts outside cannot get inside without crossing the surface, which the edge check catches.
+
+``n_checks`` counts queries (one per point or per segment, whichever phase decides it), for the planner's
+``collision_checks`` metric; ``n_narrow`` counts the fcl calls actually made.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from brrt.errors import BrrtInputError
+from brrt.geometry.scene import Box, Capsule, Cylinder, Mesh, Scene, Sphere
+
+try:  # python-fcl is a hard dependency of the planning core: fail loudly, never fall back silently
+    import fcl
+except ImportError as exc:  # pragma: no cover - the environment always has it
+    raise ImportError("brrt.planning.collision needs python-fcl (pip install python-fcl)") from exc
+
+_EPS_LEN = 1e-12
+
+
+@runtime_checkable
+class CollisionChecker(Protocol):
+    tool_radius: float
+    n_checks: int
+
+    def point_free(self, p: np.ndarray) -> bool: ...
+
+    def points_free(self, points: np.ndarray) -> np.ndarray: ...
+
+    def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool: ...
+
+    def segments_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray: ...
+
+    def clearance(self, p: np.ndarray) -> float: ...
+
+    def clearances(self, points: np.ndarray) -> np.ndarray: ...
+
+
+def _quat_z_to(x: float, y: float, z: float) -> np.ndarray:
+    """Unit quaternion ``(w, x, y, z)`` rotating the local z axis onto the unit vector ``(x, y, z)``."""
+    w = 1.0 + z
+    if w < 1e-9:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    n = math.sqrt(w * w + x * x + y * y)
+    return np.array([w / n, -y / n, x / n, 0.0])
+
+
+def _rotation_z_to(x: float, y: float, z: float) -> np.ndarray:
+    """Rotation matrix taking the local z axis onto the unit vector ``(x, y, z)`` (Rodrigues, plain floats)."""
+    if z < -1.0 + 1e-9:
+        return np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    f = 1.0 / (1.0 + z)
+    return np.array(
+        [
+            [1.0 - x * x * f, -x * y * f, x],
+            [-x * y * f, 1.0 - y * y * f, y],
+            [-x, -y, z],
+        ]
+    )
+
+
+def _as_points(points: Any, what: str) -> np.ndarray:
+    if type(points) is np.ndarray and points.dtype == np.float64 and points.ndim == 2 and points.shape[1] == 3:
+        return points
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim == 1:
+        p = p.reshape(1, -1)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise BrrtInputError(f"{what}: expected an (N, 3) array, got shape {np.shape(points)}")
+    return p
+
+
+class _BroadPhaseChecker:
+    """Shared batching, counting and numpy AABB broad phase; subclasses provide the narrow phase.
+
+    The narrow phase receives the indices of the obstacles whose inflated AABB the query's box overlaps.
+    """
+
+    def __init__(self, tool_radius: float, aabb_lo: np.ndarray, aabb_hi: np.ndarray) -> None:
+        r = float(tool_radius)
+        if not math.isfinite(r) or r < 0:
+            raise BrrtInputError(f"tool_radius: must be a finite number >= 0, got {tool_radius!r}")
+        self.tool_radius = r
+        self.n_checks = 0
+        self.n_narrow = 0
+        # Obstacle AABBs inflated by the tool radius (plus a hair so touching contacts reach the narrow phase).
+        pad = r + 1e-7
+        self._lo = np.asarray(aabb_lo, dtype=np.float64).reshape(-1, 3) - pad
+        self._hi = np.asarray(aabb_hi, dtype=np.float64).reshape(-1, 3) + pad
+        self._any = len(self._lo) > 0
+        if self._any:
+            self._glo = self._lo.min(axis=0)
+            self._ghi = self._hi.max(axis=0)
+            self._gbox = tuple(float(v) for v in (*self._glo, *self._ghi))
+
+    # -- narrow phase, provided by subclasses -------------------------------------------------------------------
+    def _sphere_hits(self, p: np.ndarray, obstacles: list[int]) -> bool:
+        raise NotImplementedError
+
+    def _capsule_hits(self, a: np.ndarray, b: np.ndarray, length: float, obstacles: list[int]) -> bool:
+        raise NotImplementedError
+
+    def _distance(self, p: np.ndarray) -> float:
+        raise NotImplementedError
+
+    # -- broad phase --------------------------------------------------------------------------------------------
+    def _candidates(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, overlap)``: query rows whose box [lo, hi] overlaps the obstacles' global box, and for those
+        rows a bool (len(rows), M) matrix of inflated-obstacle-AABB overlaps."""
+        g = ((lo <= self._ghi) & (hi >= self._glo)).all(axis=1)
+        rows = g.nonzero()[0]
+        if len(rows) == 0:
+            return rows, np.zeros((0, len(self._lo)), dtype=bool)
+        ov = ((lo[rows, None, :] <= self._hi) & (hi[rows, None, :] >= self._lo)).all(axis=2)
+        return rows, ov
+
+    # -- public interface ---------------------------------------------------------------------------------------
+    def point_free(self, p: Any) -> bool:
+        """The tool sphere centred at ``p`` touches no obstacle (a scalar fast path: a validity callback)."""
+        if not self._any:
+            self.n_checks += 1
+            return True
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        lx, ly, lz, hx, hy, hz = self._gbox
+        if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
+            self.n_checks += 1
+            return True
+        return bool(self.points_free(np.array([[x, y, z]]))[0])
+
+    def points_free(self, points: Any) -> np.ndarray:
+        """Bool mask (N,): the tool sphere centred at each point touches no obstacle."""
+        p = _as_points(points, "points")
+        self.n_checks += len(p)
+        free = np.ones(len(p), dtype=bool)
+        if not self._any:
+            return free
+        rows, ov = self._candidates(p, p)
+        for i, o in zip(rows.tolist(), ov):
+            obs = o.nonzero()[0].tolist()
+            if obs:
+                self.n_narrow += 1
+                if self._sphere_hits(p[i], obs):
+                    free[i] = False
+        return free
+
+    def segment_free(self, a: Any, b: Any) -> bool:
+        """The sphere swept from ``a`` to ``b`` (a capsule) touches no obstacle (scalar fast path)."""
+        self.n_checks += 1
+        if not self._any:
+            return True
+        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        bx, by, bz = float(b[0]), float(b[1]), float(b[2])
+        lx, ly, lz = min(ax, bx), min(ay, by), min(az, bz)
+        hx, hy, hz = max(ax, bx), max(ay, by), max(az, bz)
+        glx, gly, glz, ghx, ghy, ghz = self._gbox
+        if lx > ghx or hx < glx or ly > ghy or hy < gly or lz > ghz or hz < glz:
+            return True
+        lo = np.array((lx, ly, lz))
+        hi = np.array((hx, hy, hz))
+        obs = ((lo <= self._hi) & (hi >= self._lo)).all(axis=1).nonzero()[0].tolist()
+        if not obs:
+            return True
+        self.n_narrow += 1
+        dx, dy, dz = bx - ax, by - ay, bz - az
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if L <= _EPS_LEN:
+            return not self._sphere_hits(np.array((ax, ay, az)), obs)
+        return not self._capsule_hits(np.array((ax, ay, az)), np.array((bx, by, bz)), L, obs)
+
+    def segments_free(self, a: Any, b: Any) -> np.ndarray:
+        """Bool mask (N,): the sphere swept from ``a[i]`` to ``b[i]`` (a capsule) touches no obstacle.
+
+        Either side may be a single point, broadcast against the other.
+        """
+        A = _as_points(a, "segment starts")
+        B = _as_points(b, "segment ends")
+        n = max(len(A), len(B))
+        if len(A) != len(B) and len(A) != 1 and len(B) != 1:
+            raise BrrtInputError(f"segments: starts {A.shape} and ends {B.shape} differ in shape")
+        self.n_checks += n
+        free = np.ones(n, dtype=bool)
+        if not self._any:
+            return free
+        rows, ov = self._candidates(np.minimum(A, B), np.maximum(A, B))
+        if len(rows) == 0:
+            return free
+        oneA, oneB = len(A) == 1, len(B) == 1
+        for i, o in zip(rows.tolist(), ov):
+            obs = o.nonzero()[0].tolist()
+            if not obs:
+                continue
+            self.n_narrow += 1
+            ai = A[0] if oneA else A[i]
+            bi = B[0] if oneB else B[i]
+            d = bi - ai
+            L = math.sqrt(float(d @ d))
+            if L <= _EPS_LEN:
+                hit = self._sphere_hits(ai, obs)
+            else:
+                hit = self._capsule_hits(ai, bi, L, obs)
+            if hit:
+                free[i] = False
+        return free
+
+    def clearance(self, p: Any) -> float:
+        return float(self.clearances(p)[0])
+
+    def clearances(self, points: Any) -> np.ndarray:
+        """Distance from each sphere centre to the nearest obstacle surface minus the tool radius.
+
+        Negative (the penetration depth, where the backend computes signed distances) or 0 in collision;
+        ``inf`` when there are no obstacles.
+        """
+        p = _as_points(points, "points")
+        if not self._any:
+            return np.full(len(p), np.inf)
+        return np.array([self._distance(q) for q in p], dtype=np.float64)
+
+
+class SceneChecker(_BroadPhaseChecker):
+    """python-fcl checker for a :class:`Scene`: one ``fcl.CollisionObject`` per obstacle in a
+    ``DynamicAABBTreeCollisionManager``; the tool is an ``fcl.Sphere`` (points) or ``fcl.Capsule`` (segments)."""
+
+    def __init__(self, scene: Scene, tool_radius: float) -> None:
+        if not isinstance(scene, Scene):
+            raise BrrtInputError(f"SceneChecker: expected a Scene, got {type(scene).__name__}")
+        self.scene = scene
+        objs, los, his = [], [], []
+        self._all_primitive = True
+        for ob in scene.obstacles:
+            geom, local_lo, local_hi = self._geometry(ob.shape, ob.name)
+            rot = ob.pose.rotation
+            pos = np.asarray(ob.pose.position, dtype=np.float64)
+            objs.append(fcl.CollisionObject(geom, fcl.Transform(rot, pos)))
+            c_local = 0.5 * (local_lo + local_hi)
+            h_local = 0.5 * (local_hi - local_lo)
+            c = pos + rot @ c_local
+            h = np.abs(rot) @ h_local
+            los.append(c - h)
+            his.append(c + h)
+            if isinstance(ob.shape, Mesh):
+                self._all_primitive = False
+        super().__init__(tool_radius, np.array(los).reshape(-1, 3), np.array(his).reshape(-1, 3))
+        self._objects = objs  # keep the geometries alive for the manager
+        self._manager = fcl.DynamicAABBTreeCollisionManager()
+        if objs:
+            self._manager.registerObjects(objs)
+            self._manager.setup()
+        r = self.tool_radius
+        # fcl rejects zero-size primitives: a zero tool radius is a vanishingly small sphere.
+        self._r_fcl = max(r, 1e-9)
+        self._sphere = fcl.CollisionObject(fcl.Sphere(self._r_fcl), fcl.Transform())
+        self._capsule_geom = fcl.Capsule(self._r_fcl, 1.0)
+        self._capsule = fcl.CollisionObject(self._capsule_geom, fcl.Transform())
+        self._creq = fcl.CollisionRequest()
+        self._dreq = fcl.DistanceRequest(enable_signed_distance=True)
+        self._dcallback = fcl.defaultDistanceCallback
+
+    @staticmethod
+    def _geometry(shape: Any, name: str) -> tuple[Any, np.ndarray, np.ndarray]:
+        if isinstance(shape, Box):
+            s = np.asarray(shape.size)
+            return fcl.Box(*shape.size), -0.5 * s, 0.5 * s
+        if isinstance(shape, Sphere):
+            r = shape.radius
+            return fcl.Sphere(r), np.full(3, -r), np.full(3, r)
+        if isinstance(shape, Cylinder):
+            h = np.array([shape.radius, shape.radius, 0.5 * shape.height])
+            return fcl.Cylinder(shape.radius, shape.height), -h, h
+        if isinstance(shape, Capsule):
+            h = np.array([shape.radius, shape.radius, 0.5 * shape.height + shape.radius])
+            return fcl.Capsule(shape.radius, shape.height), -h, h
+        if isinstance(shape, Mesh):
+            m = fcl.BVHModel()
+            m.beginModel(len(shape.vertices), len(shape.faces))
+            m.addSubModel(np.ascontiguousarray(shape.vertices), np.ascontiguousarray(shape.faces, dtype=np.int32))
+            m.endModel()
+            return m, shape.vertices.min(axis=0), shape.vertices.max(axis=0)
+        raise BrrtInputError(f"obstacle {name!r}: unsupported shape type {type(shape).__name__}")
+
+    def _sphere_hits(self, p: np.ndarray, obstacles: list[int]) -> bool:
+        self._sphere.setTranslation(p)
+        sph, req, objs, collide = self._sphere, self._creq, self._objects, fcl.collide
+        for j in obstacles:
+            if collide(sph, objs[j], req, fcl.CollisionResult()):
+                return True
+        return False
+
+    def _capsule_hits(self, a: np.ndarray, b: np.ndarray, length: float, obstacles: list[int]) -> bool:
+        # One reused capsule: its length is set in place, its pose from a quaternion (cheaper than a Transform).
+        self._capsule_geom.lz = length
+        cap = self._capsule
+        inv = 1.0 / length
+        cap.setQuatRotation(_quat_z_to(float(b[0] - a[0]) * inv, float(b[1] - a[1]) * inv, float(b[2] - a[2]) * inv))
+        cap.setTranslation(0.5 * (a + b))
+        req, objs, collide = self._creq, self._objects, fcl.collide
+        for j in obstacles:
+            if collide(cap, objs[j], req, fcl.CollisionResult()):
+                return True
+        return False
+
+    def _distance(self, p: np.ndarray) -> float:
+        self._sphere.setTranslation(p)
+        dd = fcl.DistanceData(request=self._dreq)
+        self._manager.distance(self._sphere, dd, self._dcallback)
+        d = float(dd.result.min_distance)
+        if d < 1e-12:
+            # In collision. fcl's signed distance holds for primitive pairs; with meshes it reports arbitrary
+            # values (negative, or a denormal), so report 0 there.
+            return min(d, 0.0) if self._all_primitive else 0.0
+        return d + (self._r_fcl - self.tool_radius)
+
+
+class OctreeChecker(_BroadPhaseChecker):
+    """Checker against an occupancy octree (occupied leaves are boxes), same interface as :class:`SceneChecker`.
+
+    ``octree`` is a ``coal.OcTree`` (e.g. ``coal.makeOctree(points, resolution)``) or a ``fcl.OcTree`` (python-fcl,
+    ``fcl.OcTree(resolution, octomap_binary_bytes)``). Distances against an fcl octree are unsigned (0 in
+    collision). The broad phase uses the bounding box of the octree's occupied cells.
+    """
+
+    def __init__(self, octree: Any, tool_radius: float) -> None:
+        r_fcl = max(float(tool_radius), 1e-9)
+        if isinstance(octree, fcl.OcTree):
+            self._backend = "fcl"
+            self._tree_obj = fcl.CollisionObject(octree, fcl.Transform())
+            self._sphere = fcl.CollisionObject(fcl.Sphere(r_fcl), fcl.Transform())
+            self._capsule_geom = fcl.Capsule(r_fcl, 1.0)
+            self._capsule = fcl.CollisionObject(self._capsule_geom, fcl.Transform())
+            self._creq = fcl.CollisionRequest()
+            self._dreq = fcl.DistanceRequest()
+            lo, hi = self._fcl_bounds(octree)
+        else:
+            try:
+                import coal
+            except ImportError as exc:  # pragma: no cover
+                raise ImportError("OctreeChecker needs coal for a non-fcl octree") from exc
+            if not isinstance(octree, coal.OcTree):
+                raise BrrtInputError(f"OctreeChecker: expected a coal.OcTree or fcl.OcTree, got {type(octree).__name__}")
+            self._coal = coal
+            self._backend = "coal"
+            self._tree_obj = coal.CollisionObject(octree, coal.Transform3s())
+            self._sphere = coal.CollisionObject(coal.Sphere(r_fcl), coal.Transform3s())
+            self._creq = coal.CollisionRequest()
+            self._cres = coal.CollisionResult()
+            self._dreq = coal.DistanceRequest()
+            self._dres = coal.DistanceResult()
+            boxes = np.array([np.asarray(b) for b in octree.toBoxes()]).reshape(-1, 6)
+            if len(boxes):
+                half = 0.5 * boxes[:, 3:4]
+                lo, hi = (boxes[:, :3] - half).min(axis=0)[None], (boxes[:, :3] + half).max(axis=0)[None]
+            else:
+                lo = hi = np.zeros((0, 3))
+        self.octree = octree
+        self._r_fcl = r_fcl
+        super().__init__(tool_radius, lo, hi)
+
+    @staticmethod
+    def _fcl_bounds(octree: Any) -> tuple[np.ndarray, np.ndarray]:
+        # python-fcl exposes no leaf iterator; use the octree's AABB (conservative, fine for a broad phase).
+        geom = fcl.CollisionObject(octree, fcl.Transform())
+        try:
+            aabb = geom.getAABB()  # type: ignore[attr-defined]
+            return np.asarray(aabb.min_)[None], np.asarray(aabb.max_)[None]
+        except AttributeError:
+            big = 1e6
+            return np.full((1, 3), -big), np.full((1, 3), big)
+
+    def _sphere_hits(self, p: np.ndarray, obstacles: list[int] | None = None) -> bool:
+        self._sphere.setTranslation(p)
+        if self._backend == "coal":
+            self._cres.clear()
+            self._coal.collide(self._sphere, self._tree_obj, self._creq, self._cres)
+            return bool(self._cres.isCollision())
+        return bool(fcl.collide(self._sphere, self._tree_obj, self._creq, fcl.CollisionResult()))
+
+    def _capsule_hits(self, a: np.ndarray, b: np.ndarray, length: float, obstacles: list[int] | None = None) -> bool:
+        inv = 1.0 / length
+        u = (float(b[0] - a[0]) * inv, float(b[1] - a[1]) * inv, float(b[2] - a[2]) * inv)
+        c = 0.5 * (a + b)
+        if self._backend == "coal":
+            cap = self._coal.CollisionObject(
+                self._coal.Capsule(self._r_fcl, length), self._coal.Transform3s(_rotation_z_to(*u), c)
+            )
+            self._cres.clear()
+            self._coal.collide(cap, self._tree_obj, self._creq, self._cres)
+            return bool(self._cres.isCollision())
+        self._capsule_geom.lz = length
+        self._capsule.setQuatRotation(_quat_z_to(*u))
+        self._capsule.setTranslation(c)
+        return bool(fcl.collide(self._capsule, self._tree_obj, self._creq, fcl.CollisionResult()))
+
+    def _distance(self, p: np.ndarray) -> float:
+        if self._sphere_hits(p):
+            return 0.0
+        self._sphere.setTranslation(p)
+        if self._backend == "coal":
+            self._dres.clear()
+            self._coal.distance(self._sphere, self._tree_obj, self._dreq, self._dres)
+            d = float(self._dres.min_distance)
+        else:
+            res = fcl.DistanceResult()
+            d = float(fcl.distance(self._sphere, self._tree_obj, self._dreq, res))
+        return max(d, 0.0) + (self._r_fcl - self.tool_radius)

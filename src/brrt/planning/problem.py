@@ -1,0 +1,89 @@
+"""A planning problem: start and goal tool-sphere centres (base frame, m) and the sampling domain.
+
+A *domain* is any object with ``sample(rng, n) -> (n, 3)`` points; it may also have ``contains(P) -> bool (N,)``,
+in which case the planner rejects new vertices outside it (unless it declares ``convex = True``: a point steered
+between two points of a convex domain cannot leave it). :class:`BoxDomain` is the axis-aligned box; the
+reachability stage provides a voxel reach-map domain with the same methods.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from brrt.errors import BrrtInputError
+
+
+@runtime_checkable
+class Domain(Protocol):
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray: ...
+
+
+def as_point(value: Any, what: str) -> np.ndarray:
+    """A finite float64 3-vector, or :class:`BrrtInputError` naming ``what``."""
+    try:
+        p = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise BrrtInputError(f"{what}: expected 3 numbers, got {value!r}") from exc
+    if p.shape != (3,):
+        raise BrrtInputError(f"{what}: expected 3 numbers, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise BrrtInputError(f"{what}: non-finite value in {p.tolist()}")
+    return p
+
+
+class BoxDomain:
+    """Axis-aligned box ``[lo, hi]`` sampled uniformly (convex: the planner skips ``contains`` on steered points)."""
+
+    convex = True
+
+    def __init__(self, lo: Any, hi: Any) -> None:
+        self.lo = as_point(lo, "box domain lo")
+        self.hi = as_point(hi, "box domain hi")
+        if np.any(self.hi <= self.lo):
+            raise BrrtInputError(f"box domain: hi {self.hi.tolist()} must exceed lo {self.lo.tolist()} on every axis")
+        self._span = self.hi - self.lo
+        self.lo.setflags(write=False)
+        self.hi.setflags(write=False)
+
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return self.lo + rng.random((int(n), 3)) * self._span
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        p = np.atleast_2d(np.asarray(points, dtype=np.float64))
+        return np.all((p >= self.lo) & (p <= self.hi), axis=1)
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(self._span))
+
+    def __repr__(self) -> str:
+        return f"BoxDomain(lo={self.lo.tolist()}, hi={self.hi.tolist()})"
+
+
+@dataclass(frozen=True, eq=False)
+class PlanningProblem:
+    """Start and goal sphere centres and the sampling domain (validated: finite 3-vectors, a sampling domain)."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    domain: Domain
+
+    def __post_init__(self) -> None:
+        s = as_point(self.start, "planning problem start")
+        g = as_point(self.goal, "planning problem goal")
+        s.setflags(write=False)
+        g.setflags(write=False)
+        object.__setattr__(self, "start", s)
+        object.__setattr__(self, "goal", g)
+        if not callable(getattr(self.domain, "sample", None)):
+            raise BrrtInputError(f"planning problem domain: {type(self.domain).__name__} has no sample(rng, n) method")
+        contains = getattr(self.domain, "contains", None)
+        if callable(contains):
+            inside = np.asarray(contains(np.stack([s, g])), dtype=bool)
+            if not inside[0]:
+                raise BrrtInputError(f"planning problem start {s.tolist()} is outside the domain {self.domain!r}")
+            if not inside[1]:
+                raise BrrtInputError(f"planning problem goal {g.tolist()} is outside the domain {self.domain!r}")

@@ -1,0 +1,297 @@
+"""The one RRT* core: a pure ``solve`` with the problem, checker, sampler, settings and generator passed in.
+
+RRT* and b-RRT* are the same loop with different samplers (``GoalBiasedSampler`` vs ``BottleneckSampler``).
+
+Per iteration: draw a sample (in blocks, see :mod:`brrt.planning.samplers`), find the nearest vertex (vectorised,
+:class:`~brrt.planning.nearest.NearestIndex`), steer toward the sample by at most ``step``, and keep the new point
+only if the nearest vertex's edge to it is free. Among the ``k`` nearest vertices of the new point, choose the
+cheapest parent, checking edges lazily in cost order (only candidates cheaper than the nearest vertex), then
+rewire neighbours that become cheaper through the new vertex, checking only those edges (known results are
+reused: edges are symmetric). Every check is the checker's exact swept-sphere test. A rewired vertex's
+descendants get the cost change through per-vertex children lists. A new vertex within ``goal_radius`` of the
+goal tries a direct free edge to the exact goal. The search stops at the first path (default), or keeps
+optimising for ``extra_time_s``, or runs to the iteration/time budget (``stop_at_first=False``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from brrt.planning.collision import CollisionChecker
+from brrt.planning.nearest import NearestIndex
+from brrt.planning.problem import PlanningProblem
+from brrt.planning.samplers import Sampler
+from brrt.planning.settings import RRTStarSettings
+
+_SAMPLE_BLOCK = 256
+_TINY = 1e-12
+
+
+@dataclass
+class PlanResult:
+    """Outcome of one :func:`solve` call.
+
+    ``tree_size`` and ``iterations_to_first`` are taken when the first path was found (the paper's metrics);
+    ``final_tree_size``/``iterations`` at the end of the search. ``planning_time_s`` is the search's wall time
+    (``time.perf_counter``), excluding the clearance evaluation of the returned path. ``tree_parents[i]`` is the
+    parent index of vertex ``i`` (-1 for the root) and ``tree_positions[i]`` its position, for visualisation.
+    """
+
+    solved: bool
+    waypoints: np.ndarray
+    path_length: float
+    tree_size: int
+    iterations: int
+    collision_checks: int
+    planning_time_s: float
+    min_clearance: float
+    final_cost: float
+    time_to_first_s: float
+    iterations_to_first: int
+    final_tree_size: int
+    tree_parents: np.ndarray = field(repr=False)
+    tree_positions: np.ndarray = field(repr=False)
+    tree_costs: np.ndarray = field(repr=False)
+    goal_index: int = -1
+    message: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        """Scalar metrics as plain Python values (for JSON reports)."""
+        return {
+            "solved": self.solved,
+            "path_length": self.path_length,
+            "tree_size": self.tree_size,
+            "iterations": self.iterations,
+            "iterations_to_first": self.iterations_to_first,
+            "final_tree_size": self.final_tree_size,
+            "collision_checks": self.collision_checks,
+            "planning_time_s": self.planning_time_s,
+            "time_to_first_s": self.time_to_first_s,
+            "min_clearance": self.min_clearance,
+            "final_cost": self.final_cost,
+            "n_waypoints": int(len(self.waypoints)),
+            "message": self.message,
+        }
+
+
+def path_length(path: np.ndarray) -> float:
+    p = np.asarray(path, dtype=np.float64)
+    if len(p) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def densify(path: np.ndarray, spacing: float) -> np.ndarray:
+    """Points along a polyline, at most ``spacing`` apart, including every vertex."""
+    p = np.asarray(path, dtype=np.float64)
+    if len(p) < 2:
+        return p.copy()
+    out = [p[:1]]
+    for a, b in zip(p[:-1], p[1:]):
+        n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / spacing)))
+        t = (np.arange(1, n + 1) / n)[:, None]
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+def path_min_clearance(path: np.ndarray, checker: CollisionChecker, spacing: float) -> float:
+    """Smallest ``checker.clearance`` over the path sampled every ``spacing`` metres."""
+    if len(path) == 0:
+        return float("nan")
+    return float(np.min(checker.clearances(densify(path, spacing))))
+
+
+def solve(
+    problem: PlanningProblem,
+    checker: CollisionChecker,
+    sampler: Sampler,
+    settings: RRTStarSettings,
+    rng: np.random.Generator,
+    *,
+    clearance_spacing: float | None = None,
+) -> PlanResult:
+    """Plan a tool-sphere path from ``problem.start`` to ``problem.goal`` with RRT* (deterministic given ``rng``).
+
+    ``clearance_spacing`` (default ``min(step / 4, 0.01)``) is the sampling of the returned path for
+    ``min_clearance``.
+    """
+    t0 = time.perf_counter()
+    checks0 = checker.n_checks
+    start = np.array(problem.start, dtype=np.float64)
+    goal = np.array(problem.goal, dtype=np.float64)
+    gx, gy, gz = (float(v) for v in goal)
+    step = float(settings.step)
+    k = int(settings.k_nearest)
+    goal_radius = float(settings.goal_radius)
+    max_it = int(settings.max_iterations)
+    do_rewire = bool(settings.rewire)
+    contains = getattr(problem.domain, "contains", None)
+    if getattr(problem.domain, "convex", False):
+        contains = None  # steering between two points of a convex domain cannot leave it
+
+    index = NearestIndex(max_it + 2)
+    P = index.points
+    parent: list[int] = []
+    cost: list[float] = []
+    children: list[list[int]] = []
+
+    def add_vertex(x: np.ndarray, par: int, c: float) -> int:
+        i = index.add(x)
+        parent.append(par)
+        cost.append(c)
+        children.append([])
+        if par >= 0:
+            children[par].append(i)
+        return i
+
+    def reparent(m: int, new_par: int, new_cost: float) -> None:
+        children[parent[m]].remove(m)
+        parent[m] = new_par
+        children[new_par].append(m)
+        delta = new_cost - cost[m]
+        cost[m] = new_cost
+        stack = list(children[m])
+        while stack:
+            q = stack.pop()
+            cost[q] += delta
+            stack.extend(children[q])
+
+    def finish(goal_idx: int, it: int, message: str, first: tuple[float, int, int] | None) -> PlanResult:
+        t_end = time.perf_counter()
+        n = index.n
+        if goal_idx >= 0:
+            chain = [goal_idx]
+            while parent[chain[-1]] >= 0:
+                chain.append(parent[chain[-1]])
+            wp = P[np.array(chain[::-1])].copy()
+            wp[-1] = goal
+            final_cost = float(cost[goal_idx])
+        else:
+            wp = np.zeros((0, 3))
+            final_cost = float("inf")
+        spacing = clearance_spacing if clearance_spacing is not None else min(step / 4.0, 0.01)
+        min_clear = path_min_clearance(wp, checker, spacing) if len(wp) else float("nan")
+        t_first, tree_first, it_first = first if first is not None else (float("nan"), n, it)
+        return PlanResult(
+            solved=goal_idx >= 0,
+            waypoints=wp,
+            path_length=path_length(wp) if len(wp) else float("inf"),
+            tree_size=int(tree_first),
+            iterations=int(it),
+            collision_checks=int(checker.n_checks - checks0),
+            planning_time_s=t_end - t0,
+            min_clearance=min_clear,
+            final_cost=final_cost,
+            time_to_first_s=t_first,
+            iterations_to_first=int(it_first),
+            final_tree_size=int(n),
+            tree_parents=np.array(parent, dtype=np.int64),
+            tree_positions=P[:n].copy(),
+            tree_costs=np.array(cost, dtype=np.float64),
+            goal_index=goal_idx,
+            message=message,
+        )
+
+    if not checker.point_free(start):
+        add_vertex(start, -1, 0.0)
+        return finish(-1, 0, "start in collision", None)
+    if not checker.point_free(goal):
+        add_vertex(start, -1, 0.0)
+        return finish(-1, 0, "goal in collision", None)
+    add_vertex(start, -1, 0.0)
+    goal_idx = -1
+    first: tuple[float, int, int] | None = None
+    d0 = float(np.linalg.norm(goal - start))
+    if d0 <= _TINY:
+        goal_idx = 0
+        first = (time.perf_counter() - t0, 1, 0)
+        return finish(goal_idx, 0, "start equals goal", first)
+    if d0 <= goal_radius and checker.segment_free(start, goal):
+        goal_idx = add_vertex(goal, 0, d0)
+        first = (time.perf_counter() - t0, 2, 0)
+        if settings.stop_at_first and settings.extra_time_s <= 0.0:
+            return finish(goal_idx, 0, "solved", first)
+
+    deadline = t0 + float(settings.time_limit_s)
+    if first is not None and settings.extra_time_s > 0.0:
+        deadline = min(deadline, t0 + first[0] + settings.extra_time_s)
+    samples = np.empty((0, 3))
+    it = 0
+    message = "iteration budget exhausted"
+    perf = time.perf_counter
+    sqrt = math.sqrt
+    segment_free = checker.segment_free
+    while it < max_it:
+        j = it % _SAMPLE_BLOCK
+        if j == 0:
+            samples = sampler.sample_n(rng, min(_SAMPLE_BLOCK, max_it - it))
+        x_rand = samples[j]
+        it += 1
+        if perf() > deadline:
+            it -= 1
+            message = "time limit reached"
+            break
+        i_near = index.nearest(x_rand)
+        dx = x_rand - P[i_near]
+        d = sqrt(float(dx @ dx))
+        if d <= _TINY:
+            continue
+        x_new = P[i_near] + dx * (step / d) if d > step else x_rand.copy()
+        if contains is not None and not bool(contains(x_new[None])[0]):
+            continue
+        nb = index.k_nearest(x_new, k)
+        if i_near not in nb:
+            nb.append(i_near)
+        diff = P[nb] - x_new
+        Dl = np.sqrt(np.einsum("ij,ij->i", diff, diff)).tolist()
+        if min(Dl) <= _TINY:
+            continue  # already a vertex
+        # Lazy edge checks (each an exact swept-sphere test): the nearest edge first (RRT*'s ObstacleFree
+        # (x_nearest, x_new)); then candidates cheaper than it, in cost order, until one is free; then only the
+        # neighbours that rewiring would improve.
+        if not segment_free(P[i_near], x_new):
+            continue
+        known = {i_near: True}
+        cands = sorted((cost[m] + dm, m) for m, dm in zip(nb, Dl))
+        best, c_new = i_near, cost[i_near] + Dl[nb.index(i_near)]
+        for c, m in cands:
+            if m == i_near or c >= c_new:
+                break
+            ok = segment_free(P[m], x_new)
+            known[m] = ok
+            if ok:
+                best, c_new = m, c
+                break
+        new = add_vertex(x_new, best, c_new)
+        if do_rewire:
+            for m, dm in zip(nb, Dl):
+                if m != best and c_new + dm < cost[m] - _TINY:
+                    ok = known.get(m)
+                    if ok is None:
+                        ok = segment_free(P[m], x_new)
+                    if ok:
+                        reparent(m, new, c_new + dm)
+        ex, ey, ez = float(x_new[0]) - gx, float(x_new[1]) - gy, float(x_new[2]) - gz
+        dg = sqrt(ex * ex + ey * ey + ez * ez)
+        if dg <= goal_radius:
+            if dg <= _TINY:
+                if goal_idx < 0:
+                    goal_idx = new
+            elif goal_idx < 0:
+                if checker.segment_free(x_new, goal):
+                    goal_idx = add_vertex(goal, new, c_new + dg)
+            elif c_new + dg < cost[goal_idx] - _TINY and checker.segment_free(x_new, goal):
+                reparent(goal_idx, new, c_new + dg)
+        if goal_idx >= 0 and first is None:
+            now = perf()
+            first = (now - t0, index.n, it)
+            if settings.extra_time_s > 0.0:
+                deadline = min(deadline, now + settings.extra_time_s)
+            elif settings.stop_at_first:
+                break
+    return finish(goal_idx, it, "solved" if goal_idx >= 0 else message, first)

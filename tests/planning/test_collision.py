@@ -1,0 +1,131 @@
+import numpy as np
+import pytest
+
+from brrt.geometry.scene import Box, Obstacle, Pose, Scene
+from brrt.planning.collision import OctreeChecker, SceneChecker
+from brrt.planning.distance import scene_distance
+
+from planning_scenes import TOOL_R, box_with_slot, mixed_primitives, wall_with_hole
+
+
+def thin_wall_scene() -> Scene:
+    return Scene((Obstacle("wall", Box((0.01, 0.4, 0.4)), Pose((0.0, 0.0, 0.0))),), name="thin")
+
+
+def test_exact_edge_check_catches_a_thin_wall_both_endpoints_miss():
+    c = SceneChecker(thin_wall_scene(), TOOL_R)
+    a, b = np.array([-0.15, 0.0, 0.0]), np.array([0.15, 0.0, 0.0])
+    assert c.point_free(a) and c.point_free(b)
+    assert not c.segment_free(a, b)
+    # A fine discretisation at the step the endpoints alone represent (0.3 m) would miss it; going around is free.
+    assert c.segment_free(a + [0, 0.25, 0], b + [0, 0.25, 0])
+    # Sphere radius matters: a segment passing 1.5 cm above the wall's top edge collides only with the tool radius.
+    top = 0.2 + 0.015
+    assert not c.segment_free([-0.15, 0, top], [0.15, 0, top])
+    assert SceneChecker(thin_wall_scene(), 0.01).segment_free([-0.15, 0, top], [0.15, 0, top])
+
+
+def test_segment_orientations_and_degenerate_segments():
+    c = SceneChecker(thin_wall_scene(), TOOL_R)
+    # Segments along every axis direction (including -z, the quaternion's singular case) through the wall.
+    centre = np.zeros(3)
+    for d in np.vstack([np.eye(3), -np.eye(3)]):
+        assert not c.segment_free(centre - 0.1 * d + [0.0, 0.0, 0.0], centre + 0.1 * d)
+    # Parallel to the wall, just clear of it (x = 0.005 + r + 1 mm), in both z directions.
+    x = 0.005 + TOOL_R + 0.001
+    assert c.segment_free([x, 0, -0.1], [x, 0, 0.1]) and c.segment_free([x, 0, 0.1], [x, 0, -0.1])
+    assert not c.segment_free([x - 0.002, 0, 0.1], [x - 0.002, 0, -0.1])
+    # A zero-length segment is a point check.
+    assert c.segment_free([0.2, 0, 0], [0.2, 0, 0]) and not c.segment_free([0, 0, 0], [0, 0, 0])
+
+
+def test_batched_equals_single_and_counts_checks():
+    c = SceneChecker(mixed_primitives(), TOOL_R)
+    rng = np.random.default_rng(3)
+    A = rng.uniform(-0.5, 0.5, (300, 3))
+    B = A + rng.normal(0, 0.08, (300, 3))
+    n0 = c.n_checks
+    batch = c.segments_free(A, B)
+    assert c.n_checks - n0 == 300
+    single = np.array([c.segment_free(a, b) for a, b in zip(A, B)])
+    assert np.array_equal(batch, single)
+    assert 0.1 < batch.mean() < 0.95  # the test exercises both outcomes
+    assert np.array_equal(c.points_free(A), np.array([c.point_free(a) for a in A]))
+    # Broadcasting one end point against many.
+    assert np.array_equal(c.segments_free(A[:10], B[0]), np.array([c.segment_free(a, B[0]) for a in A[:10]]))
+
+
+@pytest.mark.parametrize("make", [mixed_primitives, box_with_slot, wall_with_hole])
+def test_fcl_agrees_with_the_analytic_distances(make):
+    scene = make()
+    c = SceneChecker(scene, TOOL_R)
+    rng = np.random.default_rng(7)
+    P = rng.uniform(-0.5, 0.5, (2000, 3))
+    analytic = scene_distance(P, scene) - TOOL_R
+    free = c.points_free(P)
+    decided = np.abs(analytic) > 1e-6
+    assert np.array_equal(free[decided], analytic[decided] > 0)
+    # Clearance: fcl's (signed, for primitives) distance matches the analytic one outside obstacles.
+    sel = np.flatnonzero(analytic > 1e-3)[:200]
+    assert np.allclose(c.clearances(P[sel]), analytic[sel], atol=1e-4)
+    inside = np.flatnonzero(analytic < -1e-3)[:50]
+    assert np.all(c.clearances(P[inside]) <= 0)
+
+
+def test_segments_agree_with_dense_analytic_sampling():
+    scene = mixed_primitives()
+    c = SceneChecker(scene, TOOL_R)
+    rng = np.random.default_rng(11)
+    A = rng.uniform(-0.5, 0.5, (400, 3))
+    B = A + rng.normal(0, 0.1, (400, 3))
+    free = c.segments_free(A, B)
+    t = np.linspace(0, 1, 200)
+    for a, b, f in zip(A, B, free):
+        clear = (scene_distance(a + t[:, None] * (b - a), scene) - TOOL_R).min()
+        if f:
+            assert clear > -1e-6
+        else:  # colliding capsule: the dense samples come within the sampling gap of the obstacle
+            assert clear < np.linalg.norm(b - a) / 199
+
+
+def test_empty_scene_is_free():
+    c = SceneChecker(Scene(()), TOOL_R)
+    assert c.point_free([0, 0, 0]) and c.segment_free([0, 0, 0], [1, 1, 1])
+    assert c.clearance([0, 0, 0]) == np.inf
+
+
+def test_octree_checker_coal_interface():
+    coal = pytest.importorskip("coal")
+    res = 0.02
+    # A 20 cm square wall of points at x = 0 with a hole in the middle.
+    g = np.arange(-0.1, 0.1001, res / 2)
+    yy, zz = np.meshgrid(g, g)
+    pts = np.stack([np.zeros(yy.size), yy.ravel(), zz.ravel()], axis=1)
+    pts = pts[np.max(np.abs(pts[:, 1:]), axis=1) > 0.05]
+    c = OctreeChecker(coal.makeOctree(pts, res), 0.01)
+    assert not c.point_free([0, 0.08, 0.0])
+    assert c.point_free([0.1, 0.0, 0.0]) and c.point_free([0.0, 0.0, 0.0])
+    assert not c.segment_free([-0.1, 0.08, 0], [0.1, 0.08, 0])
+    assert c.segment_free([-0.1, 0.0, 0.0], [0.1, 0.0, 0.0])  # through the hole
+    assert c.clearance([0.1, 0.08, 0.0]) == pytest.approx(0.1 - res / 2 - 0.01, abs=0.011)
+    assert c.clearance([0.0, 0.08, 0.0]) == 0.0
+    assert np.array_equal(c.points_free([[0, 0.08, 0], [0.1, 0, 0]]), [False, True])
+    assert c.n_checks > 0
+
+
+def test_octree_checker_fcl_backend_agrees_with_coal():
+    coal = pytest.importorskip("coal")
+    octree_mod = pytest.importorskip("brrt.geometry.octree")
+    if not hasattr(octree_mod, "octree_bytes") or not hasattr(octree_mod, "fcl_octree"):
+        pytest.skip("brrt.geometry.octree has no octree_bytes/fcl_octree yet")
+    res = 0.02
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-0.2, 0.2, (300, 3))
+    fc = OctreeChecker(octree_mod.fcl_octree(octree_mod.octree_bytes(pts, res)), 0.01)
+    cc = OctreeChecker(coal.makeOctree(pts, res), 0.01)
+    Q = rng.uniform(-0.3, 0.3, (300, 3))
+    a, b = fc.points_free(Q), cc.points_free(Q)
+    assert 0.5 < a.mean() < 0.99
+    # Both hold the same occupied voxels (coal's grid and OctoMap keys align at the origin).
+    assert (a == b).mean() > 0.95
+    assert not fc.point_free(pts[0]) and fc.point_free([0.29, 0.29, 0.29])

@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+from brrt.errors import BrrtInputError
+from brrt.planning.samplers import (
+    BRANCH_BOTTLENECK,
+    BRANCH_GOAL,
+    BRANCH_UNIFORM,
+    BottleneckSampler,
+    BoxDomain,
+    GoalBiasedSampler,
+    UniformSampler,
+)
+
+N = 20000
+GOAL = np.array([0.3, -0.2, 0.1])
+BOTTLENECKS = np.array([[0.0, 0.2, 0.1], [0.1, 0.0, 0.0], [-0.1, -0.1, 0.3]])
+
+
+def _chi2_ok(counts, probs, n):
+    expected = np.asarray(probs) * n
+    chi2 = float(((np.asarray(counts) - expected) ** 2 / expected).sum())
+    return chi2 < 13.8  # p = 0.001 for 2 degrees of freedom
+
+
+def test_goal_biased_frequencies(domain):
+    s = GoalBiasedSampler(domain, GOAL, p_goal=0.1)
+    pts, br = s.branches(np.random.default_rng(0), N)
+    is_goal = np.all(pts == GOAL, axis=1)
+    assert np.array_equal(is_goal, br == BRANCH_GOAL)
+    assert abs(is_goal.mean() - 0.1) < 0.01
+    assert np.all(domain.contains(pts))
+
+
+def test_bottleneck_frequencies_match_branch_probabilities(domain):
+    s = BottleneckSampler(domain, GOAL, BOTTLENECKS, p_goal=0.2, p_bottleneck=0.4)
+    pts, br = s.branches(np.random.default_rng(1), N)
+    counts = [np.sum(br == BRANCH_GOAL), np.sum(br == BRANCH_BOTTLENECK), np.sum(br == BRANCH_UNIFORM)]
+    assert _chi2_ok(counts, [0.2, 0.4, 0.4], N)
+    # Bottleneck samples are exactly the points, each chosen about equally often.
+    bp = pts[br == BRANCH_BOTTLENECK]
+    which = np.argmin(np.linalg.norm(bp[:, None] - BOTTLENECKS[None], axis=2), axis=1)
+    assert np.allclose(bp, BOTTLENECKS[which])
+    per = np.bincount(which, minlength=3) / len(bp)
+    assert np.all(np.abs(per - 1 / 3) < 0.02)
+    assert np.all(pts[br == BRANCH_GOAL] == GOAL)
+
+
+def test_bottleneck_sigma_spreads_samples(domain):
+    s = BottleneckSampler(domain, GOAL, BOTTLENECKS[:1], p_goal=0.0, p_bottleneck=1.0, sigma=0.05)
+    pts = s.sample_n(np.random.default_rng(2), 5000)
+    assert np.allclose(pts.mean(axis=0), BOTTLENECKS[0], atol=0.005)
+    assert np.allclose(pts.std(axis=0), 0.05, rtol=0.1)
+
+
+def test_samplers_are_deterministic_and_shaped(domain):
+    s = BottleneckSampler(domain, GOAL, BOTTLENECKS)
+    a = s.sample_n(np.random.default_rng(5), 100)
+    b = s.sample_n(np.random.default_rng(5), 100)
+    assert a.shape == (100, 3) and np.array_equal(a, b)
+    assert s.sample(np.random.default_rng(5)).shape == (3,)
+    u = UniformSampler(domain).sample_n(np.random.default_rng(0), 1000)
+    assert np.all(domain.contains(u)) and u.std(axis=0).min() > 0.2
+
+
+def test_bad_inputs():
+    with pytest.raises(BrrtInputError):
+        BoxDomain([0, 0, 0], [1, 0, 1])
+    dom = BoxDomain([0, 0, 0], [1, 1, 1])
+    with pytest.raises(BrrtInputError, match="bottlenecks"):
+        BottleneckSampler(dom, GOAL, np.zeros((2, 2)))
+    with pytest.raises(BrrtInputError, match="domain"):
+        UniformSampler(object())

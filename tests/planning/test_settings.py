@@ -1,0 +1,64 @@
+import pytest
+
+from brrt.errors import BrrtInputError
+from brrt.planning.settings import BottleneckSettings, GoalBiasedSettings, RRTStarSettings
+
+
+def test_defaults_match_the_paper():
+    s = RRTStarSettings()
+    assert (s.step, s.k_nearest, s.stop_at_first, s.rewire) == (0.05, 3, True, True)
+    assert s.goal_radius == s.step
+    assert GoalBiasedSettings().p_goal == 0.1
+    b = BottleneckSettings()
+    assert (b.p_goal, b.p_bottleneck, b.sigma) == (0.2, 0.4, 0.0)
+
+
+def test_from_dict_round_trip_and_values():
+    s = RRTStarSettings.from_dict({"step": 0.02, "k_nearest": 5, "goal_tolerance": 0.01})
+    assert s.step == 0.02 and s.k_nearest == 5 and s.goal_radius == 0.01
+    assert RRTStarSettings.from_dict(s.to_dict()) == s
+    assert RRTStarSettings.from_dict(None) == RRTStarSettings()
+
+
+@pytest.mark.parametrize("cls", [RRTStarSettings, GoalBiasedSettings, BottleneckSettings])
+def test_unknown_key_is_an_error_naming_it(cls):
+    with pytest.raises(BrrtInputError, match="stepp"):
+        cls.from_dict({"stepp": 0.1})
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"step": 0.0},
+        {"step": -0.1},
+        {"step": float("inf")},
+        {"step": "fast"},
+        {"k_nearest": 0},
+        {"k_nearest": 2.5},
+        {"max_iterations": 0},
+        {"time_limit_s": 0},
+        {"extra_time_s": -1},
+        {"goal_tolerance": 0.0},
+        {"stop_at_first": "yes"},
+        {"rewire": 1},
+    ],
+)
+def test_invalid_values_raise(bad):
+    key = next(iter(bad))
+    with pytest.raises(BrrtInputError, match=key):
+        RRTStarSettings.from_dict(bad)
+
+
+def test_sampler_probabilities_validated():
+    with pytest.raises(BrrtInputError, match="p_goal"):
+        GoalBiasedSettings(p_goal=1.5)
+    with pytest.raises(BrrtInputError, match="<= 1"):
+        BottleneckSettings(p_goal=0.7, p_bottleneck=0.5)
+    with pytest.raises(BrrtInputError, match="sigma"):
+        BottleneckSettings(sigma=-0.1)
+
+
+def test_settings_are_frozen():
+    s = RRTStarSettings()
+    with pytest.raises(AttributeError):
+        s.step = 1.0  # type: ignore[misc]
