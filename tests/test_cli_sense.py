@@ -103,3 +103,16 @@ def test_sense_missing_file_and_unknown_robot(tmp_path, scene_file):
     res = _run("sense", str(scene_file), "--out", str(tmp_path / "o"), "--robot", "r2d2")
     assert res.returncode == 2 and "r2d2" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_sensing_a_scene_with_nothing_but_the_robot_is_an_empty_cloud_error():
+    from brrt.errors import BrrtInputError
+    from brrt.robots.catalog import load_robot
+    from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
+    from brrt.sensing.sense import sense_scene
+
+    robot = load_robot("ur5")
+    with pytest.raises(BrrtInputError, match="no scene points"):
+        sense_scene(Scene((), name="empty"), robot, robot.q_home, SensorSettings(noise=False),
+                    PreprocessSettings(kinematic_padding=0.05), GridSettings(), OctreeSettings(),
+                    np.random.default_rng(0))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
@@ -42,6 +43,7 @@ from brrt.settings import (
 
 SPLIT_STREAM = {"train": 1, "eval": 2}
 MAX_SCENE_ATTEMPTS = 20
+MIN_SCENE_POINTS = 500  # a scene whose sensed cloud (robot removed) has fewer points is redrawn
 
 
 @dataclass(frozen=True)
@@ -139,44 +141,52 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
     from brrt.geometry.scene_io import save_scene
     from brrt.planning.collision import SceneChecker
     from brrt.scenes.families import generate_scene
-    from brrt.scenes.problems import sample_problems
+    from brrt.scenes.problems import ProblemSamplingWarning, sample_problems
     from brrt.sensing.sense import sense_scene, write_sensed
 
     ctx = _context(settings)
     params = family_params(ctx["robot"], settings)
     t_start = time.perf_counter()
-    problems: list[Any] = []
-    scene = None
+    rejected: dict[str, int] = {"problems": 0, "view": 0}
     for attempt in range(MAX_SCENE_ATTEMPTS):
         rng = job_rng(settings, job, attempt)
         scene = generate_scene(job.family, rng, params, name=job.scene_id)
         checker = SceneChecker(scene, settings.robot.tool_radius)
-        problems = sample_problems(
-            scene,
-            job.n_problems,
-            rng,
-            checker=checker,
-            reachable=ctx["reachable"],
-            tool_radius=settings.robot.tool_radius,
-            min_distance=settings.scene.min_distance,
-            max_tries=settings.scene.max_tries,
-            scene_id=job.scene_id,
-        )
-        if len(problems) == job.n_problems:
-            break
+        with warnings.catch_warnings():  # a shortfall is handled here: the scene is redrawn
+            warnings.simplefilter("ignore", ProblemSamplingWarning)
+            problems = sample_problems(
+                scene,
+                job.n_problems,
+                rng,
+                checker=checker,
+                reachable=ctx["reachable"],
+                tool_radius=settings.robot.tool_radius,
+                min_distance=settings.scene.min_distance,
+                max_tries=settings.scene.max_tries,
+                scene_id=job.scene_id,
+            )
+        if len(problems) < job.n_problems:
+            rejected["problems"] += 1
+            continue
+        scene = type(scene)(scene.obstacles, name=scene.name, metadata={**scene.metadata, "attempt": attempt})
+        t_scene = time.perf_counter() - t_start
+        try:
+            sensed = sense_scene(
+                scene, ctx["robot"], ctx["q_home"], settings.sensor, settings.preprocess, settings.grid,
+                settings.octree, rng,
+            )
+        except BrrtInputError:  # e.g. an obstacle right in front of the lens: the camera sees nothing
+            sensed = None
+        if sensed is None or len(sensed.points) < MIN_SCENE_POINTS:
+            rejected["view"] += 1
+            continue
+        break
     else:
         raise RuntimeError(
-            f"{job.scene_id}: no scene of family {job.family!r} gave {job.n_problems} non-trivial problems "
-            f"in {MAX_SCENE_ATTEMPTS} attempts (scene.max_tries={settings.scene.max_tries})"
+            f"{job.scene_id}: no scene of family {job.family!r} in {MAX_SCENE_ATTEMPTS} attempts gave "
+            f"{job.n_problems} non-trivial problems and a usable view (rejected: {rejected}; "
+            f"scene.max_tries={settings.scene.max_tries})"
         )
-    t_scene = time.perf_counter() - t_start
-    assert scene is not None
-    scene = type(scene)(scene.obstacles, name=scene.name, metadata={**scene.metadata, "attempt": attempt})
-
-    sensed = sense_scene(
-        scene, ctx["robot"], ctx["q_home"], settings.sensor, settings.preprocess, settings.grid, settings.octree,
-        rng,
-    )
     scene_dir = out_root / "scenes" / job.scene_id
     scene_dir.mkdir(parents=True, exist_ok=True)
     save_scene(scene, scene_dir / "scene.json")
@@ -193,6 +203,8 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
         "grid_free_fraction": float(np.mean(grid < 0)),
         "self_filter": sensed.self_filter,
         "problems": [p.to_dict() for p in problems],
+        "attempts": attempt + 1,
+        "rejected": rejected,
         "timings": {**sensed.timings, "scene_and_problems_s": t_scene},
     }
 

@@ -95,6 +95,7 @@ def write_previews(data_dir: Path, records: list[dict[str, Any]], figures_dir: P
     from brrt.geometry.scene_io import load_scene, read_point_cloud
     from brrt.geometry.voxel_grid import load_grid
     from brrt.scenes.preview import preview_scene_png
+    from brrt.scenes.problems import Problem
 
     chosen: dict[str, dict[str, Any]] = {}
     for rec in sorted(records, key=lambda r: (r["split"] != "eval", r["scene_id"])):
@@ -109,5 +110,5 @@ def write_previews(data_dir: Path, records: list[dict[str, Any]], figures_dir: P
         written.append(cloud_png(figures_dir / f"{family}_cloud.png", points, colors, title=title,
                                  problems=rec["problems"], passages=scene.metadata.get("passages", ())))
         written.append(grid_slices_png(figures_dir / f"{family}_grid.png", grid, spec, title=f"{title}: 32³ grid"))
-        written.append(Path(preview_scene_png(scene, figures_dir / f"{family}_scene.png")))
+        written.append(Path(preview_scene_png(scene, figures_dir / f"{family}_scene.png", problems=[Problem.from_dict(p) for p in rec["problems"]])))
     return written
