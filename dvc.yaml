@@ -55,3 +55,44 @@ stages:
     plots:
       - reports/figures/synth_scenes:
           cache: false
+
+  pretrain:
+    cmd: python pipeline/pretrain.py
+    deps:
+      - pipeline/pretrain.py
+      - pipeline/_stage.py
+      - src/brrt/learning/voxnet.py
+      - src/brrt/learning/objects.py
+      - src/brrt/learning/train.py
+      - src/brrt/learning/checkpoint.py
+      - src/brrt/geometry/voxel_grid.py
+      - src/brrt/geometry/meshing.py
+      - src/brrt/sensing/camera.py
+    params:
+      - pretrain.n_per_class_train
+      - pretrain.n_per_class_test
+      - pretrain.views
+      - pretrain.classes
+      - pretrain.epochs
+      - pretrain.batch_size
+      - pretrain.lr
+      - pretrain.weight_decay
+      - pretrain.optimizer
+      - pretrain.seed
+      - pretrain.threads
+      - pretrain.device
+      - pretrain.save_dataset
+      - paths.data
+      - paths.reports
+    outs:
+      - data/pretrain
+    metrics:
+      - reports/pretrain.json:
+          cache: false
+    plots:
+      - reports/pretrain_history.csv:
+          cache: false
+          x: epoch
+          y: test_accuracy
+      - reports/figures/pretrain:
+          cache: false

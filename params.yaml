@@ -58,4 +58,18 @@ scene:
   max_tries: 4000
   train_seed: 1
   eval_seed: 2
+pretrain:
+  n_per_class_train: 120
+  n_per_class_test: 30
+  views: 3
+  classes: null
+  epochs: 20
+  batch_size: 64
+  lr: 0.001
+  weight_decay: 0.0
+  optimizer: adam
+  seed: 0
+  threads: 2
+  device: cpu
+  save_dataset: true
 profile_name: default

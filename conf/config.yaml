@@ -6,6 +6,7 @@ defaults:
   - sensor: kinect_v2
   - robot: ur5          # after sensor: a robot may move the camera for its larger workspace
   - scene: default
+  - pretrain: default
   - profile: default
 
 seed: 0

@@ -66,7 +66,7 @@ def stage_main(run: Callable[[dict, Path], None], name: str) -> None:
     except BrrtInputError as exc:
         fail(str(exc))
     sweep_dir = Path(tempfile.gettempdir()) / "brrt-multirun" / name
-    sys.argv[1:1] = [
+    sys.argv += [  # appended: argparse cannot take positionals on both sides of -m
         "hydra.run.dir=.",
         "hydra.output_subdir=null",
         f"hydra.sweep.dir={sweep_dir}",

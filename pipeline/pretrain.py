@@ -82,6 +82,7 @@ def run(cfg: dict, repo: Path) -> None:
 
     s = from_mapping(PretrainSettings, cfg["pretrain"], "pretrain")
     resolve_device(s.device)  # fail before the dataset is built
+    torch.set_num_threads(s.threads)
     data_dir = repo / cfg["paths"]["data"] / "pretrain"
     reports = repo / cfg["paths"]["reports"]
     scan = ObjectScanConfig()
@@ -97,7 +98,10 @@ def run(cfg: dict, repo: Path) -> None:
         s.n_per_class_test, np.random.default_rng(test_ss), views=s.views, classes=s.classes, config=scan
     )
     dataset_time = time.perf_counter() - t0
-    log.info("object set: %d train + %d test scans of %d classes in %.1f s", len(x_train), len(x_test), len(names), dataset_time)
+    log.info(
+        "object set: %d train + %d test scans of %d classes in %.1f s",
+        len(x_train), len(x_test), len(names), dataset_time,
+    )  # fmt: skip
 
     train_ds = TensorDataset(torch.from_numpy(x_train), torch.from_numpy(y_train))
     test_ds = TensorDataset(torch.from_numpy(x_test), torch.from_numpy(y_test))
@@ -110,9 +114,7 @@ def run(cfg: dict, repo: Path) -> None:
     )  # fmt: skip
     train_time = time.perf_counter() - t1
 
-    with torch.random.fork_rng(devices=[]):
-        torch.set_num_threads(s.threads)
-        logits = predict_logits(model, test_ds, device=s.device)
+    logits = predict_logits(model, test_ds, device=s.device)
     pred = logits.argmax(axis=1)
     cm = confusion_matrix(y_test, pred, len(names))
     accuracy = float((pred == y_test).mean())

@@ -20,6 +20,7 @@ from brrt.settings import (
     SceneSettings,
     SensorSettings,
 )
+from brrt.learning.train import PretrainSettings
 from tests.conftest import REPO, compose
 
 SECTIONS = {
@@ -29,7 +30,11 @@ SECTIONS = {
     "scene": SceneSettings,
     "sensor": SensorSettings,
     "preprocess": PreprocessSettings,
+    "pretrain": PretrainSettings,
 }
+
+# the stage that reads each section (dvc.yaml must declare every key of it)
+STAGE_OF = {"pretrain": "pretrain"}
 
 
 def test_committed_params_equal_the_composition_of_conf(tmp_path):
@@ -70,11 +75,12 @@ def test_mistyped_value_names_the_key():
 
 
 def test_dvc_yaml_declares_every_setting_the_stage_reads():
-    stage = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]["synth_scenes"]
-    declared = set(stage["params"])
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     for key, cls in SECTIONS.items():
+        name = STAGE_OF.get(key, "synth_scenes")
+        declared = set(stages[name]["params"])
         for f in dataclasses.fields(cls):
-            assert f"{key}.{f.name}" in declared, f"dvc.yaml synth_scenes does not declare {key}.{f.name}"
+            assert f"{key}.{f.name}" in declared, f"dvc.yaml {name} does not declare {key}.{f.name}"
 
 
 def _stage(*args: str) -> subprocess.CompletedProcess:

@@ -5,3 +5,8 @@ scene:
   n_train: 20
   n_eval_per_family: 2
   problems_per_scene: 4
+pretrain:
+  n_per_class_train: 6
+  n_per_class_test: 3
+  views: 1
+  epochs: 2

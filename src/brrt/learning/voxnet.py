@@ -1,0 +1,223 @@
+"""VoxNet (Maturana & Scherer, IROS 2015) and the bottleneck regressor built on its convolutional features.
+
+VoxNet, exactly as published (input ``1 x 32^3`` occupancy, values in [-1, 1])::
+
+    Conv3d(1 -> 32, 5^3, stride 2) -> LeakyReLU(0.1) -> Dropout(0.2)         features
+    Conv3d(32 -> 32, 3^3)          -> LeakyReLU(0.1) -> MaxPool3d(2) -> Dropout(0.3)
+    flatten (32 * 6^3 = 6912) -> Linear(128) -> ReLU -> Dropout(0.4) -> Linear(K)   head
+
+Parameter count: features 4,032 + 27,680 = 31,712; hidden layer 884,864; output ``129 K``. That is 917,866
+for our 10 classes and 921,736 for ``K = 40`` (ModelNet40): the 921,736 that Patil et al. report is exactly
+VoxNet with a 40-way output.
+
+:class:`BottleneckNet` (the fine-tuned network of Patil, Rout & Kalaichelvi) keeps VoxNet's convolutional
+``features`` (frozen by default), replaces the head by a new ``Linear(6912 -> fc_hidden)``, concatenates the
+normalised start and goal (6 numbers) to its activations, and ends with a linear layer of 9 outputs (three
+bottleneck points, no softmax): 917,791 parameters at the defaults, 886,079 of them trainable when frozen.
+
+Configs are frozen dataclasses next to the models (nanoGPT's ``GPTConfig``); a checkpoint stores
+``dataclasses.asdict(config)`` and :mod:`brrt.learning.checkpoint` rebuilds exactly the same network.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import torch
+from torch import nn
+
+from brrt.errors import ConfigError
+
+__all__ = [
+    "VoxNetConfig",
+    "VoxNet",
+    "BottleneckNetConfig",
+    "BottleneckNet",
+    "conv_output_shape",
+    "param_count",
+]
+
+Activation = Literal["relu", "leaky_relu"]
+
+
+def param_count(module: nn.Module, trainable_only: bool = False) -> int:
+    """Number of parameters of ``module`` (only those with ``requires_grad`` when ``trainable_only``)."""
+    return int(sum(p.numel() for p in module.parameters() if p.requires_grad or not trainable_only))
+
+
+@dataclass(frozen=True)
+class VoxNetConfig:
+    """Hyper-parameters of :class:`VoxNet`; the defaults are Maturana & Scherer's VoxNet with 10 classes."""
+
+    n_classes: int = 10
+    in_shape: tuple[int, int, int] = (32, 32, 32)
+    conv1_filters: int = 32
+    conv1_kernel: int = 5
+    conv1_stride: int = 2
+    conv2_filters: int = 32
+    conv2_kernel: int = 3
+    pool: int = 2
+    fc_hidden: int = 128
+    dropout: tuple[float, float, float] = (0.2, 0.3, 0.4)  # after conv1, after the pool, after the hidden FC
+    leaky_slope: float = 0.1
+    hidden_activation: Activation = "relu"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "in_shape", tuple(int(v) for v in self.in_shape))
+        object.__setattr__(self, "dropout", tuple(float(v) for v in self.dropout))
+        for name in ("n_classes", "conv1_filters", "conv1_kernel", "conv1_stride", "conv2_filters",
+                     "conv2_kernel", "pool", "fc_hidden"):  # fmt: skip
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"VoxNetConfig.{name}: expected a positive integer, got {v!r}")
+        if len(self.in_shape) != 3 or min(self.in_shape) < 1:
+            raise ConfigError(f"VoxNetConfig.in_shape: expected 3 positive integers, got {self.in_shape!r}")
+        if len(self.dropout) != 3 or not all(0.0 <= p < 1.0 for p in self.dropout):
+            raise ConfigError(f"VoxNetConfig.dropout: expected 3 probabilities in [0, 1), got {self.dropout!r}")
+        if self.hidden_activation not in ("relu", "leaky_relu"):
+            raise ConfigError(f"VoxNetConfig.hidden_activation: 'relu' or 'leaky_relu', got {self.hidden_activation!r}")
+        if min(conv_output_shape(self)) < 1:
+            raise ConfigError(f"VoxNetConfig: input {self.in_shape} is too small for the convolutions")
+
+    @property
+    def feature_dim(self) -> int:
+        """Length of the flattened convolutional features (6912 at the defaults)."""
+        d, h, w = conv_output_shape(self)
+        return self.conv2_filters * d * h * w
+
+
+def conv_output_shape(config: VoxNetConfig) -> tuple[int, int, int]:
+    """Spatial shape after conv1 (valid, strided), conv2 (valid) and the max pool: ``(6, 6, 6)`` for 32^3."""
+    out = []
+    for n in config.in_shape:
+        n1 = (n - config.conv1_kernel) // config.conv1_stride + 1
+        n2 = n1 - config.conv2_kernel + 1
+        out.append(n2 // config.pool if n2 > 0 else 0)
+    return tuple(out)  # type: ignore[return-value]
+
+
+def _hidden_activation(config: VoxNetConfig) -> nn.Module:
+    return nn.ReLU() if config.hidden_activation == "relu" else nn.LeakyReLU(config.leaky_slope)
+
+
+def _features(config: VoxNetConfig) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv3d(1, config.conv1_filters, config.conv1_kernel, stride=config.conv1_stride),
+        nn.LeakyReLU(config.leaky_slope),
+        nn.Dropout(config.dropout[0]),
+        nn.Conv3d(config.conv1_filters, config.conv2_filters, config.conv2_kernel),
+        nn.LeakyReLU(config.leaky_slope),
+        nn.MaxPool3d(config.pool),
+        nn.Dropout(config.dropout[1]),
+    )
+
+
+class VoxNet(nn.Module):
+    """VoxNet classifier: ``forward(x (B, 1, *in_shape)) -> logits (B, n_classes)`` (no softmax)."""
+
+    def __init__(self, config: VoxNetConfig | None = None) -> None:
+        super().__init__()
+        self.config = config if config is not None else VoxNetConfig()
+        c = self.config
+        self.features = _features(c)
+        self.head = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(c.feature_dim, c.fc_hidden),
+            _hidden_activation(c),
+            nn.Dropout(c.dropout[2]),
+            nn.Linear(c.fc_hidden, c.n_classes),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(x))
+
+    def param_count(self, trainable_only: bool = False) -> int:
+        return param_count(self, trainable_only)
+
+
+@dataclass(frozen=True)
+class BottleneckNetConfig:
+    """Hyper-parameters of :class:`BottleneckNet`.
+
+    ``backbone`` describes the convolutional features (only its conv fields and ``in_shape`` matter; keep
+    the pretrained VoxNet's config here so its ``features`` weights load). ``cond_dim`` numbers (normalised
+    start and goal) are concatenated after the new hidden layer; ``n_outputs`` = 3 points x 3 coordinates.
+    """
+
+    backbone: VoxNetConfig = field(default_factory=VoxNetConfig)
+    fc_hidden: int = 128
+    cond_dim: int = 6
+    n_outputs: int = 9
+    dropout: float = 0.4
+    hidden_activation: Activation = "relu"
+    freeze_features: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.backbone, VoxNetConfig):
+            raise ConfigError(f"BottleneckNetConfig.backbone: expected a VoxNetConfig, got {self.backbone!r}")
+        for name in ("fc_hidden", "n_outputs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"BottleneckNetConfig.{name}: expected a positive integer, got {v!r}")
+        if isinstance(self.cond_dim, bool) or not isinstance(self.cond_dim, int) or self.cond_dim < 0:
+            raise ConfigError(f"BottleneckNetConfig.cond_dim: expected an integer >= 0, got {self.cond_dim!r}")
+        if not 0.0 <= float(self.dropout) < 1.0:
+            raise ConfigError(f"BottleneckNetConfig.dropout: expected a probability in [0, 1), got {self.dropout!r}")
+        if self.hidden_activation not in ("relu", "leaky_relu"):
+            raise ConfigError(
+                f"BottleneckNetConfig.hidden_activation: 'relu' or 'leaky_relu', got {self.hidden_activation!r}"
+            )
+
+
+class BottleneckNet(nn.Module):
+    """``forward(grid (B, 1, 32, 32, 32), cond (B, cond_dim)) -> (B, n_outputs)`` linear outputs.
+
+    features (VoxNet convs, frozen when ``config.freeze_features``) -> flatten -> Linear(fc_hidden) -> ReLU
+    -> Dropout -> concat(cond) -> Linear(n_outputs).
+    """
+
+    def __init__(self, config: BottleneckNetConfig | None = None) -> None:
+        super().__init__()
+        self.config = config if config is not None else BottleneckNetConfig()
+        c = self.config
+        self.features = _features(c.backbone)
+        self.hidden = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(c.backbone.feature_dim, c.fc_hidden),
+            nn.ReLU() if c.hidden_activation == "relu" else nn.LeakyReLU(c.backbone.leaky_slope),
+            nn.Dropout(c.dropout),
+        )
+        self.out = nn.Linear(c.fc_hidden + c.cond_dim, c.n_outputs)
+        self.set_features_frozen(c.freeze_features)
+
+    def set_features_frozen(self, frozen: bool) -> None:
+        """Switch ``requires_grad`` of the convolutional features (the optimizer must be built after this)."""
+        for p in self.features.parameters():
+            p.requires_grad_(not frozen)
+
+    @classmethod
+    def from_voxnet(cls, voxnet: VoxNet, config: BottleneckNetConfig | None = None) -> "BottleneckNet":
+        """A BottleneckNet whose features are a copy of ``voxnet``'s (its config becomes the backbone)."""
+        base = config if config is not None else BottleneckNetConfig()
+        cfg = BottleneckNetConfig(
+            backbone=voxnet.config,
+            fc_hidden=base.fc_hidden,
+            cond_dim=base.cond_dim,
+            n_outputs=base.n_outputs,
+            dropout=base.dropout,
+            hidden_activation=base.hidden_activation,
+            freeze_features=base.freeze_features,
+        )
+        net = cls(cfg)
+        net.features.load_state_dict(voxnet.features.state_dict())
+        return net
+
+    def forward(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.hidden(self.features(grid))
+        if self.config.cond_dim:
+            h = torch.cat([h, cond.to(h.dtype)], dim=1)
+        return self.out(h)
+
+    def param_count(self, trainable_only: bool = False) -> int:
+        return param_count(self, trainable_only)
