@@ -1,6 +1,9 @@
 """``brrt``: the library for one scene at a time.
 
     brrt sense SCENE --out DIR [--seed N] [--robot NAME]
+    brrt plan SCENE --start X,Y,Z --goal X,Y,Z [--planner rrt_star|b_rrt_star] [--bottlenecks "X,Y,Z;..."]
+              [--seed N] [--time-limit S] [--step D] [--tool-radius R] [--world geometry|sensed]
+              [--robot NAME] [--reach-map PATH] --out result.json
 
 Exit codes: 0 success, 2 bad input (one line on stderr, no traceback, no partial output), 3 no plan found.
 Heavy libraries (open3d, pinocchio, torch) are imported inside the subcommands, so ``brrt --help`` and the
@@ -101,6 +104,107 @@ def cmd_sense(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _default_tool_radius(robot_name: str, robot) -> float:
+    from brrt.settings import robot_defaults
+
+    return float(robot_defaults(robot_name, reach=robot.reach_radius())["robot"]["tool_radius"])
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """Plan one query; the geometry-world path imports neither open3d nor torch (the sensing chain only when
+    ``--world sensed`` is asked for on a scene file, a point cloud only through its reader)."""
+    import numpy as np
+
+    from brrt.atomic import atomic_write_json
+    from brrt.planning.pipeline import PLANNERS, geometry_world, parse_bottlenecks, plan_scene, sensed_world
+
+    # Cheap checks first, before any file or robot is loaded.
+    scene_path = Path(args.scene)
+    start = parse_point(args.start, "--start")
+    goal = parse_point(args.goal, "--goal")
+    if args.planner not in PLANNERS:
+        raise BrrtInputError(f"--planner: unknown planner {args.planner!r} (expected one of {', '.join(PLANNERS)})")
+    bottlenecks = parse_bottlenecks(args.bottlenecks, "--bottlenecks") if args.bottlenecks is not None else None
+    if args.planner == "b_rrt_star" and bottlenecks is None:
+        raise BrrtInputError("--bottlenecks: b_rrt_star needs bottleneck points (--bottlenecks \"X,Y,Z;X,Y,Z;...\")")
+    time_limit = parse_number(args.time_limit, "--time-limit")
+    step = parse_number(args.step, "--step")
+    for name, value in (("--time-limit", time_limit), ("--step", step)):
+        if value <= 0:
+            raise BrrtInputError(f"{name}: must be positive, got {value:g}")
+    radius = None
+    if args.tool_radius is not None:
+        radius = parse_number(args.tool_radius, "--tool-radius")
+        if radius <= 0:
+            raise BrrtInputError(f"--tool-radius: must be positive, got {radius:g}")
+    suffix = scene_path.suffix.lower()
+    cloud = suffix in (".ply", ".pcd")
+    if not cloud and suffix not in (".json", ".yaml", ".yml"):
+        raise BrrtInputError(f"{scene_path}: unknown file type {scene_path.suffix!r} (expected a scene .json/.yaml "
+                             "or a point cloud .ply/.pcd)")  # fmt: skip
+    kind = args.world or ("sensed" if cloud else "geometry")
+    if cloud and kind == "geometry":
+        raise BrrtInputError(f"--world geometry: {scene_path} is a point cloud, which is a sensed world")
+    if not scene_path.is_file():
+        raise BrrtInputError(f"{scene_path}: file does not exist")
+    out = Path(args.out)
+
+    domain = None
+    if args.reach_map is not None:
+        try:
+            from brrt.reachability.reach_map import load_reach_map
+        except ImportError:
+            raise BrrtInputError("--reach-map: reach maps are not available in this installation "
+                                 "(brrt.reachability.reach_map is missing)") from None  # fmt: skip
+        domain = load_reach_map(args.reach_map)
+
+    from brrt.robots.catalog import load_robot
+    from brrt.settings import robot_defaults
+
+    robot = load_robot(args.robot)
+    if radius is None:
+        radius = _default_tool_radius(args.robot, robot)
+    if cloud:
+        from brrt.geometry.scene_io import read_point_cloud
+
+        points, _ = read_point_cloud(scene_path)
+        res = float(robot_defaults(args.robot, reach=robot.reach_radius())["octree"]["resolution"])
+        world = sensed_world(points, res, source=str(scene_path))
+    else:
+        from brrt.geometry.scene_io import load_scene
+
+        scene = load_scene(scene_path)
+        if kind == "geometry":
+            world = geometry_world(scene, source=str(scene_path))
+        else:
+            import dataclasses
+
+            from brrt.sensing.sense import facing_yaw_deg, grid_spec, sense_scene
+
+            _, _, sensor, pre, grid, octree = _robot_sections(args.robot)
+            sensor = dataclasses.replace(sensor, yaw_deg=facing_yaw_deg(scene, grid_spec(grid)))
+            sensed = sense_scene(scene, robot, robot.q_home, sensor, pre, grid, octree, np.random.default_rng(args.seed))
+            world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
+                                 octree=sensed.octree)  # fmt: skip
+
+    result = plan_scene(
+        world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
+        step=step, tool_radius=radius, robot=robot, domain=domain,
+    )  # fmt: skip
+    if args.reach_map is not None:
+        result["reach_map"] = str(args.reach_map)
+    atomic_write_json(out, result)
+    if not result["solved"]:
+        print(f"brrt plan: no path found ({result['message']}, {result['iterations']} iterations, "
+              f"{result['planning_time_s']:.2f} s); wrote {out}", file=sys.stderr)  # fmt: skip
+        return EXIT_NO_PLAN
+    arm = result["arm_collision_free"]
+    arm_text = {True: "arm collision-free", False: "ARM COLLIDES", None: "no joint path"}[arm]
+    print(f"{out}: solved in {result['planning_time_s']:.3f} s, tree {result['tree_size']}, "
+          f"length {result['path_length']:.3f} m, {len(result['waypoints'])} waypoints, {arm_text}")  # fmt: skip
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="brrt", description="Bottleneck-guided RRT* for manipulators in clutter.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -113,6 +217,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
                    help="camera heading about the base z axis; auto (default) faces the scene's obstacles")
     p.set_defaults(func=cmd_sense)
+
+    p = sub.add_parser("plan", help="plan a tool-sphere path (RRT* or b-RRT*), its joint trajectory and arm check")
+    p.add_argument("scene", help="brrt scene .json or MoveIt .yaml (geometry world), or a point cloud .ply/.pcd "
+                                 "(sensed world)")  # fmt: skip
+    p.add_argument("--start", required=True, metavar="X,Y,Z", help="tool-sphere centre at the start (base frame, m)")
+    p.add_argument("--goal", required=True, metavar="X,Y,Z", help="tool-sphere centre at the goal (base frame, m)")
+    p.add_argument("--planner", default="rrt_star", metavar="rrt_star|b_rrt_star", help="default rrt_star")
+    p.add_argument("--bottlenecks", default=None, metavar='"X,Y,Z;X,Y,Z;..."',
+                   help="bottleneck points for b_rrt_star (required there)")
+    p.add_argument("--seed", type=int, default=0, help="planner seed (and sensor-noise seed for --world sensed)")
+    p.add_argument("--time-limit", default="10", metavar="S", help="search budget in seconds (default 10)")
+    p.add_argument("--step", default="0.05", metavar="D", help="RRT* extension step in m (default 0.05)")
+    p.add_argument("--tool-radius", default=None, metavar="R", help="tool-sphere radius in m (default: the robot's)")
+    p.add_argument("--world", default=None, choices=("geometry", "sensed"),
+                   help="geometry (exact obstacles, default for scene files) or sensed (simulated camera -> "
+                        "OctoMap; always for point clouds)")  # fmt: skip
+    p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
+    p.add_argument("--reach-map", default=None, metavar="PATH", help="sample the reach map (.npz) instead of "
+                                                                      "the workspace box")  # fmt: skip
+    p.add_argument("--out", required=True, help="result JSON path (written atomically)")
+    p.set_defaults(func=cmd_plan)
     return parser
 
 

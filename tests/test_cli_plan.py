@@ -1,0 +1,211 @@
+"""`brrt plan`: a solved plan with every result key, no-plan exit 3, bad input exit 2, a point-cloud world,
+determinism, and a planning start-up free of torch and open3d."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from brrt.cli import main
+from brrt.geometry.scene import Box, Obstacle, Pose, Scene
+from brrt.geometry.scene_io import save_scene, write_point_cloud
+from brrt.planning.pipeline import RESULT_KEYS
+from brrt.planning.smoothing import dense_path_check
+
+START, GOAL = "0.3,0.25,0.3", "0.6,0.25,0.5"  # either side of the wall, the straight segment blocked
+PYTHON = str(Path(sys.executable))
+
+
+def wall_with_hole(x: float = 0.45, hole: float = 0.2, t: float = 0.02) -> Scene:
+    """A wall x = 0.45 (y in [-0.4, 0.4], z in [0.1, 0.7]) with a 20 cm square hole centred at (0.45, 0, 0.4)."""
+    obs, h = [], hole / 2
+
+    def box(name, y0, y1, z0, z1):
+        obs.append(Obstacle(name, Box((t, y1 - y0, z1 - z0)), Pose((x, (y0 + y1) / 2, (z0 + z1) / 2))))
+
+    box("bottom", -0.4, 0.4, 0.1, 0.4 - h)
+    box("top", -0.4, 0.4, 0.4 + h, 0.7)
+    box("left", -0.4, -h, 0.4 - h, 0.4 + h)
+    box("right", h, 0.4, 0.4 - h, 0.4 + h)
+    return Scene(tuple(obs), name="wall_with_hole")
+
+
+def closed_box(c=(0.6, -0.2, 0.3), inner: float = 0.16, t: float = 0.02) -> Scene:
+    """Six walls enclosing free space around ``c``: a goal inside is free but cannot be reached."""
+    obs = []
+    for axis in range(3):
+        for sgn in (-1, 1):
+            size = [inner + 2 * t] * 3
+            size[axis] = t
+            pos = list(c)
+            pos[axis] += sgn * (inner + t) / 2
+            obs.append(Obstacle(f"wall_{axis}{'+' if sgn > 0 else '-'}", Box(tuple(size)), Pose(tuple(pos))))
+    return Scene(tuple(obs), name="closed_box")
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("plan")
+    save_scene(wall_with_hole(), d / "hole.json")
+    save_scene(closed_box(), d / "closed.json")
+    # a "sensed" cloud of the wall: its surface points every 1 cm
+    rng = np.random.default_rng(0)
+    pts = []
+    for ob in wall_with_hole().obstacles:
+        lo = np.array(ob.pose.position) - np.array(ob.shape.size) / 2
+        n = int(np.prod(np.maximum(np.array(ob.shape.size) / 0.01, 1)))
+        pts.append(lo + rng.random((n, 3)) * np.array(ob.shape.size))
+    write_point_cloud(d / "hole.ply", np.concatenate(pts))
+    return {"hole": d / "hole.json", "closed": d / "closed.json", "cloud": d / "hole.ply", "dir": d}
+
+
+def run(capsys, *args: str) -> tuple[int, str, str]:
+    rc = main(["plan", *args])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def test_solved_plan_in_a_fresh_process_writes_every_key_without_torch_or_open3d(files, tmp_path):
+    out = tmp_path / "result.json"
+    code = (
+        "import sys; from brrt.cli import main; "
+        f"rc = main(['plan', {str(files['hole'])!r}, '--start', {START!r}, '--goal', {GOAL!r}, '--seed', '1', "
+        f"'--out', {str(out)!r}]); "
+        "bad = [m for m in ('torch', 'open3d', 'rerun', 'mcap') if m in sys.modules]; "
+        "print('HEAVY', bad); sys.exit(rc)"
+    )
+    res = subprocess.run([PYTHON, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "HEAVY []" in res.stdout
+    r = json.loads(out.read_text())
+    assert set(RESULT_KEYS) <= set(r)
+    assert r["solved"] is True and r["planner"] == "rrt_star" and r["seed"] == 1 and r["bottlenecks"] == []
+    assert r["tool_radius"] == 0.05 and r["step"] == 0.05
+    W = np.array(r["waypoints"])
+    assert np.allclose(W[0], [0.3, 0.25, 0.3]) and np.allclose(W[-1], [0.6, 0.25, 0.5])
+    assert r["path_length"] == pytest.approx(np.linalg.norm(np.diff(W, axis=0), axis=1).sum())
+    assert 0 < r["planning_time_s"] < 10 and r["tree_size"] >= len(W) and r["collision_checks"] > 0
+    assert r["iterations"] > 0 and r["min_clearance"] >= -1e-9
+    scene = wall_with_hole()
+    assert dense_path_check(W, scene, 0.05).free
+    S = np.array(r["smoothed"])
+    assert np.allclose(S[0], W[0]) and np.allclose(S[-1], W[-1]) and dense_path_check(S, scene, 0.05).free
+    assert r["smoothed_length"] <= r["path_length"] + 1e-9
+    Q = np.array(r["joint_path"])
+    assert r["joint_path_ok"] is True and Q.shape == (len(S), 6)
+    assert np.max(np.abs(np.diff(Q, axis=0))) < 0.5
+    assert isinstance(r["arm_collision_free"], bool)
+    if not r["arm_collision_free"]:
+        assert r["arm_collision"]["obstacle"] in {o.name for o in scene.obstacles}
+
+
+def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
+    outs = []
+    for i, seed in enumerate(("4", "4", "5")):
+        out = tmp_path / f"r{i}.json"
+        rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--seed", seed, "--out", str(out))
+        assert rc == 0, err
+        outs.append(json.loads(out.read_text()))
+    assert outs[0]["waypoints"] == outs[1]["waypoints"] and outs[0]["smoothed"] == outs[1]["smoothed"]
+    assert outs[0]["waypoints"] != outs[2]["waypoints"]
+
+    out = tmp_path / "b.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+                     "--bottlenecks", "0.45,0,0.4; 0.40,0.1,0.35;0.5,0.1,0.45", "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    r = json.loads(out.read_text())
+    assert r["planner"] == "b_rrt_star" and r["bottlenecks"] == [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
+    assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
+
+
+def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys):
+    out = tmp_path / "none.json"
+    rc, _, err = run(capsys, str(files["closed"]), "--start", "0.35,0.1,0.4", "--goal", "0.6,-0.2,0.3",
+                     "--time-limit", "0.3", "--out", str(out))  # fmt: skip
+    assert rc == 3, err
+    assert "no path" in err
+    r = json.loads(out.read_text())
+    assert r["solved"] is False and r["waypoints"] == [] and r["smoothed"] == [] and r["joint_path"] == []
+    assert r["path_length"] is None and r["iterations"] > 0 and 0.25 < r["planning_time_s"] < 1.0
+    assert set(RESULT_KEYS) <= set(r)
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--start", "0.3,nan,0.3"], "--start"),
+        (["--goal", "0.6,0.25"], "--goal"),
+        (["--tool-radius", "0"], "--tool-radius"),
+        (["--tool-radius", "-0.1"], "--tool-radius"),
+        (["--step", "0"], "--step"),
+        (["--time-limit", "-1"], "--time-limit"),
+        (["--planner", "prm"], "unknown planner"),
+        (["--planner", "b_rrt_star"], "--bottlenecks"),
+        (["--planner", "b_rrt_star", "--bottlenecks", "0.4,0.1;0.5,0.1,0.4"], "--bottlenecks"),
+        (["--bottlenecks", "a,b,c"], "--bottlenecks"),
+        (["--start", "0.45,0.3,0.3"], "start"),  # the tool sphere overlaps the wall
+        (["--goal", "0.6,0.25,-0.1"], "outside the domain"),  # below the mounting plane: outside the sampling domain
+        (["--goal", "0.0,0.0,0.3"], "reachable workspace"),  # inside the robot's own base column
+        (["--goal", "1.5,0.0,0.4"], "goal"),  # beyond reach
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_file(files, tmp_path, capsys, extra, needle):
+    out = tmp_path / "bad.json"
+    args = {"--start": START, "--goal": GOAL}
+    rest: list[str] = []
+    it = iter(extra)
+    for k in it:
+        v = next(it)
+        if k in args:
+            args[k] = v
+        else:
+            rest += [k, v]
+    rc, stdout, err = run(capsys, str(files["hole"]), *[x for kv in args.items() for x in kv], *rest, "--out", str(out))
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("brrt plan: error:") and needle in lines[0], err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_point_cloud_world(files, tmp_path, capsys):
+    out = tmp_path / "cloud.json"
+    rc, _, err = run(capsys, str(files["cloud"]), "--start", START, "--goal", GOAL, "--out", str(out))
+    assert rc == 0, err
+    r = json.loads(out.read_text())
+    assert r["world"] == "sensed" and r["solved"] is True and r["octree_resolution"] == 0.02
+    W = np.array(r["waypoints"])
+    assert np.allclose(W[0], [0.3, 0.25, 0.3]) and np.allclose(W[-1], [0.6, 0.25, 0.5])
+    # the octree's voxels cover the wall, so a path planned in it clears the true wall as well
+    assert dense_path_check(np.array(r["smoothed"]), wall_with_hole(), 0.05).free
+    assert "octree" in r["arm_checks"] and "scene" not in r["arm_checks"]
+    rc, _, err = run(capsys, str(files["cloud"]), "--start", START, "--goal", GOAL, "--world", "geometry",
+                     "--out", str(out))  # fmt: skip
+    assert rc == 2 and "point cloud" in err
+
+
+def test_plan_help_is_fast_and_lists_the_options():
+    res = subprocess.run([PYTHON, "-X", "importtime", "-m", "brrt.cli", "plan", "--help"], capture_output=True,
+                         text=True, timeout=60)  # fmt: skip
+    assert res.returncode == 0
+    for opt in ("--start", "--goal", "--planner", "--bottlenecks", "--seed", "--time-limit", "--step",
+                "--tool-radius", "--world", "--robot", "--reach-map", "--out"):  # fmt: skip
+        assert opt in res.stdout
+    imported = {line.split("|")[-1].strip() for line in res.stderr.splitlines() if "|" in line}
+    assert not {"torch", "open3d", "pinocchio", "fcl"} & imported
+
+
+def test_scene_sensed_with_the_camera(files, tmp_path, capsys):
+    out = tmp_path / "sensed.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--world", "sensed", "--seed", "2",
+                     "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    r = json.loads(out.read_text())
+    assert r["world"] == "sensed" and r["solved"] is True
+    assert set(r["arm_checks"]) == {"scene", "octree"}  # the arm is checked against the truth and the map
+    assert r["arm_collision_free"] == (r["arm_checks"]["scene"]["free"] and r["arm_checks"]["octree"]["free"])
+    assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05, tol=0.01).free
