@@ -36,15 +36,28 @@ _ABB_HOME = (0.0, 0.0, 0.5, 0.0, -0.5, 0.0)
 
 
 def _load_ur5() -> RobotModel:
+    """The UR5 of example-robot-data, located by its loader (``UR5Loader``), built with collision geometry only.
+
+    ``example_robot_data.load("ur5")`` also loads the visual meshes (0.8 s of the 1 s it takes); planning,
+    sensing and logging use the collision meshes, so they are all that is built. The SRDF's disabled collision
+    pairs are applied as the loader does.
+    """
     try:
-        import example_robot_data
+        from example_robot_data.robots_loader import UR5Loader, getModelPath
     except ImportError as exc:  # a declared dependency: fail loudly
         raise BrrtInputError("robot 'ur5' needs the example-robot-data-loaders package") from exc
-    wrapper = example_robot_data.load("ur5")
+    rel = os.path.join(UR5Loader.path, UR5Loader.urdf_subpath, UR5Loader.urdf_filename)
+    root = getModelPath(rel)
+    urdf = os.path.join(root, rel)
+    model = pin.buildModelFromUrdf(urdf)
+    collision = pin.buildGeomFromUrdf(model, urdf, pin.COLLISION, package_dirs=[os.path.join(root, "../..")])
+    collision.addAllCollisionPairs()
+    srdf = os.path.join(root, UR5Loader.path, UR5Loader.srdf_subpath, UR5Loader.srdf_filename)
+    pin.removeCollisionPairs(model, collision, srdf)
     return RobotModel(
         "ur5",
-        wrapper.model,
-        wrapper.collision_model,
+        model,
+        collision,
         tool_frame="tool0",
         base_frame="base_link",
         q_home=np.array(_UR5_HOME),

@@ -24,9 +24,6 @@ from typing import Optional
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import minimize
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from brrt.errors import BrrtInputError
 
@@ -60,6 +57,8 @@ def _log3_batch(E: np.ndarray) -> np.ndarray:
     out = w * scale[:, None]
     near_pi = theta > np.pi - 1e-3
     if np.any(near_pi):
+        from scipy.spatial.transform import Rotation  # rare path; keeps start-up light
+
         out[near_pi] = Rotation.from_matrix(E[near_pi]).as_rotvec()
     return out
 
@@ -170,6 +169,9 @@ def _geometry_mesh(geom, what: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------------------------------------
+
+
+_REACH_CACHE_VERSION = 1
 
 
 class RobotModel:
@@ -437,6 +439,8 @@ class RobotModel:
         """max (sign=+1) or min (sign=-1) of ``fun`` over the joint box: the best of the samples ``Q``
         (``values = fun(Q)``) refined with bounded L-BFGS-B from the ``n_refine`` best ones."""
         order = np.argsort(-sign * values)[:n_refine]
+        from scipy.optimize import minimize  # imported here: scipy.optimize costs ~0.7 s at start-up
+
         best = float(np.max(sign * values))
         bounds = list(zip(self.q_lower, self.q_upper))
         for i in order:
@@ -447,6 +451,35 @@ class RobotModel:
 
     @functools.cached_property
     def _reach_stats(self) -> dict:
+        """Reach figures (see :meth:`_compute_reach_stats`), cached on disk per kinematic model, since they take
+        about a second to compute and every IK call needs them (``$BRRT_CACHE_DIR``, default
+        ``~/.cache/brrt``; delete it freely)."""
+        import hashlib
+        import json
+        import os
+        from pathlib import Path
+
+        key = hashlib.sha256(
+            repr((_REACH_CACHE_VERSION, self.nq, self.q_lower.tolist(), self.q_upper.tolist(),
+                  [str(p) for p in self.model.jointPlacements], self.tool_frame)).encode()
+        ).hexdigest()[:20]
+        cache = Path(os.environ.get("BRRT_CACHE_DIR", Path.home() / ".cache" / "brrt")) / f"reach-{self.name}-{key}.json"
+        try:
+            data = json.loads(cache.read_text())
+            return {k: (np.asarray(v) if isinstance(v, list) else v) for k, v in data.items()}
+        except (OSError, ValueError):
+            pass
+        stats = self._compute_reach_stats()
+        try:
+            from brrt.atomic import atomic_write_text
+
+            plain = {k: (v.tolist() if isinstance(v, np.ndarray) else float(v)) for k, v in stats.items()}
+            atomic_write_text(cache, json.dumps(plain, sort_keys=True))
+        except OSError:  # a read-only home: just recompute next time
+            pass
+        return stats
+
+    def _compute_reach_stats(self) -> dict:
         """Reach figures from 20 000 random configurations (fixed seed), extremes refined by local optimization."""
         rng = np.random.default_rng(20240531)
         Q = rng.uniform(self.q_lower, self.q_upper, size=(20_000, self.nq))
@@ -726,6 +759,8 @@ class RobotModel:
             # Seed from the solution of the nearest solved target (neighbouring targets in a sweep usually
             # share an IK branch), before falling back to random seeds.
             solved = np.flatnonzero(ok)
+            from scipy.spatial import cKDTree  # lazy: scipy.spatial costs ~0.6 s at start-up
+
             _, nearest = cKDTree(Pw[solved]).query(Pw[todo])
             attempt(todo, Q[solved[nearest]])
             todo = todo[~ok[todo]]
