@@ -11,7 +11,7 @@ import pytest
 
 from brrt.errors import BrrtInputError
 from brrt.robots import DEFAULT_TOOL_ROTATION, load_robot
-from brrt.robots.model import _box_mesh, _capsule_mesh, _cylinder_mesh, _sphere_mesh
+from brrt.robots.model import _geometry_mesh
 
 ROBOT_NAMES = ["ur5", "abb_irb1410"]
 
@@ -255,12 +255,17 @@ def _volume(v, f):
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-def test_primitive_triangulations_are_closed_and_outward():
-    assert _volume(*_box_mesh(np.array([0.1, 0.2, 0.3]))) == pytest.approx(0.2 * 0.4 * 0.6)
-    assert _volume(*_cylinder_mesh(0.1, 0.5, segments=64)) == pytest.approx(np.pi * 0.01 * 1.0, rel=0.01)
-    assert _volume(*_sphere_mesh(0.2, segments=64, rings=32)) == pytest.approx(4 / 3 * np.pi * 0.008, rel=0.01)
-    cap = 4 / 3 * np.pi * 0.001 + np.pi * 0.01 * 0.4
-    assert _volume(*_capsule_mesh(0.1, 0.2, segments=64, rings=16)) == pytest.approx(cap, rel=0.01)
+def test_primitive_link_meshes_match_the_collision_geometry_volumes():
+    import coal
+
+    abb = load_robot("abb_irb1410")
+    shapes = [g.geometry for g in abb.collision_model.geometryObjects]
+    assert shapes
+    for geom, kind in [(coal.Box(0.2, 0.4, 0.6), "box"), (coal.Cylinder(0.1, 1.0), "cyl"),
+                       (coal.Sphere(0.2), "sphere"), (coal.Capsule(0.1, 0.4), "capsule"), *[(g, "abb") for g in shapes]]:
+        v, f = _geometry_mesh(geom, kind)
+        # closed, outward, and within 3 % of the exact volume (the mesh is inscribed)
+        assert _volume(v, f) == pytest.approx(geom.computeVolume(), rel=0.03), kind
 
 
 def test_self_collision_detects_a_folded_arm():

@@ -26,6 +26,8 @@ import numpy as np
 import pinocchio as pin
 
 from brrt.errors import BrrtInputError
+from brrt.geometry.meshing import shape_mesh
+from brrt.geometry.scene import Box, Capsule, Cylinder, Sphere
 
 #: The fixed end-effector orientation used for planning (in the base frame): a +90 deg turn about base y, so
 #: the tool's z axis (the approach direction out of the flange) points horizontally forward along base +x,
@@ -67,86 +69,6 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-# ----------------------------------------------------------------------------------------------------------
-# Private primitive triangulation (the robot's own collision primitives; scene obstacles use
-# brrt.geometry.meshing). Every shape is centred at its local origin with its axis along local z (Coal's
-# convention, the same as URDF's).
-# ----------------------------------------------------------------------------------------------------------
-
-
-def _box_mesh(half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    v = corners * np.asarray(half, dtype=np.float64)
-    # Vertex index = 4*ix + 2*iy + iz; outward-facing (counter-clockwise) quads split into two triangles.
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    f = []
-    for a, b, c, d in quads:
-        f += [(a, b, c), (a, c, d)]
-    return v, np.asarray(f, dtype=np.int64)
-
-
-def _revolved_mesh(profile: list[tuple[float, float]], segments: int) -> tuple[np.ndarray, np.ndarray]:
-    """Surface of revolution about z through ``profile`` = [(r, z), ...] from bottom pole to top pole.
-
-    Profile points with r == 0 become single pole vertices.
-    """
-    ang = np.linspace(0.0, _TWO_PI, segments, endpoint=False)
-    verts: list[np.ndarray] = []
-    rings: list[list[int]] = []
-    for r, z in profile:
-        if r == 0.0:
-            rings.append([len(verts)])
-            verts.append(np.array([0.0, 0.0, z]))
-        else:
-            start = len(verts)
-            verts.extend(np.column_stack([r * np.cos(ang), r * np.sin(ang), np.full(segments, z)]))
-            rings.append(list(range(start, start + segments)))
-    faces: list[tuple[int, int, int]] = []
-    for lo, hi in zip(rings[:-1], rings[1:]):
-        for i in range(segments):
-            j = (i + 1) % segments
-            if len(lo) == 1:
-                faces.append((lo[0], hi[i], hi[j]))
-            elif len(hi) == 1:
-                faces.append((lo[i], lo[j], hi[0]))
-            else:
-                faces += [(lo[i], lo[j], hi[j]), (lo[i], hi[j], hi[i])]
-    v = np.asarray(verts, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    return v, _orient_outward(v, f)
-
-
-def _orient_outward(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Flip triangles whose normal points toward the centroid (valid for the star-shaped primitives here)."""
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    n = np.cross(b - a, c - a)
-    centre = v.mean(axis=0)
-    inward = np.einsum("ij,ij->i", n, (a + b + c) / 3.0 - centre) < 0.0
-    f = f.copy()
-    f[inward] = f[inward][:, [0, 2, 1]]
-    return f
-
-
-def _cylinder_mesh(radius: float, half_length: float, segments: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    h = half_length
-    return _revolved_mesh([(0.0, -h), (radius, -h), (radius, h), (0.0, h)], segments)
-
-
-def _sphere_mesh(radius: float, segments: int = 16, rings: int = 10) -> tuple[np.ndarray, np.ndarray]:
-    theta = np.linspace(np.pi, 0.0, rings + 1)  # bottom to top
-    profile = [(0.0 if k in (0, rings) else radius * np.sin(t), radius * np.cos(t)) for k, t in enumerate(theta)]
-    return _revolved_mesh(profile, segments)
-
-
-def _capsule_mesh(radius: float, half_length: float, segments: int = 16, rings: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    t = np.linspace(0.0, np.pi / 2, rings + 1)
-    bottom = [(radius * np.sin(a), -half_length - radius * np.cos(a)) for a in t]
-    top = [(radius * np.cos(a), half_length + radius * np.sin(a)) for a in t]
-    profile = [(0.0 if i == 0 else r, z) for i, (r, z) in enumerate(bottom)]
-    profile += [(0.0 if i == rings else r, z) for i, (r, z) in enumerate(top)]
-    return _revolved_mesh(profile, segments)
-
-
 def _geometry_mesh(geom, what: str) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh (local frame) of one Coal collision geometry."""
     kind = type(geom).__name__
@@ -157,14 +79,15 @@ def _geometry_mesh(geom, what: str) -> tuple[np.ndarray, np.ndarray]:
             t = geom.tri_indices(i)
             f[i] = (t[0], t[1], t[2])
         return v, f
+    # Primitives (Coal's convention, like URDF's and brrt's: centred, axis along local z).
     if kind == "Box":
-        return _box_mesh(np.asarray(geom.halfSide))
+        return shape_mesh(Box(tuple(2.0 * np.asarray(geom.halfSide, dtype=float))), resolution=16)
     if kind == "Cylinder":
-        return _cylinder_mesh(float(geom.radius), float(geom.halfLength))
+        return shape_mesh(Cylinder(float(geom.radius), 2.0 * float(geom.halfLength)), resolution=24)
     if kind == "Sphere":
-        return _sphere_mesh(float(geom.radius))
+        return shape_mesh(Sphere(float(geom.radius)), resolution=24)
     if kind == "Capsule":
-        return _capsule_mesh(float(geom.radius), float(geom.halfLength))
+        return shape_mesh(Capsule(float(geom.radius), 2.0 * float(geom.halfLength)), resolution=24)
     raise BrrtInputError(f"{what}: unsupported collision geometry type {kind}")
 
 
