@@ -65,7 +65,8 @@ class BoxDomain:
 
 @dataclass(frozen=True, eq=False)
 class PlanningProblem:
-    """Start and goal sphere centres and the sampling domain (validated: finite 3-vectors, a sampling domain)."""
+    """Start and goal sphere centres and the sampling domain (validated: finite 3-vectors, a sampling domain;
+    inside it when the domain is convex, i.e. exact)."""
 
     start: np.ndarray
     goal: np.ndarray
@@ -80,8 +81,11 @@ class PlanningProblem:
         object.__setattr__(self, "goal", g)
         if not callable(getattr(self.domain, "sample", None)):
             raise BrrtInputError(f"planning problem domain: {type(self.domain).__name__} has no sample(rng, n) method")
+        # An exact (convex) domain such as a box must hold the endpoints. A voxelized domain (the reach map)
+        # is only where samples come from: its voxel centres were tested by IK, an endpoint in a boundary voxel
+        # may still be reachable by exact IK, which is the caller's check (planning.pipeline, synth_scenes).
         contains = getattr(self.domain, "contains", None)
-        if callable(contains):
+        if callable(contains) and getattr(self.domain, "convex", False):
             inside = np.asarray(contains(np.stack([s, g])), dtype=bool)
             if not inside[0]:
                 raise BrrtInputError(f"planning problem start {s.tolist()} is outside the domain {self.domain!r}")
