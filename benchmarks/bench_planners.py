@@ -1,16 +1,25 @@
-"""Our RRT* (and b-RRT*) vs OMPL's RRTstar / RRTConnect on narrow-passage scenes, same collision checker.
+"""Our RRT* (and b-RRT*) vs OMPL's RRTstar / RRTConnect on narrow-passage problems, same collision checker.
 
-    .venv/bin/python benchmarks/bench_planners.py [--seeds 10] [--time-limit 10] [--out reports]
+    .venv/bin/python benchmarks/bench_planners.py            # full: 3 families x 3 scenes x 2 problems + 2 synthetic, 10 seeds
+    .venv/bin/python benchmarks/bench_planners.py --quick    # 1 scene x 1 problem per family + synthetic, 3 seeds, 3 s limit
 
-Writes ``reports/bench_planners.json`` (per scene and planner: median time to first solution, median tree size,
-success rate, every run), ``reports/bench_planners.md`` (a table, plus our/OMPL time ratios) and
-``reports/bench_planners.log`` (OMPL's benchmark log format, one experiment whose planners are
-``<scene>/<planner>``, readable by ``ompl_benchmark_statistics.py``).
+Problems: for each of the paper's families (``elongated_human``, ``narrow_circular``, ``short_cluttered``),
+``--scenes`` scenes from ``generate_scene(family, default_rng(s))`` and ``--problems`` problems per scene from
+``sample_problems`` with the real ``SceneChecker`` (both ends free, the straight swept segment blocked) and, as the
+reachability predicate, the family's workspace box (no IK: the planner's domain is that box, so every end must lie
+in it); plus two synthetic scenes (``wall_with_hole``, ``box_with_slot``, family ``synthetic``). b-RRT* gets
+oracle bottlenecks: the scene generator's ``passages`` (the synthetic scenes: points through their opening).
+
+Writes ``reports/bench_planners.json`` (per problem and planner: median time to first solution, median tree size,
+success rate, every run; per family and overall: the median-time ratios), ``reports/bench_planners.md`` (tables)
+and ``reports/bench_planners.log`` (OMPL's benchmark log format, one experiment whose planners are
+``<problem>/<planner>``, readable by ``ompl_benchmark_statistics.py``).
 
 OMPL's random generator is process-global and seeded once, so each seed's OMPL runs happen in a fresh
-subprocess (this script with ``--worker``); seeds alternate between OMPL and our planner so machine load drifts
-hit both alike. Times are wall time of the search only (``time.perf_counter``), with the same ``SceneChecker``
-behind every planner. Results are reported, never asserted.
+subprocess (this script with ``--worker``); our planner runs in this process. The two alternate seed by seed
+(even seeds OMPL first, odd seeds ours first) so machine-load drifts hit both alike; the load average is
+recorded. Times are wall time of the search only (``time.perf_counter``), with a fresh ``SceneChecker`` of the
+same scene behind every run (its construction is not timed for anyone). Results are reported, never asserted.
 """
 
 from __future__ import annotations
@@ -18,11 +27,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pickle
 import platform
 import socket
 import subprocess
 import sys
+import tempfile
 import time
+import warnings
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -42,11 +54,12 @@ from brrt.planning import (
 
 STEP = 0.05
 GOAL_BIAS = 0.1
+FAMILIES = ("elongated_human", "narrow_circular", "short_cluttered")
 OMPL_CONFIGS = {  # name -> OmplSettings keyword arguments
     "ompl_RRTstar": {"planner": "RRTstar", "motion": "discrete"},
-    "ompl_RRTstar_exact": {"planner": "RRTstar", "motion": "exact"},
     "ompl_RRTConnect": {"planner": "RRTConnect", "motion": "discrete"},
 }
+OMPL_EXACT = {"ompl_RRTstar_exact": {"planner": "RRTstar", "motion": "exact"}}  # with --exact
 OURS = ("brrt_RRTstar", "brrt_bRRTstar")
 
 
@@ -79,44 +92,38 @@ def box_with_slot() -> tuple[Scene, list[list[float]]]:
     return scene, [[-0.08, 0.0, 0.0], [0.0, 0.0, 0.0], [0.08, 0.0, 0.0]]
 
 
-def _free_point_in(region: Any, checker: SceneChecker, rng: np.random.Generator) -> list[float]:
-    lo, hi = np.asarray(region[0]), np.asarray(region[1])
-    c = 0.5 * (lo + hi)
-    if checker.point_free(c):
-        return c.tolist()
-    for _ in range(10000):
-        p = lo + rng.random(3) * (hi - lo)
-        if checker.point_free(p):
-            return p.tolist()
-    raise RuntimeError("no free point in region")
+def build_cases(n_scenes: int = 3, n_problems: int = 2) -> dict[str, dict[str, Any]]:
+    """name -> {family, scene, start, goal, lo, hi, tool_radius, bottlenecks}; deterministic."""
+    from brrt.scenes.families import generate_scene
+    from brrt.scenes.problems import sample_problems
 
-
-def build_cases() -> dict[str, dict[str, Any]]:
-    """name -> {scene, start, goal, lo, hi, tool_radius, bottlenecks}; deterministic."""
     cases: dict[str, dict[str, Any]] = {}
     lo, hi = [-0.5] * 3, [0.5] * 3
     s, b = wall_with_hole()
-    cases["wall_with_hole"] = dict(scene=s, start=[-0.4, -0.3, -0.2], goal=[0.4, -0.3, -0.2], lo=lo, hi=hi,
-                                   tool_radius=0.02, bottlenecks=b)
+    cases["wall_with_hole"] = dict(family="synthetic", scene=s, start=[-0.4, -0.3, -0.2], goal=[0.4, -0.3, -0.2],
+                                   lo=lo, hi=hi, tool_radius=0.02, bottlenecks=b)
     s, b = box_with_slot()
-    cases["box_with_slot"] = dict(scene=s, start=[-0.4, 0.0, 0.3], goal=[0.4, 0.0, -0.3], lo=lo, hi=hi,
-                                  tool_radius=0.02, bottlenecks=b)
-    try:  # the paper's families, when that module is present
-        from brrt.scenes.families import generate_scene
-    except ImportError:
-        return cases
-    for fam in ("narrow_circular", "elongated_human"):
-        scene = generate_scene(fam, np.random.default_rng(0))
-        m = scene.metadata
-        r = float(m["tool_radius"])
-        ch = SceneChecker(scene, r)
-        rng = np.random.default_rng(1)
-        boxes = np.array([m["workspace"], m["start_region"], m["goal_region"]])  # (3, 2, 3): lo/hi of each
-        cases[f"{fam}_0"] = dict(
-            scene=scene, start=_free_point_in(m["start_region"], ch, rng), goal=_free_point_in(m["goal_region"], ch, rng),
-            lo=boxes[:, 0].min(axis=0).tolist(), hi=boxes[:, 1].max(axis=0).tolist(), tool_radius=r,
-            bottlenecks=m["passages"],
-        )
+    cases["box_with_slot"] = dict(family="synthetic", scene=s, start=[-0.4, 0.0, 0.3], goal=[0.4, 0.0, -0.3],
+                                  lo=lo, hi=hi, tool_radius=0.02, bottlenecks=b)
+    for fam in FAMILIES:
+        for k in range(n_scenes):
+            scene = generate_scene(fam, np.random.default_rng(k), name=f"{fam}_{k}")
+            m = scene.metadata
+            r = float(m["tool_radius"])
+            ws_lo, ws_hi = (np.asarray(v, dtype=float) for v in m["workspace"])
+
+            def in_workspace(P: np.ndarray, ws_lo: np.ndarray = ws_lo, ws_hi: np.ndarray = ws_hi) -> np.ndarray:
+                P = np.asarray(P, dtype=float).reshape(-1, 3)
+                return np.all((P >= ws_lo) & (P <= ws_hi), axis=1)
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # a short scene is reported by the count of problems, not a warning
+                probs = sample_problems(scene, n_problems, np.random.default_rng(100 + k),
+                                        checker=SceneChecker(scene, r), reachable=in_workspace, tool_radius=r)
+            for p in probs:
+                cases[p.id] = dict(family=fam, variant=m["variant"], scene=scene, start=list(p.start),
+                                   goal=list(p.goal), lo=ws_lo.tolist(), hi=ws_hi.tolist(), tool_radius=r,
+                                   bottlenecks=m["passages"])
     return cases
 
 
@@ -140,18 +147,21 @@ def run_ours(case: dict[str, Any], planner: str, seed: int, time_limit: float) -
     }
 
 
-def worker(seed: int, time_limit: float) -> None:
-    """One process, one OMPL seed: every scene and OMPL planner, JSON lines on stdout."""
+def worker(seed: int, time_limit: float, cases_file: str, exact: bool) -> None:
+    """One process, one OMPL seed: every problem and OMPL planner, JSON lines on stdout."""
     from brrt.evaluation.ompl_baseline import OmplSettings, ompl_solve, set_seed_once
 
     set_seed_once(seed + 1)  # OMPL rejects seed 0
-    for name, case in build_cases().items():
+    with open(cases_file, "rb") as fh:
+        cases = pickle.load(fh)
+    configs = {**OMPL_CONFIGS, **(OMPL_EXACT if exact else {})}
+    for name, case in cases.items():
         problem = _problem(case)
-        for pname, kw in OMPL_CONFIGS.items():
+        for pname, kw in configs.items():
             checker = SceneChecker(case["scene"], case["tool_radius"])
             st = OmplSettings(range=STEP, goal_bias=GOAL_BIAS, time_limit_s=time_limit, **kw)
             r = ompl_solve(problem, checker, st)
-            row = {"scene": name, "planner": pname, "seed": seed, "solved": r.solved, "time_s": r.planning_time_s,
+            row = {"case": name, "planner": pname, "seed": seed, "solved": r.solved, "time_s": r.planning_time_s,
                    "tree_size": r.tree_size, "path_length": r.path_length if r.solved else None,
                    "collision_checks": r.collision_checks}
             print(json.dumps(row), flush=True)
@@ -168,7 +178,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "n": len(runs),
         "success": len(ok) / len(runs) if runs else 0.0,
-        # Median over all runs with failures counted at the time limit they used (an upper bound).
+        # Median over all runs with failures counted at the time they used (the limit: an upper bound).
         "median_time_s": _median([r["time_s"] for r in runs]),
         "median_time_solved_s": _median([r["time_s"] for r in ok]),
         "median_tree_size": _median([r["tree_size"] for r in runs]),
@@ -177,87 +187,163 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def write_markdown(path: Path, results: dict[str, Any], meta: dict[str, Any]) -> None:
-    planners = list(OURS) + list(OMPL_CONFIGS)
+def group_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[str], planners: list[str]) -> dict:
+    """Pooled over the problems ``names`` (all their runs): per planner median time / success, and the ratios
+    ours / OMPL RRTstar of the pooled medians and the median over problems of the per-problem median ratios."""
+    out: dict[str, Any] = {"problems": len(names), "planners": {}}
+    for p in planners:
+        rr = [r for n in names for r in runs[n][p]]
+        out["planners"][p] = {"n": len(rr), "median_time_s": _median([r["time_s"] for r in rr]),
+                              "success": float(np.mean([r["solved"] for r in rr])) if rr else 0.0}
+    ref = out["planners"]["ompl_RRTstar"]["median_time_s"]
+    for ours in OURS:
+        mine = out["planners"][ours]["median_time_s"]
+        per = [_median([r["time_s"] for r in runs[n][ours]]) / _median([r["time_s"] for r in runs[n]["ompl_RRTstar"]])
+               for n in names]
+        out[f"{ours}_vs_ompl_RRTstar"] = mine / ref
+        out[f"{ours}_vs_ompl_RRTstar_per_problem_median"] = _median(per)
+        out[f"{ours}_vs_ompl_RRTstar_per_problem_max"] = float(np.max(per))
+    return out
+
+
+def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], cases: dict[str, Any],
+                   meta: dict[str, Any]) -> None:
+    planners = meta["planners"]
+    load = meta["load"]
     lines = [
         "# Planner benchmark: time to first solution",
         "",
-        f"{meta['seeds']} seeds per planner and scene, step {STEP} m, goal bias {GOAL_BIAS}, time limit "
-        f"{meta['time_limit_s']} s, host `{meta['host']}` ({meta['cpus']} CPUs). Same `SceneChecker` behind "
-        "every planner. Median time over all runs (a failure counts as the time it used); tree size = vertices "
-        "when the first path was found.",
+        f"Command: `{meta['command']}` -- took {meta['total_time_s']:.0f} s on host `{meta['host']}` "
+        f"({meta['cpus']} CPUs), {meta['date']}. Load average (1 min) {load['start']:.1f} at the start, "
+        f"{load['end']:.1f} at the end, {load['min']:.1f}-{load['max']:.1f} over the seeds (the machine is shared; "
+        "OMPL and ours alternate seed by seed, so load hits both).",
         "",
-        "| scene | planner | median time (s) | median tree size | success | median path length (m) |",
-        "|---|---|---:|---:|---:|---:|",
+        f"{meta['seeds']} seeds per planner and problem, step {STEP} m, goal bias {GOAL_BIAS}, time limit "
+        f"{meta['time_limit_s']} s. Same `SceneChecker` (exact swept-sphere edges for ours; OMPL's discrete motion "
+        "validator at the tool radius over the same `point_free`) behind every planner. Median time over all "
+        "runs (a failure counts as the time it used); tree size = vertices when the first path was found. "
+        "Problems: `generate_scene` + `sample_problems` (real `SceneChecker`; reachability = the family's "
+        "workspace box, which is also the sampling domain), b-RRT* with the generator's `passages` as oracle "
+        "bottlenecks.",
+        "",
+        "## Ratio of median times, ours / OMPL RRTstar (< 1: ours faster)",
+        "",
+        "| family | problems | runs each | RRT* / OMPL RRTstar (pooled medians) | per-problem ratio: median | "
+        "per-problem ratio: max | b-RRT* / OMPL RRTstar | median s: ours RRT* | median s: OMPL RRTstar | "
+        "success ours / OMPL |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for scene, per in results.items():
+    for g, st in groups.items():
+        pp = st["planners"]
+        lines.append(
+            f"| {g} | {st['problems']} | {meta['seeds']} | **{st['brrt_RRTstar_vs_ompl_RRTstar']:.3f}** | "
+            f"{st['brrt_RRTstar_vs_ompl_RRTstar_per_problem_median']:.3f} | "
+            f"{st['brrt_RRTstar_vs_ompl_RRTstar_per_problem_max']:.3f} | {st['brrt_bRRTstar_vs_ompl_RRTstar']:.3f} | "
+            f"{pp['brrt_RRTstar']['median_time_s']:.4f} | {pp['ompl_RRTstar']['median_time_s']:.4f} | "
+            f"{pp['brrt_RRTstar']['success']:.0%} / {pp['ompl_RRTstar']['success']:.0%} |"
+        )
+    lines += [
+        "",
+        "## Per problem",
+        "",
+        "| problem | family (variant) | planner | median time (s) | median tree size | success | median path length (m) |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for name, per in results.items():
+        c = cases[name]
+        fam = c["family"] + (f" ({c['variant']})" if c.get("variant") else "")
         for p in planners:
             s = per[p]
             pl = "-" if s["median_path_length"] is None else f"{s['median_path_length']:.3f}"
-            lines.append(f"| {scene} | {p} | {s['median_time_s']:.4f} | {s['median_tree_size']:.0f} | "
+            lines.append(f"| {name} | {fam} | {p} | {s['median_time_s']:.4f} | {s['median_tree_size']:.0f} | "
                          f"{s['success']:.0%} | {pl} |")
-    lines += ["", "Ratio of medians, our RRT* time / OMPL RRTstar time (< 1: ours faster):", ""]
-    for scene, per in results.items():
-        lines.append(f"- {scene}: {meta['ratios'][scene]['vs_ompl_RRTstar']:.3f} (vs OMPL RRTstar with our exact "
-                     f"edge check: {meta['ratios'][scene]['vs_ompl_RRTstar_exact']:.3f})")
     path.write_text("\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--time-limit", type=float, default=10.0)
+    ap.add_argument("--seeds", type=int, default=None, help="seeds per problem (default 10; --quick: 3)")
+    ap.add_argument("--time-limit", type=float, default=None, help="seconds per run (default 10; --quick: 3)")
+    ap.add_argument("--scenes", type=int, default=None, help="scenes per family (default 3; --quick: 1)")
+    ap.add_argument("--problems", type=int, default=None, help="problems per scene (default 2; --quick: 1)")
+    ap.add_argument("--quick", action="store_true", help="a small run (smoke test of the whole benchmark)")
+    ap.add_argument("--exact", action="store_true", help="also OMPL RRTstar with our exact edge check")
     ap.add_argument("--out", type=Path, default=Path("reports"))
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--cases-file", default="", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    q = args.quick
+    seeds = args.seeds if args.seeds is not None else (3 if q else 10)
+    time_limit = args.time_limit if args.time_limit is not None else (3.0 if q else 10.0)
+    n_scenes = args.scenes if args.scenes is not None else (1 if q else 3)
+    n_problems = args.problems if args.problems is not None else (1 if q else 2)
     if args.worker:
-        worker(args.seed, args.time_limit)
+        worker(args.seed, time_limit, args.cases_file, args.exact)
         return 0
     from brrt.evaluation.ompl_baseline import write_benchmark_log
 
-    cases = build_cases()
-    runs: dict[str, dict[str, list[dict[str, Any]]]] = {
-        s: {p: [] for p in (*OURS, *OMPL_CONFIGS)} for s in cases
-    }
     t_start = time.time()
-    for seed in range(args.seeds):
-        out = subprocess.run(
-            [sys.executable, __file__, "--worker", "--seed", str(seed), "--time-limit", str(args.time_limit)],
-            check=True, capture_output=True, text=True,
-        ).stdout
-        for line in out.splitlines():
-            if line.startswith("{"):
-                row = json.loads(line)
-                runs[row.pop("scene")][row.pop("planner")].append(row)
-        for name, case in cases.items():
-            for p in OURS:
-                runs[name][p].append(run_ours(case, p, seed, args.time_limit))
+    cases = build_cases(n_scenes, n_problems)
+    ompl_configs = {**OMPL_CONFIGS, **(OMPL_EXACT if args.exact else {})}
+    planners = [*OURS, *ompl_configs]
+    runs: dict[str, dict[str, list[dict[str, Any]]]] = {s: {p: [] for p in planners} for s in cases}
+    loads = [os.getloadavg()[0]]
+    with tempfile.TemporaryDirectory() as tmp:
+        cases_file = str(Path(tmp) / "cases.pkl")
+        with open(cases_file, "wb") as fh:
+            pickle.dump(cases, fh)
+
+        def run_ompl(seed: int) -> None:
+            cmd = [sys.executable, __file__, "--worker", "--seed", str(seed), "--time-limit", str(time_limit),
+                   "--cases-file", cases_file] + (["--exact"] if args.exact else [])
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+            for line in out.splitlines():
+                if line.startswith("{"):
+                    row = json.loads(line)
+                    runs[row.pop("case")][row.pop("planner")].append(row)
+
+        def run_mine(seed: int) -> None:
+            for name, case in cases.items():
+                for p in OURS:
+                    runs[name][p].append(run_ours(case, p, seed, time_limit))
+
+        for seed in range(seeds):
+            first, second = (run_ompl, run_mine) if seed % 2 == 0 else (run_mine, run_ompl)
+            first(seed)
+            loads.append(os.getloadavg()[0])
+            second(seed)
+            loads.append(os.getloadavg()[0])
+            print(f"seed {seed} done ({time.time() - t_start:.0f} s, load {loads[-1]:.1f})", file=sys.stderr)
     total = time.time() - t_start
     results = {s: {p: summarise(r) for p, r in per.items()} for s, per in runs.items()}
-    ratios = {
-        s: {
-            "vs_ompl_RRTstar": per["brrt_RRTstar"]["median_time_s"] / per["ompl_RRTstar"]["median_time_s"],
-            "vs_ompl_RRTstar_exact": per["brrt_RRTstar"]["median_time_s"] / per["ompl_RRTstar_exact"]["median_time_s"],
-        }
-        for s, per in results.items()
-    }
+    fams = [f for f in ("synthetic", *FAMILIES) if any(c["family"] == f for c in cases.values())]
+    groups = {f: group_stats(runs, [n for n, c in cases.items() if c["family"] == f], planners) for f in fams}
+    groups["families (no synthetic)"] = group_stats(runs, [n for n, c in cases.items() if c["family"] in FAMILIES],
+                                                    planners)
+    groups["overall"] = group_stats(runs, list(cases), planners)
+    argv_s = " ".join(sys.argv[1:]) if argv is None else " ".join(argv)
     meta = {
-        "seeds": args.seeds, "time_limit_s": args.time_limit, "step": STEP, "goal_bias": GOAL_BIAS,
+        "command": f".venv/bin/python benchmarks/bench_planners.py {argv_s}".strip(),
+        "seeds": seeds, "time_limit_s": time_limit, "scenes_per_family": n_scenes, "problems_per_scene": n_problems,
+        "step": STEP, "goal_bias": GOAL_BIAS, "reachability": "family workspace box (no IK)",
         "host": socket.gethostname(), "cpus": os.cpu_count(), "python": platform.python_version(),
-        "date": datetime.now().isoformat(timespec="seconds"), "total_time_s": total, "ratios": ratios,
-        "ompl_configs": OMPL_CONFIGS,
+        "date": datetime.now().isoformat(timespec="seconds"), "total_time_s": total,
+        "load": {"start": loads[0], "end": loads[-1], "min": min(loads), "max": max(loads), "samples": loads},
+        "planners": planners, "ompl_configs": ompl_configs,
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench_planners.json").write_text(json.dumps({"meta": meta, "results": results}, indent=1))
-    write_markdown(args.out / "bench_planners.md", results, meta)
+    case_info = {n: {k: (v if k != "scene" else v.name) for k, v in c.items()} for n, c in cases.items()}
+    (args.out / "bench_planners.json").write_text(
+        json.dumps({"meta": meta, "groups": groups, "cases": case_info, "results": results}, indent=1))
+    write_markdown(args.out / "bench_planners.md", results, groups, cases, meta)
     write_benchmark_log(
         args.out / "bench_planners.log",
         experiment="bench_planners",
         planners={f"{s}/{p}": r for s, per in runs.items() for p, r in per.items()},
-        time_limit_s=args.time_limit,
+        time_limit_s=time_limit,
         total_time_s=total,
-        setup=f"scenes: {', '.join(cases)}; step {STEP} m; goal bias {GOAL_BIAS}; seeds 0..{args.seeds - 1}",
+        setup=f"problems: {', '.join(cases)}; step {STEP} m; goal bias {GOAL_BIAS}; seeds 0..{seeds - 1}",
         settings={"range": STEP, "goal_bias": GOAL_BIAS},
     )
     print((args.out / "bench_planners.md").read_text())

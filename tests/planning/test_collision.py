@@ -129,3 +129,61 @@ def test_octree_checker_fcl_backend_agrees_with_coal():
     # Both hold the same occupied voxels (coal's grid and OctoMap keys align at the origin).
     assert (a == b).mean() > 0.95
     assert not fc.point_free(pts[0]) and fc.point_free([0.29, 0.29, 0.29])
+
+
+def _brute_force(c: SceneChecker, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """fcl on every obstacle, no broad phase: the reference for the prefilters."""
+    import fcl
+
+    from brrt.planning.collision import _quat_z_to
+
+    out = []
+    for a, b in zip(A, B):
+        L = float(np.linalg.norm(b - a))
+        if L <= 1e-12:
+            c._sphere.setTranslation(a)
+            probe = c._sphere
+        else:
+            c._capsule_geom.lz = L
+            c._capsule.setQuatRotation(_quat_z_to(*((b - a) / L)))
+            c._capsule.setTranslation(0.5 * (a + b))
+            probe = c._capsule
+        out.append(not any(fcl.collide(probe, o, fcl.CollisionRequest(), fcl.CollisionResult()) for o in c._objects))
+    return np.array(out)
+
+
+def test_oriented_box_prefilter_never_changes_fcls_answer():
+    from brrt.scenes.families import generate_scene
+
+    # A yawed mesh wall with holes (its world AABB is much fatter than the wall) and rotated primitives.
+    scene = generate_scene("narrow_circular", np.random.default_rng(3))
+    r = float(scene.metadata["tool_radius"])
+    c = SceneChecker(scene, r)
+    assert any(o is not None for o in c._obb)
+    lo, hi = (np.asarray(v) for v in scene.metadata["workspace"])
+    rng = np.random.default_rng(0)
+    passages = np.asarray(scene.metadata["passages"])
+    A = np.concatenate([rng.uniform(lo, hi, (600, 3)), passages[rng.integers(0, len(passages), 400)]
+                        + rng.normal(0, 0.04, (400, 3))])
+    B = A + rng.normal(0, 0.04, A.shape)
+    single = np.array([c.segment_free(a, b) for a, b in zip(A, B)])
+    ref = _brute_force(c, A, B)
+    assert np.array_equal(single, ref)
+    assert np.array_equal(c.segments_free(A, B), ref)
+    assert 0.05 < ref.mean() < 0.95
+    pts = np.array([c.point_free(a) for a in A])
+    assert np.array_equal(pts, _brute_force(c, A, A)) and np.array_equal(c.points_free(A), pts)
+    # The prefilter does skip fcl calls away from the wall.
+    n0 = c.n_narrow
+    for a, b in zip(A, B):
+        c.segment_free(a, b)
+    assert c.n_narrow - n0 < 0.9 * len(A)
+
+    q = (0.0, 0.3, 0.2, float(np.sqrt(1 - 0.13)))
+    mixed = Scene((Obstacle("tilted", Box((0.05, 0.4, 0.3)), Pose((0.0, 0.0, 0.0), q)),), name="tilted")
+    c2 = SceneChecker(mixed, TOOL_R)
+    A = rng.uniform(-0.3, 0.3, (800, 3))
+    B = A + rng.normal(0, 0.05, A.shape)
+    ref = _brute_force(c2, A, B)
+    assert np.array_equal(np.array([c2.segment_free(a, b) for a, b in zip(A, B)]), ref)
+    assert np.array_equal(c2.segments_free(A, B), ref)

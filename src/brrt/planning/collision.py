@@ -10,7 +10,13 @@ Two checkers with one interface (:class:`CollisionChecker`):
 Edge checks are *exact* for the swept sphere: the segment ``a -> b`` swept by the sphere is a capsule of the tool
 radius, collided as one object (no discretisation). Before any fcl call, a vectorised numpy broad phase tests the
 query's axis-aligned box against every obstacle's inflated world AABB, so queries far from obstacles cost no fcl
-call at all (fcl calls from Python cost about a microsecond each plus the Python around them).
+call at all (fcl calls from Python cost about a microsecond each plus the Python around them). Obstacles whose
+local frame is rotated also get an oriented-box test (the query's extent along the obstacle's own axes against its
+local box inflated by the tool radius): a separating axis proves the capsule or sphere misses that obstacle, so a
+yawed wall, whose world AABB is far fatter than the wall, costs no fcl call away from it. Both tests are
+conservative (they only ever skip obstacles the tool cannot touch), so every answer is still fcl's exact one. The
+scalar queries (``point_free``/``segment_free``, the planner's and OMPL's callbacks) run these tests on plain
+Python floats (no small numpy arrays) for scenes of up to ``_SCALAR_MAX`` obstacles.
 
 Meshes are triangle *surfaces* to fcl (a sphere entirely inside a closed mesh does not touch it); a path that
 starts outside cannot get inside without crossing the surface, which the edge check catches.
@@ -35,6 +41,7 @@ except ImportError as exc:  # pragma: no cover - the environment always has it
     raise ImportError("brrt.planning.collision needs python-fcl (pip install python-fcl)") from exc
 
 _EPS_LEN = 1e-12
+_SCALAR_MAX = 12  # up to this many obstacles, the scalar broad phase loops in Python; above, one numpy test
 
 
 @runtime_checkable
@@ -55,13 +62,13 @@ class CollisionChecker(Protocol):
     def clearances(self, points: np.ndarray) -> np.ndarray: ...
 
 
-def _quat_z_to(x: float, y: float, z: float) -> np.ndarray:
+def _quat_z_to(x: float, y: float, z: float) -> tuple[float, float, float, float]:
     """Unit quaternion ``(w, x, y, z)`` rotating the local z axis onto the unit vector ``(x, y, z)``."""
     w = 1.0 + z
     if w < 1e-9:
-        return np.array([0.0, 1.0, 0.0, 0.0])
+        return (0.0, 1.0, 0.0, 0.0)
     n = math.sqrt(w * w + x * x + y * y)
-    return np.array([w / n, -y / n, x / n, 0.0])
+    return (w / n, -y / n, x / n, 0.0)
 
 
 def _rotation_z_to(x: float, y: float, z: float) -> np.ndarray:
@@ -76,6 +83,24 @@ def _rotation_z_to(x: float, y: float, z: float) -> np.ndarray:
             [-x, -y, z],
         ]
     )
+
+
+def _obb_separated(o: tuple[float, ...], ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> bool:
+    """Segment a->b lies wholly outside the inflated oriented box ``o`` on one of the box's axes (plain floats)."""
+    cx, cy, cz, r00, r01, r02, r10, r11, r12, r20, r21, r22, e0, e1, e2 = o
+    px, py, pz = ax - cx, ay - cy, az - cz
+    qx, qy, qz = bx - cx, by - cy, bz - cz
+    u = px * r00 + py * r10 + pz * r20
+    v = qx * r00 + qy * r10 + qz * r20
+    if (u > e0 and v > e0) or (u < -e0 and v < -e0):
+        return True
+    u = px * r01 + py * r11 + pz * r21
+    v = qx * r01 + qy * r11 + qz * r21
+    if (u > e1 and v > e1) or (u < -e1 and v < -e1):
+        return True
+    u = px * r02 + py * r12 + pz * r22
+    v = qx * r02 + qy * r12 + qz * r22
+    return (u > e2 and v > e2) or (u < -e2 and v < -e2)
 
 
 def _as_points(points: Any, what: str) -> np.ndarray:
@@ -95,7 +120,15 @@ class _BroadPhaseChecker:
     The narrow phase receives the indices of the obstacles whose inflated AABB the query's box overlaps.
     """
 
-    def __init__(self, tool_radius: float, aabb_lo: np.ndarray, aabb_hi: np.ndarray) -> None:
+    def __init__(
+        self,
+        tool_radius: float,
+        aabb_lo: np.ndarray,
+        aabb_hi: np.ndarray,
+        frames: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] | None = None,
+    ) -> None:
+        """``frames[j]`` (optional): obstacle ``j``'s oriented box ``(rotation, centre, half_extents)`` in world
+        coordinates (local axes are the rotation's columns), or ``None`` where its AABB is all there is."""
         r = float(tool_radius)
         if not math.isfinite(r) or r < 0:
             raise BrrtInputError(f"tool_radius: must be a finite number >= 0, got {tool_radius!r}")
@@ -111,6 +144,28 @@ class _BroadPhaseChecker:
             self._glo = self._lo.min(axis=0)
             self._ghi = self._hi.max(axis=0)
             self._gbox = tuple(float(v) for v in (*self._glo, *self._ghi))
+        # Oriented boxes, inflated like the AABBs, for obstacles whose local axes are not the world axes (an
+        # axis-aligned box's OBB is its AABB: nothing to add). Per obstacle: (cx, cy, cz, 9 rotation entries
+        # row-major, ex, ey, ez) as floats, or None.
+        m = len(self._lo)
+        fr = list(frames) if frames is not None else [None] * m
+        if len(fr) != m:
+            raise ValueError(f"frames: {len(fr)} entries for {m} obstacles")
+        self._obb: list[tuple[float, ...] | None] = []
+        for f in fr:
+            if f is None:
+                self._obb.append(None)
+                continue
+            rot, c, h = (np.asarray(v, dtype=np.float64) for v in f)
+            if np.count_nonzero(np.abs(rot) > 1e-12) == 3:  # a signed permutation: the AABB is exact
+                self._obb.append(None)
+                continue
+            self._obb.append((*c.tolist(), *rot.reshape(9).tolist(), *(h + pad).tolist()))
+        self._any_obb = any(o is not None for o in self._obb)
+        self._boxes = [
+            (*lo_j, *hi_j, o) for lo_j, hi_j, o in zip(self._lo.tolist(), self._hi.tolist(), self._obb)
+        ]
+        self._scalar = m <= _SCALAR_MAX
 
     # -- narrow phase, provided by subclasses -------------------------------------------------------------------
     def _sphere_hits(self, p: np.ndarray, obstacles: list[int]) -> bool:
@@ -121,6 +176,11 @@ class _BroadPhaseChecker:
 
     def _distance(self, p: np.ndarray) -> float:
         raise NotImplementedError
+
+    def _capsule_hits_xyz(self, ax: float, ay: float, az: float, bx: float, by: float, bz: float, length: float,
+                          obstacles: list[int]) -> bool:
+        """:meth:`_capsule_hits` on plain floats (subclasses may avoid the arrays)."""
+        return self._capsule_hits(np.array((ax, ay, az)), np.array((bx, by, bz)), length, obstacles)
 
     # -- broad phase --------------------------------------------------------------------------------------------
     def _candidates(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -133,6 +193,43 @@ class _BroadPhaseChecker:
         ov = ((lo[rows, None, :] <= self._hi) & (hi[rows, None, :] >= self._lo)).all(axis=2)
         return rows, ov
 
+    def _obb_filter(self, ov: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """Clear ``ov[i, j]`` where obstacle ``j``'s inflated oriented box separates it from segment ``A[i]->B[i]``
+        (rows already restricted to the candidates; a point is a segment with ``A is B``)."""
+        if not self._any_obb or len(ov) == 0:
+            return ov
+        for j, o in enumerate(self._obb):
+            if o is None or not ov[:, j].any():
+                continue
+            c = np.array(o[0:3])
+            rot = np.array(o[3:12]).reshape(3, 3)
+            e = np.array(o[12:15])
+            la = (A - c) @ rot
+            lb = la if B is A else (B - c) @ rot
+            sep = ((np.minimum(la, lb) > e) | (np.maximum(la, lb) < -e)).any(axis=1)
+            ov[:, j] &= ~sep
+        return ov
+
+    def _near(self, lx: float, ly: float, lz: float, hx: float, hy: float, hz: float,
+              ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> list[int]:
+        """Obstacles the query box [l, h] (the AABB of segment a->b) may touch: AABB overlap, then the OBB test."""
+        if self._scalar:
+            out = []
+            for j, (l0, l1, l2, h0, h1, h2, o) in enumerate(self._boxes):
+                if lx > h0 or hx < l0 or ly > h1 or hy < l1 or lz > h2 or hz < l2:
+                    continue
+                if o is not None and _obb_separated(o, ax, ay, az, bx, by, bz):
+                    continue
+                out.append(j)
+            return out
+        lo = np.array((lx, ly, lz))
+        hi = np.array((hx, hy, hz))
+        cand = ((lo <= self._hi) & (hi >= self._lo)).all(axis=1).nonzero()[0].tolist()
+        if not self._any_obb:
+            return cand
+        obb = self._obb
+        return [j for j in cand if obb[j] is None or not _obb_separated(obb[j], ax, ay, az, bx, by, bz)]
+
     # -- public interface ---------------------------------------------------------------------------------------
     def point_free(self, p: Any) -> bool:
         """The tool sphere centred at ``p`` touches no obstacle (a scalar fast path: a validity callback)."""
@@ -141,10 +238,14 @@ class _BroadPhaseChecker:
             return True
         x, y, z = float(p[0]), float(p[1]), float(p[2])
         lx, ly, lz, hx, hy, hz = self._gbox
+        self.n_checks += 1
         if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
-            self.n_checks += 1
             return True
-        return bool(self.points_free(np.array([[x, y, z]]))[0])
+        obs = self._near(x, y, z, x, y, z, x, y, z, x, y, z)
+        if not obs:
+            return True
+        self.n_narrow += 1
+        return not self._sphere_hits(np.array((x, y, z)), obs)
 
     def points_free(self, points: Any) -> np.ndarray:
         """Bool mask (N,): the tool sphere centred at each point touches no obstacle."""
@@ -154,6 +255,9 @@ class _BroadPhaseChecker:
         if not self._any:
             return free
         rows, ov = self._candidates(p, p)
+        if self._any_obb:
+            pr = p[rows]
+            ov = self._obb_filter(ov, pr, pr)
         for i, o in zip(rows.tolist(), ov):
             obs = o.nonzero()[0].tolist()
             if obs:
@@ -174,9 +278,7 @@ class _BroadPhaseChecker:
         glx, gly, glz, ghx, ghy, ghz = self._gbox
         if lx > ghx or hx < glx or ly > ghy or hy < gly or lz > ghz or hz < glz:
             return True
-        lo = np.array((lx, ly, lz))
-        hi = np.array((hx, hy, hz))
-        obs = ((lo <= self._hi) & (hi >= self._lo)).all(axis=1).nonzero()[0].tolist()
+        obs = self._near(lx, ly, lz, hx, hy, hz, ax, ay, az, bx, by, bz)
         if not obs:
             return True
         self.n_narrow += 1
@@ -184,7 +286,7 @@ class _BroadPhaseChecker:
         L = math.sqrt(dx * dx + dy * dy + dz * dz)
         if L <= _EPS_LEN:
             return not self._sphere_hits(np.array((ax, ay, az)), obs)
-        return not self._capsule_hits(np.array((ax, ay, az)), np.array((bx, by, bz)), L, obs)
+        return not self._capsule_hits_xyz(ax, ay, az, bx, by, bz, L, obs)
 
     def segments_free(self, a: Any, b: Any) -> np.ndarray:
         """Bool mask (N,): the sphere swept from ``a[i]`` to ``b[i]`` (a capsule) touches no obstacle.
@@ -204,6 +306,9 @@ class _BroadPhaseChecker:
         if len(rows) == 0:
             return free
         oneA, oneB = len(A) == 1, len(B) == 1
+        if self._any_obb:
+            ov = self._obb_filter(ov, A[np.zeros(len(rows), dtype=np.int64)] if oneA else A[rows],
+                                  B[np.zeros(len(rows), dtype=np.int64)] if oneB else B[rows])
         for i, o in zip(rows.tolist(), ov):
             obs = o.nonzero()[0].tolist()
             if not obs:
@@ -244,7 +349,7 @@ class SceneChecker(_BroadPhaseChecker):
         if not isinstance(scene, Scene):
             raise BrrtInputError(f"SceneChecker: expected a Scene, got {type(scene).__name__}")
         self.scene = scene
-        objs, los, his = [], [], []
+        objs, los, his, frames = [], [], [], []
         self._all_primitive = True
         for ob in scene.obstacles:
             geom, local_lo, local_hi = self._geometry(ob.shape, ob.name)
@@ -257,9 +362,10 @@ class SceneChecker(_BroadPhaseChecker):
             h = np.abs(rot) @ h_local
             los.append(c - h)
             his.append(c + h)
+            frames.append((rot, c, h_local))
             if isinstance(ob.shape, Mesh):
                 self._all_primitive = False
-        super().__init__(tool_radius, np.array(los).reshape(-1, 3), np.array(his).reshape(-1, 3))
+        super().__init__(tool_radius, np.array(los).reshape(-1, 3), np.array(his).reshape(-1, 3), frames)
         self._objects = objs  # keep the geometries alive for the manager
         self._manager = fcl.DynamicAABBTreeCollisionManager()
         if objs:
@@ -272,6 +378,9 @@ class SceneChecker(_BroadPhaseChecker):
         self._capsule_geom = fcl.Capsule(self._r_fcl, 1.0)
         self._capsule = fcl.CollisionObject(self._capsule_geom, fcl.Transform())
         self._creq = fcl.CollisionRequest()
+        # One reused result: ``fcl.collide`` returns this call's contact count (what we test) and appends its
+        # contacts to the result, which is emptied after every hit.
+        self._cres = fcl.CollisionResult()
         self._dreq = fcl.DistanceRequest(enable_signed_distance=True)
         self._dcallback = fcl.defaultDistanceCallback
 
@@ -299,9 +408,10 @@ class SceneChecker(_BroadPhaseChecker):
 
     def _sphere_hits(self, p: np.ndarray, obstacles: list[int]) -> bool:
         self._sphere.setTranslation(p)
-        sph, req, objs, collide = self._sphere, self._creq, self._objects, fcl.collide
+        sph, req, res, objs, collide = self._sphere, self._creq, self._cres, self._objects, fcl.collide
         for j in obstacles:
-            if collide(sph, objs[j], req, fcl.CollisionResult()):
+            if collide(sph, objs[j], req, res):
+                res.contacts.clear()
                 return True
         return False
 
@@ -312,9 +422,24 @@ class SceneChecker(_BroadPhaseChecker):
         inv = 1.0 / length
         cap.setQuatRotation(_quat_z_to(float(b[0] - a[0]) * inv, float(b[1] - a[1]) * inv, float(b[2] - a[2]) * inv))
         cap.setTranslation(0.5 * (a + b))
-        req, objs, collide = self._creq, self._objects, fcl.collide
+        req, res, objs, collide = self._creq, self._cres, self._objects, fcl.collide
         for j in obstacles:
-            if collide(cap, objs[j], req, fcl.CollisionResult()):
+            if collide(cap, objs[j], req, res):
+                res.contacts.clear()
+                return True
+        return False
+
+    def _capsule_hits_xyz(self, ax: float, ay: float, az: float, bx: float, by: float, bz: float, length: float,
+                          obstacles: list[int]) -> bool:
+        self._capsule_geom.lz = length
+        cap = self._capsule
+        inv = 1.0 / length
+        cap.setQuatRotation(_quat_z_to((bx - ax) * inv, (by - ay) * inv, (bz - az) * inv))
+        cap.setTranslation(np.array((0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz))))
+        req, res, objs, collide = self._creq, self._cres, self._objects, fcl.collide
+        for j in obstacles:
+            if collide(cap, objs[j], req, res):
+                res.contacts.clear()
                 return True
         return False
 

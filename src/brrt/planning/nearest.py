@@ -17,6 +17,7 @@ class NearestIndex:
     def __init__(self, capacity: int, dim: int = 3) -> None:
         self.capacity = int(capacity)
         self.points = np.empty((self.capacity, dim), dtype=np.float64)
+        self._m2 = np.empty((self.capacity, dim), dtype=np.float64)  # -2 * points: one mat-vec gives -2 p.q
         self._sq = np.empty(self.capacity, dtype=np.float64)
         self._scores = np.empty(self.capacity, dtype=np.float64)
         self.n = 0
@@ -29,14 +30,16 @@ class NearestIndex:
         if i >= self.capacity:
             raise IndexError("NearestIndex is full")
         self.points[i] = p
-        self._sq[i] = float(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+        row = self.points[i]
+        self._m2[i] = row * -2.0
+        self._sq[i] = float(row @ row)
         self.n = i + 1
         return i
 
     def _score(self, q: np.ndarray) -> np.ndarray:
         n = self.n
         s = self._scores[:n]
-        np.matmul(self.points[:n], -2.0 * q, out=s)
+        np.matmul(self._m2[:n], q, out=s)
         s += self._sq[:n]
         return s
 
@@ -49,7 +52,19 @@ class NearestIndex:
         n = self.n
         if k >= n:
             return list(range(n))
-        s = self._score(q)
+        return self._k_best(self._score(q), k)
+
+    def k_nearest_last(self, k: int) -> list[int]:
+        """:meth:`k_nearest` of the query of the last :meth:`nearest` call, reusing its scores (one pass over the
+        tree instead of two when the planner's new point is the sample itself). Valid only until the next
+        :meth:`add`, :meth:`nearest` or :meth:`k_nearest` call."""
+        n = self.n
+        if k >= n:
+            return list(range(n))
+        return self._k_best(self._scores[:n], k)
+
+    @staticmethod
+    def _k_best(s: np.ndarray, k: int) -> list[int]:
         if k <= 4:  # k tiny: repeated argmin beats argpartition (the scores are scratch)
             out = []
             for _ in range(k):

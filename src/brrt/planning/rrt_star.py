@@ -136,12 +136,14 @@ def solve(
 
     index = NearestIndex(max_it + 2)
     P = index.points
+    PT: list[tuple[float, float, float]] = []  # the same positions as plain floats (no small numpy arrays)
     parent: list[int] = []
     cost: list[float] = []
     children: list[list[int]] = []
 
-    def add_vertex(x: np.ndarray, par: int, c: float) -> int:
+    def add_vertex(x: Any, par: int, c: float) -> int:
         i = index.add(x)
+        PT.append((float(x[0]), float(x[1]), float(x[2])))
         parent.append(par)
         cost.append(c)
         children.append([])
@@ -221,62 +223,80 @@ def solve(
     if first is not None and settings.extra_time_s > 0.0:
         deadline = min(deadline, t0 + first[0] + settings.extra_time_s)
     samples = np.empty((0, 3))
+    sample_list: list[list[float]] = []
     it = 0
     message = "iteration budget exhausted"
     perf = time.perf_counter
     sqrt = math.sqrt
     segment_free = checker.segment_free
+    nearest, k_nearest, k_nearest_last = index.nearest, index.k_nearest, index.k_nearest_last
     while it < max_it:
         j = it % _SAMPLE_BLOCK
         if j == 0:
             samples = sampler.sample_n(rng, min(_SAMPLE_BLOCK, max_it - it))
-        x_rand = samples[j]
+            sample_list = samples.tolist()
         it += 1
         if perf() > deadline:
             it -= 1
             message = "time limit reached"
             break
-        i_near = index.nearest(x_rand)
-        dx = x_rand - P[i_near]
-        d = sqrt(float(dx @ dx))
+        i_near = nearest(samples[j])
+        rx, ry, rz = sample_list[j]
+        px, py, pz = PT[i_near]
+        dx, dy, dz = rx - px, ry - py, rz - pz
+        d = sqrt(dx * dx + dy * dy + dz * dz)
         if d <= _TINY:
             continue
-        x_new = P[i_near] + dx * (step / d) if d > step else x_rand.copy()
-        if contains is not None and not bool(contains(x_new[None])[0]):
-            continue
-        nb = index.k_nearest(x_new, k)
+        if d > step:
+            f = step / d
+            x_new = (px + dx * f, py + dy * f, pz + dz * f)
+            if contains is not None and not bool(contains(np.array([x_new]))[0]):
+                continue
+            nb = k_nearest(np.array(x_new), k)
+        else:  # the sample itself: its neighbours come from the scores nearest() just computed
+            x_new = (rx, ry, rz)
+            if contains is not None and not bool(contains(np.array([x_new]))[0]):
+                continue
+            nb = k_nearest_last(k)
         if i_near not in nb:
             nb.append(i_near)
-        diff = P[nb] - x_new
-        Dl = np.sqrt(np.einsum("ij,ij->i", diff, diff)).tolist()
+        nx, ny, nz = x_new
+        Dl = []
+        for m in nb:
+            qx, qy, qz = PT[m]
+            qx -= nx
+            qy -= ny
+            qz -= nz
+            Dl.append(sqrt(qx * qx + qy * qy + qz * qz))
         if min(Dl) <= _TINY:
             continue  # already a vertex
         # Lazy edge checks (each an exact swept-sphere test): the nearest edge first (RRT*'s ObstacleFree
         # (x_nearest, x_new)); then candidates cheaper than it, in cost order, until one is free; then only the
         # neighbours that rewiring would improve.
-        if not segment_free(P[i_near], x_new):
+        if not segment_free(PT[i_near], x_new):
             continue
         known = {i_near: True}
-        cands = sorted((cost[m] + dm, m) for m, dm in zip(nb, Dl))
         best, c_new = i_near, cost[i_near] + Dl[nb.index(i_near)]
-        for c, m in cands:
-            if m == i_near or c >= c_new:
-                break
-            ok = segment_free(P[m], x_new)
-            known[m] = ok
-            if ok:
-                best, c_new = m, c
-                break
+        if len(nb) > 1:
+            cands = sorted((cost[m] + dm, m) for m, dm in zip(nb, Dl))
+            for c, m in cands:
+                if m == i_near or c >= c_new:
+                    break
+                ok = segment_free(PT[m], x_new)
+                known[m] = ok
+                if ok:
+                    best, c_new = m, c
+                    break
         new = add_vertex(x_new, best, c_new)
         if do_rewire:
             for m, dm in zip(nb, Dl):
                 if m != best and c_new + dm < cost[m] - _TINY:
                     ok = known.get(m)
                     if ok is None:
-                        ok = segment_free(P[m], x_new)
+                        ok = segment_free(PT[m], x_new)
                     if ok:
                         reparent(m, new, c_new + dm)
-        ex, ey, ez = float(x_new[0]) - gx, float(x_new[1]) - gy, float(x_new[2]) - gz
+        ex, ey, ez = nx - gx, ny - gy, nz - gz
         dg = sqrt(ex * ex + ey * ey + ez * ez)
         if dg <= goal_radius:
             if dg <= _TINY:
