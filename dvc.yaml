@@ -56,6 +56,76 @@ stages:
       - reports/figures/synth_scenes:
           cache: false
 
+  reachability:
+    cmd: python pipeline/reachability.py
+    deps:
+      - pipeline/reachability.py
+      - pipeline/_stage.py
+      - src/brrt/reachability
+      - src/brrt/robots
+      - src/brrt/config.py
+      - src/brrt/atomic.py
+    params:
+      - robot.name
+      - reachability.resolution
+      - reachability.padding
+      - reachability.z_min
+      - reachability.orientation
+      - reachability.n_restarts
+      - reachability.max_iter
+      - reachability.tol
+      - reachability.rot_tol
+      - reachability.warm_start
+      - reachability.refine_passes
+      - reachability.reach_margin
+      - reachability.base_keepout
+      - reachability.chunks
+      - reachability.seed
+      - paths.data
+      - paths.reports
+    outs:
+      - data/reachability
+    metrics:
+      - reports/reachability.json:
+          cache: false
+    plots:
+      - reports/figures/reachability:
+          cache: false
+
+  label_expert:
+    cmd: python pipeline/label_expert.py
+    deps:
+      - pipeline/label_expert.py
+      - pipeline/_stage.py
+      - src/brrt/labelling
+      - src/brrt/planning
+      - src/brrt/geometry/scene.py
+      - src/brrt/geometry/scene_io.py
+      - src/brrt/geometry/voxel_grid.py
+      - src/brrt/reachability/reach_map.py
+      - src/brrt/config.py
+      - data/synth_scenes
+      - data/reachability/reach_map.npz
+    params:
+      - robot.tool_radius
+      - label_expert.runs_per_problem
+      - label_expert.step
+      - label_expert.time_limit_s
+      - label_expert.max_iterations
+      - label_expert.min_separation
+      - label_expert.clearance_spacing
+      - label_expert.n_labels
+      - label_expert.p_goal
+      - label_expert.seed
+      - label_expert.domain
+      - paths.data
+      - paths.reports
+    outs:
+      - data/labels
+    metrics:
+      - reports/labels.json:
+          cache: false
+
   pretrain:
     cmd: python pipeline/pretrain.py
     deps:

@@ -25,6 +25,21 @@ preprocess:
   voxel_size: 0.01
   self_filter: kinematic
   kinematic_padding: 0.02
+reachability:
+  resolution: 0.02
+  padding: 0.05
+  z_min: 0.0
+  orientation: default
+  n_restarts: 6
+  max_iter: 100
+  tol: 0.0001
+  rot_tol: 0.001
+  warm_start: true
+  refine_passes: 3
+  reach_margin: 0.02
+  base_keepout: true
+  chunks: 4
+  seed: 0
 robot:
   name: ur5
   tool_radius: 0.05
@@ -58,6 +73,18 @@ scene:
   max_tries: 4000
   train_seed: 1
   eval_seed: 2
+label_expert:
+  runs_per_problem: 1
+  step: 0.05
+  time_limit_s: 20.0
+  max_iterations: 20000
+  min_separation: 0.1
+  clearance_spacing: 0.005
+  n_labels: 3
+  p_goal: 0.1
+  seed: 0
+  workers: 2
+  domain: reach_map
 pretrain:
   n_per_class_train: 120
   n_per_class_test: 30

@@ -4,8 +4,10 @@
 defaults:
   - _self_
   - sensor: kinect_v2
+  - reachability: default
   - robot: ur5          # after sensor: a robot may move the camera for its larger workspace
   - scene: default
+  - label_expert: default
   - pretrain: default
   - profile: default
 

@@ -20,7 +20,9 @@ from brrt.settings import (
     SceneSettings,
     SensorSettings,
 )
+from label_expert import LabelExpertSettings  # pipeline/label_expert.py (on sys.path via conftest)
 from brrt.learning.train import PretrainSettings
+from brrt.reachability.reach_map import ReachSettings
 from tests.conftest import REPO, compose
 
 SECTIONS = {
@@ -31,10 +33,14 @@ SECTIONS = {
     "sensor": SensorSettings,
     "preprocess": PreprocessSettings,
     "pretrain": PretrainSettings,
+    "reachability": ReachSettings,
+    "label_expert": LabelExpertSettings,
 }
+# keys a stage reads that do not change its outputs, so dvc.yaml leaves them out on purpose
+NOT_DECLARED = {"label_expert.workers"}
 
 # the stage that reads each section (dvc.yaml must declare every key of it)
-STAGE_OF = {"pretrain": "pretrain"}
+STAGE_OF = {"pretrain": "pretrain", "reachability": "reachability", "label_expert": "label_expert"}
 
 
 def test_committed_params_equal_the_composition_of_conf(tmp_path):
@@ -80,6 +86,8 @@ def test_dvc_yaml_declares_every_setting_the_stage_reads():
         name = STAGE_OF.get(key, "synth_scenes")
         declared = set(stages[name]["params"])
         for f in dataclasses.fields(cls):
+            if f"{key}.{f.name}" in NOT_DECLARED:
+                continue
             assert f"{key}.{f.name}" in declared, f"dvc.yaml {name} does not declare {key}.{f.name}"
 
 

@@ -10,3 +10,5 @@ pretrain:
   n_per_class_test: 3
   views: 1
   epochs: 2
+reachability:
+  resolution: 0.05

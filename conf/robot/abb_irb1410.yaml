@@ -12,3 +12,5 @@ octree:
   resolution: 0.03
 sensor:
   position: [3.0, 0.0, 2.4]   # farther back for the 1.44 m reach
+reachability:
+  resolution: 0.04     # the 1.44 m reach makes a 2 cm sweep take ~10 min

@@ -1,0 +1,71 @@
+"""Time the reach map with and without warm starts, on 1 and 2 worker processes; writes
+``reports/bench_reachability.json``.
+
+    python benchmarks/bench_reachability.py [--robot ur5] [--resolution 0.05] [--out reports/bench_reachability.json]
+
+Each variant is one full :func:`compute_reach_map` run (wall time and this process's CPU time; worker
+processes' CPU is not counted) with the voxel counts it found, so a faster variant that misses voxels shows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from brrt.reachability import ReachSettings, compute_reach_map
+from brrt.robots.catalog import load_robot
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="ur5")
+    ap.add_argument("--resolution", type=float, default=0.05)
+    ap.add_argument("--out", type=Path, default=Path("reports/bench_reachability.json"))
+    args = ap.parse_args(argv)
+
+    robot = load_robot(args.robot)
+    robot.workspace_sphere()  # the cached reach statistics, outside the timings
+    variants = {
+        "warm_1_worker": (dict(warm_start=True), 1),
+        "cold_1_worker": (dict(warm_start=False), 1),
+        "warm_2_workers": (dict(warm_start=True), 2),
+    }
+    runs = {}
+    for name, (kw, workers) in variants.items():
+        s = ReachSettings(resolution=args.resolution, **kw)
+        t, c = time.perf_counter(), time.process_time()
+        m = compute_reach_map(robot, s, workers=workers, progress=False)
+        runs[name] = {
+            "wall_s": round(time.perf_counter() - t, 2),
+            "main_cpu_s": round(time.process_time() - c, 2),
+            "workers": workers,
+            "n_reachable": m.n_reachable,
+            "n_reachable_after_sweep": m.stats["n_reachable_after_sweep"],
+            "n_candidates": m.stats["n_candidates"],
+            "volume_m3": round(m.volume_m3, 5),
+        }
+    result = {
+        "robot": args.robot,
+        "resolution": args.resolution,
+        "runs": runs,
+        "machine": {
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "cpu_count": os.cpu_count(),
+            "load_avg_1min": os.getloadavg()[0],
+        },
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    print(json.dumps(main()["runs"], indent=1))
