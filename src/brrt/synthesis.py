@@ -108,18 +108,21 @@ def _context(settings: SynthSettings) -> dict[str, Any]:
     key = (settings.robot.name,)
     if _WORKER.get("key") != key:
         from brrt.robots.catalog import load_robot
-        from brrt.scenes.problems import ik_reachable
-
         robot = load_robot(settings.robot.name)
         q_home = robot.q_home if settings.robot.home is None else np.asarray(settings.robot.home, dtype=float)
         if len(q_home) != robot.nq:
             raise BrrtInputError(f"config key 'robot.home': expected {robot.nq} joint values, got {len(q_home)}")
         rotation = robot.default_tool_rotation()
+        from brrt.scenes.problems import ik_reachable
+
         _WORKER.update(
             key=key,
             robot=robot,
             q_home=q_home,
             rotation=rotation,
+            # tool-sphere problems as in the paper: IK at the fixed orientation, self-collision free; the whole
+            # arm against the scene is checked (and reported) on the planned trajectory, not here: an arm
+            # posture through a wall's opening is what the narrow_circular family asks for
             reachable=ik_reachable(robot, rotation, q0=q_home),
         )
     return _WORKER
@@ -164,6 +167,7 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
                 min_distance=settings.scene.min_distance,
                 max_tries=settings.scene.max_tries,
                 scene_id=job.scene_id,
+                require_passage=True,  # families with openings: only problems that must pass one of them
             )
         if len(problems) < job.n_problems:
             rejected["problems"] += 1

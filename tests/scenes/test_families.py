@@ -119,10 +119,12 @@ def test_elongated_people_are_person_sized(scenes, params):
         assert 2 <= len(people) <= 4
         for o in people:
             assert isinstance(o.shape, (Capsule, Cylinder))
-            height = o.shape.height + (2 * o.shape.radius if isinstance(o.shape, Capsule) else 0.0)
+            cap = o.shape.radius if isinstance(o.shape, Capsule) else 0.0
+            top = o.pose.position[2] + 0.5 * o.shape.height + cap
             assert params.human_radius[0] <= o.shape.radius <= params.human_radius[1]
-            assert params.human_height[0] - 1e-9 <= height <= params.human_height[1] + 1e-9
-            assert o.pose.position[2] == pytest.approx(0.5 * height)  # standing on the floor
+            assert params.human_height[0] - 1e-9 <= top <= params.human_height[1] + 1e-9
+            # standing on the floor: the straight part starts at z = 0 (a capsule's lower cap is sunk into it)
+            assert o.pose.position[2] - 0.5 * o.shape.height == pytest.approx(0.0, abs=1e-12)
             np.testing.assert_allclose(o.pose.rotation[:, 2], [0, 0, 1], atol=1e-12)  # vertical
     assert variants == {"row", "arc"}
 
@@ -139,7 +141,46 @@ def test_short_cluttered_items_are_low_and_on_the_table(scenes, params):
             assert o.pose.position[2] == pytest.approx(0.5 * h)
         assert any(o.name == "table" for o in sc.obstacles)
         assert any(o.name == "shelf_board" for o in sc.obstacles) == (sc.metadata["variant"] == "shelf")
-    assert shelves == {"shelf", "open"}
+    assert shelves == {"shelf"}  # shelf_probability 1 by default: without a shelf the tool goes over the items
+    open_p = FamilyParams(reach=params.reach, shoulder_height=params.shoulder_height, shelf_probability=0.0)
+    assert _scene("short_cluttered", 0, open_p).metadata["variant"] == "open"
+
+
+def test_short_cluttered_row_items_block_the_way_over_them(scenes, params):
+    """Under the shelf every row item's top is within a tool diameter of the board: no way over an item."""
+    r = params.tool_radius
+    for sc in scenes["short_cluttered"]:
+        board = next(o for o in sc.obstacles if o.name == "shelf_board")
+        underside = board.pose.position[2] - 0.5 * board.shape.size[2]
+        y_row = board.pose.position[1]
+        row = [o for o in sc.obstacles if o.name.startswith("item_") and abs(o.pose.position[1] - y_row) < 1e-12]
+        assert len(row) >= 2
+        for o in row:
+            h = o.shape.size[2] if hasattr(o.shape, "size") else o.shape.height
+            assert h < underside and underside - h < 2 * r, (sc.name, o.name, h, underside)
+        panel = next(o for o in sc.obstacles if o.name == "shelf_panel")  # closes the way over the board
+        assert panel.pose.position[2] + 0.5 * panel.shape.size[2] > params.workspace[1][2]
+
+
+@pytest.mark.parametrize("family", [f for f in FAMILIES if f != "random_clutter"])
+def test_passage_metadata_widths_and_plugs(family, scenes, params):
+    for sc in scenes[family]:
+        m = sc.metadata
+        assert len(m["passage_widths"]) == len(m["passages"])
+        assert all(2 * params.tool_radius < w <= 2 * params.tool_radius + params.gap_margin[1] + 1e-9
+                   for w in m["passage_widths"]), m["passage_widths"]
+        assert len(m["passage_plugs"]) >= len(m["passages"])
+        ch = SceneChecker(sc, params.tool_radius)
+        for pl in m["passage_plugs"]:
+            assert pl["radius"] > params.tool_radius
+            if "path" not in pl:  # only openings out of the workspace may go without one
+                assert pl["a"][0] > params.workspace[1][0], pl
+                continue
+            path = np.asarray(pl["path"])
+            # the path through the opening is free for the tool (checked every 5 mm)
+            dense = np.concatenate([a + (b - a) * np.linspace(0, 1, 1 + int(np.linalg.norm(b - a) / 0.005))[:, None]
+                                    for a, b in zip(path[:-1], path[1:])])
+            assert ch.points_free(dense).all(), (sc.name, pl)
 
 
 def test_narrow_circular_walls_are_meshes_and_cover_the_reach(scenes, params):

@@ -6,15 +6,17 @@ import numpy as np
 import pytest
 
 from brrt.errors import BrrtInputError
-from brrt.geometry.scene import Scene
+from brrt.geometry.scene import Obstacle, Pose, Scene
 from brrt.planning.collision import SceneChecker
 from brrt.scenes.families import FAMILIES, generate_scene
 from brrt.scenes.problems import (
+    PassageConnectivity,
     Problem,
     ProblemSamplingError,
     ProblemSamplingWarning,
     ik_reachable,
     problem_stats,
+    requires_passage,
     sample_problems,
     sampling_regions,
 )
@@ -209,3 +211,117 @@ def test_real_ur5_ik_problems(ur5):
                 q, ok = ur5.ik_position(np.array(pt), rot, q0=ur5.q_home)
                 assert ok
                 np.testing.assert_allclose(ur5.tool_position(q), pt, atol=1e-3)
+
+
+# ------------------------------------------------------------------------------------ passages are required
+PASSAGE_FAMILIES = [f for f in FAMILIES if f != "random_clutter"]
+
+
+def _label_grid(sc, ch, res, plugged: bool):
+    """An independent occupancy grid (its own code, no forced paths) over the regions' box, 6-connected labels."""
+    from scipy import ndimage
+
+    m = sc.metadata
+    boxes = [np.asarray(m[k], dtype=float) for k in ("workspace", "start_region", "goal_region")]
+    lo = np.min([b[0] for b in boxes], axis=0) - res
+    hi = np.max([b[1] for b in boxes], axis=0) + res
+    axes = [np.arange(lo[i] + res / 2, hi[i], res) for i in range(3)]
+    P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    free = ch.points_free(P)
+    if plugged:
+        for pl in m["passage_plugs"]:
+            a, b = np.asarray(pl["a"]), np.asarray(pl["b"])
+            t = np.clip((P - a) @ (b - a) / max((b - a) @ (b - a), 1e-18), 0, 1)
+            free &= np.linalg.norm(P - a - t[:, None] * (b - a), axis=1) > pl["radius"]
+    shape = tuple(len(a) for a in axes)
+    labels, _ = ndimage.label(free.reshape(shape))
+
+    def label_of(q):
+        idx = np.clip(np.floor((np.asarray(q) - lo) / res).astype(int), 0, np.array(shape) - 1)
+        best, lab = np.inf, 0  # nearest labelled voxel centre within 2 voxels
+        for off in np.stack(np.meshgrid(*[np.arange(-2, 3)] * 3, indexing="ij"), -1).reshape(-1, 3):
+            j = idx + off
+            if np.all(j >= 0) and np.all(j < shape) and labels[tuple(j)]:
+                d = np.linalg.norm(lo + res * (j + 0.5) - q)
+                if d < best:
+                    best, lab = d, labels[tuple(j)]
+        return lab
+
+    return label_of
+
+
+@pytest.mark.parametrize("family,res", [("elongated_human", 0.01), ("narrow_circular", 0.015),
+                                        ("short_cluttered", 0.015)])
+def test_required_passage_problems_are_cut_by_the_plugs_on_a_finer_grid(family, res, params, reachable):
+    """With require_passage, every problem is connected with the openings open and cut with them plugged, as an
+    independent finer grid sees (1 cm on one scene, 1.5 cm on the others, against the sampler's 2 cm).
+
+    The independent grid draws no paths through the openings, so it is only sure to see an opening whose free
+    half-width for the tool centre exceeds half its voxel diagonal: the first such scene is used."""
+    for seed in range(20):
+        sc, ch = _setup(family, seed, params)
+        if min(sc.metadata["passage_widths"]) / 2 - params.tool_radius > 0.5 * np.sqrt(3) * res:
+            break
+    probs = _sample(sc, ch, params, reachable, n=5, require_passage=True)
+    assert len(probs) == 5
+    opened, plugged = _label_grid(sc, ch, res, False), _label_grid(sc, ch, res, True)
+    for p in probs:
+        assert opened(p.start) and opened(p.start) == opened(p.goal), p
+        assert plugged(p.start) and plugged(p.goal) and plugged(p.start) != plugged(p.goal), p
+
+
+@pytest.mark.parametrize("family", PASSAGE_FAMILIES)
+def test_most_scenes_give_five_required_passage_problems(family, params, reachable):
+    ok = 0
+    for seed in range(1, 7):
+        sc, ch = _setup(family, seed, params)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ProblemSamplingWarning)
+            probs = _sample(sc, ch, params, reachable, seed=seed, n=5, require_passage=True, max_tries=2000)
+        ok += len(probs) == 5
+        conn = PassageConnectivity(sc, ch)
+        S, G = np.array([p.start for p in probs]).reshape(-1, 3), np.array([p.goal for p in probs]).reshape(-1, 3)
+        assert conn.filter(S, G).all()
+        assert not ch.segments_free(S, G).any()
+    assert ok >= 5, f"{family}: only {ok} of 6 scenes gave 5 required-passage problems"
+
+
+def test_required_passage_sampling_is_deterministic_and_a_subset_of_the_rule(params, reachable):
+    sc, ch = _setup("elongated_human", 3, params)
+    a = _sample(sc, ch, params, reachable, seed=5, n=4, require_passage=True)
+    b = _sample(sc, SceneChecker(sc, params.tool_radius), params, reachable, seed=5, n=4, require_passage=True)
+    assert a == b and len(a) == 4
+    conn = PassageConnectivity(sc, ch)
+    c = _sample(sc, ch, params, reachable, seed=5, n=4, require_passage=True, connectivity=conn)
+    assert c == a  # a prebuilt connectivity gives the same answer
+    assert all(requires_passage(sc, p.start, p.goal, ch) for p in a)
+
+
+def test_require_passage_is_ignored_without_passages(params, reachable):
+    sc, ch = _setup("random_clutter", 1, params)
+    assert _sample(sc, ch, params, reachable, seed=2, require_passage=True) == _sample(sc, ch, params, reachable, seed=2)
+
+
+def test_connectivity_sees_a_way_round_an_unlisted_opening(params):
+    """A wall with two holes: with only one listed as a passage, the other is a way round (not required);
+    with both listed, crossing the wall requires a passage; an end inside a plug requires nothing."""
+    from brrt.scenes.families import plate_with_holes_mesh
+
+    holes = [(0.0, 0.0, 0.08), (0.3, 0.1, 0.08)]  # (y, z) in the wall's plane, radius
+    wall = Obstacle("wall", plate_with_holes_mesh(1.4, 1.0, 0.02, holes, 32), Pose((0.6, 0.0, 0.4)))
+    pts = [[0.6, y, 0.4 + z] for y, z, _ in holes]
+    ws = [[0.3, -0.5, 0.0], [0.9, 0.5, 0.8]]
+
+    def scene(listed):
+        meta = {"family": "narrow_circular", "workspace": ws, "passages": [pts[i] for i in listed],
+                "passage_widths": [0.16 for _ in listed]}
+        return Scene((wall,), name="two_holes", metadata=meta)
+
+    start, goal = [0.4, 0.0, 0.4], [0.8, 0.0, 0.4]
+    one, both = scene([0]), scene([0, 1])
+    ch = SceneChecker(one, 0.05)
+    assert not requires_passage(one, start, goal, ch)
+    conn = PassageConnectivity(both, ch)
+    assert conn.requires_passage(start, goal)
+    assert conn.filter([start, start, pts[0]], [goal, [0.4, 0.3, 0.4], goal]).tolist() == [True, False, False]
+    assert not conn.requires_passage(start, [5.0, 0.0, 0.4])  # outside the grid

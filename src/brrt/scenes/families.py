@@ -6,20 +6,25 @@ along +x) and is a pure function of the ``numpy.random.Generator`` passed in and
 Families
 --------
 ``elongated_human``
-    2-4 person-sized vertical capsules/cylinders (radius 0.12-0.25 m, height 1.5-1.9 m) standing on a floor,
-    consecutive ones leaving a narrow vertical slot (``2 r + gap_margin``) between them. Variant ``row``: a row
-    running outwards from just outside the base keep-out to beyond the reach, start and goal regions on either
-    side of it. Variant ``arc``: people on an arc round the robot at the workspace edge (radii capped so the tool
-    fits both inside and outside within reach), start region inside the arc, goal region outside.
+    2-4 (more where needed to span the workspace) person-sized vertical capsules/cylinders (radius 0.12-0.25 m,
+    height 1.5-1.9 m, a capsule's lower cap sunk into the floor) standing on a floor, consecutive ones leaving a
+    narrow vertical slot (``2 r + gap_margin``) between them. Variant ``row``: a row running outwards from just
+    outside the base keep-out (less than a tool diameter from it) until a person reaches past the workspace's far
+    side, start and goal regions on either side of it. Variant ``arc``: people on an arc round the robot (radii
+    capped so the tool fits both inside and outside within reach) whose end people reach behind the start
+    region's near side, start region inside the arc, goal region outside. Either way, inside the regions' box
+    the only ways across are the slots.
 ``narrow_circular``
     A wall (a triangulated :class:`~brrt.geometry.scene.Mesh` slab, so the openings are true circles up to a
     ``circle_segments``-gon) across the workspace, too large to go round within reach. Variants: ``plate`` (one or
     two circular holes), ``double`` (two parallel walls with laterally offset holes), ``tube`` (one hole continued
     by a thin-walled tube along the wall normal). Start region in front of the wall(s), goal region behind.
 ``short_cluttered``
-    A table top (at the base's z = 0) with a row of low boxes/cylinders (5-20 cm tall) separated by narrow gaps,
-    scattered extra low items, and optionally a shelf board on four legs over the row. Start and goal regions
-    are low, on either side of the row.
+    A table top (at the base's z = 0) with a row of low boxes/cylinders (5-20 cm tall) separated by narrow gaps
+    and spanning the workspace, scattered extra low items, and (``shelf_probability``, 1 by default) a shelf unit
+    over the row: a board whose underside every row item reaches within ``2 r - 2 cm`` of (the tool cannot pass
+    over an item) and a panel above the board up past the workspace top (nor over the shelf). The tool weaves
+    through the gaps under the board. Start and goal regions are low, on either side of the row.
 ``random_clutter``
     5-15 random boxes, cylinders, spheres and capsules with random orientations anywhere in the workspace, on an
     optional floor. No passages and no start/goal regions (problem sampling uses the whole workspace).
@@ -27,7 +32,11 @@ Families
 Metadata (all plain JSON types): ``family``, ``variant``, ``passages`` (list of [x, y, z] points at the
 openings the tool must pass, each with clearance > ``tool_radius`` by construction; only those within 0.85 ``reach``
 of the shoulder are listed), ``start_region`` / ``goal_region`` (``[[lo], [hi]]`` axis-aligned boxes, or ``None``),
-``workspace`` (``[[lo], [hi]]``), ``tool_radius``, ``reach``, ``base_keepout`` (``{"radius", "height"}``).
+``workspace`` (``[[lo], [hi]]``), ``tool_radius``, ``reach``, ``base_keepout`` (``{"radius", "height"}``),
+``passage_widths`` (the opening's width at each of ``passages``: slot width or hole diameter) and
+``passage_plugs`` (every opening the generator made, reachable or not: ``{"a", "b", "radius", "path"}``, the
+opening is closed by the points within ``radius`` of the segment ``a -> b``; ``path``, where given, is a polyline
+through it that is free for the tool), read by :class:`brrt.scenes.problems.PassageConnectivity`.
 
 Nothing intersects the keep-out cylinder ``{x^2 + y^2 < keepout_radius^2, 0 < z < keepout_height}`` around the
 base z-axis; floors and table tops end exactly at z = 0 (the base's mounting plane).
@@ -82,8 +91,8 @@ class FamilyParams:
     item_height: Range = (0.05, 0.20)
     item_footprint: Range = (0.06, 0.20)  # box edge / cylinder diameter
     extra_items: tuple[int, int] = (4, 10)
-    shelf_probability: float = 0.5
-    shelf_height: Range = (0.24, 0.34)  # underside of the shelf board above the table
+    shelf_probability: float = 1.0
+    shelf_height: Range = (0.16, 0.24)  # underside of the shelf board above the table
     table_thickness: float = 0.04
     # random_clutter
     clutter_count: tuple[int, int] = (5, 15)
@@ -113,8 +122,8 @@ class FamilyParams:
         object.__setattr__(self, "narrow_variants", tuple(self.narrow_variants))
         if self.circle_segments < 8:
             raise ConfigError(f"FamilyParams.circle_segments: need >= 8, got {self.circle_segments}")
-        if self.shelf_height[0] < self.item_height[1] + 0.02:
-            raise ConfigError("FamilyParams.shelf_height: the shelf underside must clear the tallest item by 2 cm")
+        if self.item_height[0] > self.shelf_height[0] - 0.01:
+            raise ConfigError("FamilyParams.shelf_height: the shelf underside must be >= 1 cm above the lowest item")
 
     # ----------------------------------------------------------------------------------------------- derived
     @property
@@ -293,43 +302,71 @@ def plate_with_holes_mesh(
 
 
 # ================================================================================================ families
+def _plug(a: Any, b: Any, radius: float, path: list[Any] | None = None) -> dict[str, Any]:
+    """One ``passage_plugs`` entry: the opening is closed by the points within ``radius`` of segment ``a -> b``;
+    ``path`` (optional) is a polyline the tool centre can follow through the opening (free by construction)."""
+    out: dict[str, Any] = {"a": _pt(a), "b": _pt(b), "radius": float(radius)}
+    if path is not None:
+        out["path"] = [_pt(q) for q in path]
+    return out
+
+
 def _people_obstacles(
     rng: np.random.Generator, p: FamilyParams, people: list[tuple[np.ndarray, float]]
-) -> tuple[list[Obstacle], list[list[float]]]:
-    """Floor, one capsule/cylinder per ``(centre_xy, radius)``, and the gap midpoints between consecutive ones."""
+) -> tuple[list[Obstacle], list[list[float]], list[float], list[dict[str, Any]]]:
+    """Floor, one capsule/cylinder per ``(centre_xy, radius)``; the gap midpoints between consecutive ones (those
+    within reach), their widths, and a plug for every gap (a vertical capsule along the slot)."""
     obstacles = [_floor(p)]
+    heights = []
     for i, (c, rad) in enumerate(people):
         h = _u(rng, p.human_height)
+        heights.append(h)
         if rng.random() < 0.5 and h > 2 * rad:
-            shape: Any = Capsule(rad, h - 2 * rad)
+            # a capsule's lower cap is sunk into the floor: a rounded foot would leave a wide way under it
+            shape: Any = Capsule(rad, h - rad)
+            zc = 0.5 * (h - rad)
         else:
-            shape = Cylinder(rad, h)
-        obstacles.append(Obstacle(f"person_{i}", shape, Pose((float(c[0]), float(c[1]), 0.5 * h))))
+            shape, zc = Cylinder(rad, h), 0.5 * h
+        obstacles.append(Obstacle(f"person_{i}", shape, Pose((float(c[0]), float(c[1]), zc))))
     z_pass = p.shoulder_height + 0.25 * p.reach
-    passages = []
-    for (c1, r1), (c2, r2) in zip(people[:-1], people[1:]):
+    passages, widths, plugs = [], [], []
+    for k, ((c1, r1), (c2, r2)) in enumerate(zip(people[:-1], people[1:])):
         d = float(np.linalg.norm(c2 - c1))
-        m = c1 + (c2 - c1) / d * (r1 + 0.5 * (d - r1 - r2))
+        u = (c2 - c1) / d
+        g = d - r1 - r2
+        m = c1 + u * (r1 + 0.5 * g)
         q = np.array([m[0], m[1], z_pass])
+        n = np.array([-u[1], u[0], 0.0])
+        L = max(r1, r2) + p.tool_radius + 0.05
+        top = min(heights[k], heights[k + 1])
+        plugs.append(_plug([m[0], m[1], -p.floor_thickness], [m[0], m[1], top], 0.5 * g, [q - L * n, q + L * n]))
         if _within_reach(q, p):
             passages.append(_pt(q))
-    return obstacles, passages
+            widths.append(float(g))
+    return obstacles, passages, widths, plugs
 
 
 def _human_row(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any]:
-    """People in a row running outwards from the robot; start and goal on either side of the row."""
+    """People in a row running outwards from the robot; start and goal on either side of the row.
+
+    The row starts at the base keep-out (the first person less than a tool diameter from it) and ends with a
+    person reaching past the workspace's far side, so inside the workspace the only ways across are the gaps.
+    """
     R, r = p.reach, p.tool_radius
     y_row = float(rng.uniform(-0.12, 0.12)) * R
     n_target = _ui(rng, p.human_count)
     n_max = int(p.human_count[1])
+    x_far = p.workspace[1][0] + 2 * r + 0.03  # the last person reaches past this x
     people: list[tuple[np.ndarray, float]] = []
     rad = _u(rng, p.human_radius)
     d0 = p.keepout_radius + rad + float(rng.uniform(0.005, 0.03))
     people.append((np.array([math.sqrt(max(d0 * d0 - y_row * y_row, 0.0)), y_row]), rad))
-    while len(people) < n_max:
+    while True:
         c_prev, rad_prev = people[-1]
-        end = float(np.linalg.norm(c_prev)) + rad_prev
-        if len(people) >= n_target and end > 1.02 * R:
+        beyond = c_prev[0] + rad_prev > x_far
+        if beyond and len(people) >= n_target:
+            break
+        if len(people) >= n_max + 4:  # pragma: no cover - a person covers >= 2 human_radius[0] + 2 r of the row
             break
         for _ in range(50):
             rad_new = _u(rng, p.human_radius)
@@ -344,22 +381,28 @@ def _human_row(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any]:
         else:  # pragma: no cover - the geometry above always leaves room
             break
         people.append((c_new, rad_new))
-    obstacles, passages = _people_obstacles(rng, p, people)
+    obstacles, passages, widths, plugs = _people_obstacles(rng, p, people)
     z_lo, z_hi = r + 0.02, p.shoulder_height + 0.6 * R
     R6 = 0.6 * R
     return {
         "obstacles": obstacles,
         "variant": "row",
         "passages": passages,
+        "passage_widths": widths,
+        "passage_plugs": plugs,
         "start_region": _region([0.3 * R, -R6, z_lo], [0.95 * R, y_row - 0.06, z_hi]),
         "goal_region": _region([0.3 * R, y_row + 0.06, z_lo], [0.95 * R, R6, z_hi]),
     }
 
 
 def _human_arc(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any] | None:
-    """People standing on an arc round the robot at the workspace edge; start inside the arc, goal outside.
+    """People standing on an arc round the robot; start inside the arc (near the base), goal outside.
 
-    Returns None where the reach leaves no room for a person between the two regions (small robots)."""
+    The arc is long enough that both end people reach behind the start region's near side (``x`` below the
+    keep-out radius), so round the ends is no way from inside to outside within the regions' box. Returns None
+    where the reach leaves no room for a person between the two regions (small robots) or the people
+    (``human_count``) cannot span the arc.
+    """
     R, r = p.reach, p.tool_radius
     inner_min = p.keepout_radius + 2 * r + 0.03  # room for the tool between the base and the people
     outer_max = 0.8 * R - 2 * r  # room for the tool behind the people, within reach
@@ -367,22 +410,35 @@ def _human_arc(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any] | No
     if rad_hi < p.human_radius[0]:
         return None
     rho = float(rng.uniform(inner_min + rad_hi, max(inner_min + rad_hi, outer_max - rad_hi)))
-    n = _ui(rng, p.human_count)
-    radii = [_u(rng, (p.human_radius[0], rad_hi)) for _ in range(n)]
-    gaps = [2 * r + _u(rng, p.gap_margin) for _ in range(n - 1)]
-    steps = [2.0 * math.asin(min(1.0, (radii[i] + gaps[i] + radii[i + 1]) / (2 * rho))) for i in range(n - 1)]
-    while sum(steps) > 0.9 * math.pi and len(steps) > 1:  # never close round the robot
-        steps.pop(), radii.pop(), gaps.pop()
-    centre = float(rng.uniform(-0.2, 0.2))
-    ang = centre - 0.5 * sum(steps) + np.concatenate([[0.0], np.cumsum(steps)])
-    people = [(rho * np.array([math.cos(a), math.sin(a)]), rad) for a, rad in zip(ang, radii)]
-    obstacles, passages = _people_obstacles(rng, p, people)
+    x_cut = p.keepout_radius - 0.05  # each end person's tool-inflated disc reaches below this x
+
+    def need(rad: float) -> float:  # smallest |angle| at which a person of radius rad reaches x_cut
+        return math.acos(max(-1.0, min(1.0, (x_cut + rad + r) / rho)))
+
+    people: list[tuple[np.ndarray, float]] = []
+    for _ in range(20):
+        rad = _u(rng, (p.human_radius[0], rad_hi))
+        ang = [-need(rad) - float(rng.uniform(0.0, 0.1))]
+        radii = [rad]
+        while ang[-1] < need(radii[-1]) and len(radii) < int(p.human_count[1]):
+            rad_new = _u(rng, (p.human_radius[0], rad_hi))
+            gap = 2 * r + _u(rng, p.gap_margin)
+            ang.append(ang[-1] + 2.0 * math.asin(min(1.0, (radii[-1] + gap + rad_new) / (2 * rho))))
+            radii.append(rad_new)
+        if ang[-1] >= need(radii[-1]) and len(radii) >= int(p.human_count[0]) and ang[-1] - ang[0] < 0.9 * 2 * math.pi:
+            people = [(rho * np.array([math.cos(a), math.sin(a)]), rr) for a, rr in zip(ang, radii)]
+            break
+    if not people:
+        return None
+    obstacles, passages, widths, plugs = _people_obstacles(rng, p, people)
     z_lo, z_hi = r + 0.02, p.shoulder_height + 0.6 * R
     inner = rho - rad_hi - r - 0.01
     return {
         "obstacles": obstacles,
         "variant": "arc",
         "passages": passages,
+        "passage_widths": widths,
+        "passage_plugs": plugs,
         "start_region": _region([p.keepout_radius, -0.7 * inner, z_lo], [inner, 0.7 * inner, z_hi]),
         "goal_region": _region([rho + rad_hi + r + 0.01, -0.5 * R, z_lo], [0.95 * R, 0.5 * R, z_hi]),
     }
@@ -423,6 +479,9 @@ def _narrow_circular(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
 
     obstacles = [_floor(p)]
     passages = []
+    widths: list[float] = []
+    plugs: list[dict[str, Any]] = []
+    ext = 0.5 * t + r + 0.05  # a path through a hole runs this far either side of the wall's mid-plane
     shift = y_half * abs(math.tan(yaw)) / max(math.cos(yaw), 1e-9)  # x change of a wall across the regions
     if variant == "double":
         d1 = float(rng.uniform(0.42, 0.47)) * R
@@ -438,6 +497,12 @@ def _narrow_circular(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
             holes.append((u, z, hr))
             obstacles.append(wall(f"wall_{i}", d, [(u, z, hr)]))
             passages.append(hole_point(d, u, z))
+            widths.append(2 * hr)
+        dm = 0.5 * (d1 + d2)  # mid-plane between the walls: free by construction
+        (ua, za, _), (ub, zb, _) = holes
+        path = [hole_point(d1 - ext, ua, za), hole_point(dm, ua, za), hole_point(dm, ub, zb), hole_point(d2 + ext, ub, zb)]
+        for (u, z, hr), d in zip(holes, (d1, d2)):
+            plugs.append(_plug(hole_point(d, u, z), hole_point(d, u, z), hr, path))
         near, far = d1 - 0.5 * t, d2 + 0.5 * t
     else:
         d = float(rng.uniform(*((0.42, 0.48) if variant == "tube" else (0.45, 0.55)))) * R
@@ -451,6 +516,10 @@ def _narrow_circular(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
                 holes.append((u, z, hr))
         obstacles.append(wall("wall_0", d, holes))
         passages += [hole_point(d, u, z) for u, z, _ in holes]
+        widths += [2 * hr for _, _, hr in holes]
+        for u, z, hr in holes:
+            q = hole_point(d, u, z)
+            plugs.append(_plug(q, q, hr, [hole_point(d - ext, u, z), hole_point(d + ext, u, z)]))
         near, far = d - 0.5 * t, d + 0.5 * t
         if variant == "tube":  # the tube starts in the wall and runs away from the robot
             (u, z, hr) = holes[0]
@@ -459,21 +528,33 @@ def _narrow_circular(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
             mid = d - 0.5 * t + 0.5 * length
             obstacles.append(Obstacle("tube", tube, Pose(_pt(hole_point(mid, u, z)), _yaw_quat(yaw))))
             passages.append(hole_point(mid, u, z))
+            widths.append(2 * hr)
             far = d - 0.5 * t + length
+            q = hole_point(mid, u, z)  # the tube's plug; the path runs through the hole and the whole tube
+            plugs[0]["path"] = [_pt(hole_point(d - ext, u, z)), _pt(hole_point(far + r + 0.05, u, z))]
+            plugs.append(_plug(q, q, hr, plugs[0]["path"]))
     z_lo, z_hi = r + 0.02, p.shoulder_height + 0.6 * R
     pad = r + 0.01
     start = _region([0.2 * R, -y_half, z_lo], [near / math.cos(yaw) - shift - pad, y_half, z_hi])
     goal = _region([far / math.cos(yaw) + shift + pad, -y_half, z_lo], [0.95 * R, y_half, z_hi])
+    keep = [i for i, q in enumerate(passages) if _within_reach(q, p)]
     return {
         "obstacles": obstacles,
         "variant": variant,
-        "passages": [_pt(q) for q in passages if _within_reach(q, p)],
+        "passages": [_pt(passages[i]) for i in keep],
+        "passage_widths": [float(widths[i]) for i in keep],
+        "passage_plugs": plugs,
         "start_region": start,
         "goal_region": goal,
     }
 
 
 def _short_cluttered(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any]:
+    """Low items on a table; variant ``shelf`` (probability ``shelf_probability``): the row of items stands in
+    the open bottom compartment of a shelf unit (a board over the row, a panel above the board up past the
+    workspace top, both spanning the table's length). Every row item reaches within ``2 r - 2 cm`` of the board's
+    underside, so the tool cannot pass over an item: the only ways from one side of the row to the other are
+    the gaps between items. Variant ``open``: the row without the shelf (the tool can go over the items)."""
     R, r = p.reach, p.tool_radius
     tt = p.table_thickness
     x_tab = (0.2 * R, 1.15 * R)
@@ -482,16 +563,25 @@ def _short_cluttered(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
         Obstacle("table", Box((x_tab[1] - x_tab[0], 2 * y_tab, tt)), Pose((0.5 * sum(x_tab), 0.0, -0.5 * tt)))
     ]
     shelf = bool(rng.random() < p.shelf_probability)
-    shelf_z = _u(rng, p.shelf_height) if shelf else math.inf
+    # room for the tool under the board (a 4 cm layer for its centre) whatever the tool size
+    shelf_z = max(_u(rng, p.shelf_height), 2 * r + 0.04) if shelf else math.inf
     max_h = min(p.item_height[1], shelf_z - 0.02)
+    # row items under a shelf: their tops within (2 r - 2 cm) of the board's underside, and below it
+    # (where item_height allows: otherwise as tall as it allows, and the tool may pass over some)
+    hi_h = min(p.item_height[1], shelf_z - 0.01)
+    row_h = (min(hi_h, max(p.item_height[0], shelf_z - 2 * r + 0.02)), hi_h) if shelf else (p.item_height[0], max_h)
     y_row = float(rng.uniform(-0.08, 0.08)) * R
-    x = 0.3 * R + float(rng.uniform(0.0, 0.05)) * R
+    ws_lo, ws_hi = p.workspace
+    # the row starts before the workspace's near side (the first item's inflated footprint reaches past it) and
+    # ends past its far side, clear of the keep-out
+    x = max(x_tab[0] + 0.01, p.keepout_radius + 0.01, ws_lo[0] - 2 * r + 0.01 - float(rng.uniform(0.0, 0.03)) * R)
+    x_end = ws_hi[0] + 2 * r + 0.03
     row: list[tuple[float, float, float]] = []  # (x_centre, half_x, half_y) footprints along the row
-    gaps: list[tuple[float, float]] = []  # (x_lo, x_hi) of the gaps
+    gaps: list[tuple[float, float, float]] = []  # (x_lo, x_hi, lower item top) of the gaps
     items = []
-    prev_end = None
+    prev_end, prev_h = None, 0.0
     while True:
-        h = _u(rng, (p.item_height[0], max_h))
+        h = _u(rng, row_h)
         if rng.random() < 0.5:
             sx, sy = _u(rng, p.item_footprint), _u(rng, p.item_footprint)
             shape: Any = Box((sx, sy, h))
@@ -503,17 +593,16 @@ def _short_cluttered(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
             xc = x + hx
         else:
             g = 2 * r + _u(rng, p.gap_margin)
-            gaps.append((prev_end, prev_end + g))
+            gaps.append((prev_end, prev_end + g, min(prev_h, h)))
             xc = prev_end + g + hx
-        if xc - hx > 0.98 * R and len(row) >= 2:
-            if gaps:
-                gaps.pop()
-            break
         row.append((xc, hx, hy))
         items.append(Obstacle(f"item_{len(items)}", shape, Pose((xc, y_row, 0.5 * h))))
-        prev_end = xc + hx
+        prev_end, prev_h = xc + hx, h
+        if prev_end > x_end and len(row) >= 2:
+            break
     band = max(hy for _, _, hy in row)
-    # scattered extra items, clear of the row band, the keep-out, each other and the table edge
+    w = band + float(rng.uniform(0.08, 0.15)) if shelf else band  # half-depth of the shelf unit
+    # scattered extra items, clear of the row band (and the shelf), the keep-out, each other and the table edge
     placed: list[tuple[float, float, float]] = []
     n_extra = _ui(rng, p.extra_items)
     for _ in range(400):
@@ -528,7 +617,7 @@ def _short_cluttered(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
         else:
             rad = 0.5 * _u(rng, p.item_footprint)
             shape, rho, quat = Cylinder(rad, h), rad, (0.0, 0.0, 0.0, 1.0)
-        if abs(cy - y_row) < band + rho + 2 * r + 0.03:
+        if abs(cy - y_row) < max(band, w) + 2 * r + 0.035 + rho:  # clear of the row, the shelf and its paths
             continue
         if math.hypot(cx, cy) < p.keepout_radius + rho + 0.01 or abs(cy) + rho > y_tab or cx - rho < x_tab[0]:
             continue
@@ -539,25 +628,45 @@ def _short_cluttered(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
     obstacles += items
     if shelf:
         bt = 0.02
-        w = band + float(rng.uniform(0.08, 0.15))
-        x0, x1 = row[0][0] - row[0][1] - 0.05, 1.1 * R
+        x0 = max(row[0][0] - row[0][1] - 0.03, x_tab[0])
+        x0 = max(x0, math.sqrt(max(0.0, p.keepout_radius**2 - max(0.0, abs(y_row) - w) ** 2)) + 0.01)
+        x1 = x_tab[1] - 0.02
         obstacles.append(
             Obstacle("shelf_board", Box((x1 - x0, 2 * w, bt)), Pose((0.5 * (x0 + x1), y_row, shelf_z + 0.5 * bt)))
+        )
+        top = ws_hi[2] + 0.1
+        pt = 0.02
+        obstacles.append(
+            Obstacle("shelf_panel", Box((x1 - x0, pt, top - shelf_z - bt)),
+                     Pose((0.5 * (x0 + x1), y_row, 0.5 * (top + shelf_z + bt))))
         )
         leg = 0.03
         for i, (lx, ly) in enumerate([(x0, -w), (x0, w), (x1, -w), (x1, w)]):
             lx_c = lx + (0.5 * leg if lx == x0 else -0.5 * leg)
             ly_c = y_row + ly + (0.5 * leg if ly < 0 else -0.5 * leg)
             obstacles.append(Obstacle(f"shelf_leg_{i}", Box((leg, leg, shelf_z)), Pose((lx_c, ly_c, 0.5 * shelf_z))))
-    z_pass = r + 0.015
-    passages = [_pt((0.5 * (a + b), y_row, z_pass)) for a, b in gaps]
-    passages = [q for q in passages if _within_reach(np.asarray(q), p)]
-    z_lo, z_hi = r + 0.01, min(0.16, shelf_z - r - 0.01)
+    # passage points low in the gaps (under a shelf: midway between table and board)
+    z_pass = 0.5 * shelf_z if shelf else r + 0.015
+    passages, widths, plugs = [], [], []
+    L = w + r + 0.03  # a path through a gap runs from in front of the row (or shelf) to behind it
+    for a, b, h_low in gaps:
+        q = np.array([0.5 * (a + b), y_row, z_pass])
+        top = shelf_z if shelf else h_low
+        clear = not shelf or q[0] < x_tab[1] - 0.02 - 0.03 - r - 0.01  # the far shelf legs
+        plugs.append(_plug([q[0], y_row, -tt], [q[0], y_row, top], 0.5 * (b - a),
+                           [q - [0.0, L, 0.0], q + [0.0, L, 0.0]] if clear else None))
+        if _within_reach(q, p):
+            passages.append(_pt(q))
+            widths.append(float(b - a))
+    z_lo = r + 0.01
+    z_hi = (shelf_z + 0.15) if shelf else 0.16
     edge = band + r + 0.01
     return {
         "obstacles": obstacles,
         "variant": "shelf" if shelf else "open",
         "passages": passages,
+        "passage_widths": widths,
+        "passage_plugs": plugs,
         "start_region": _region([0.3 * R, -0.6 * R, z_lo], [0.95 * R, y_row - edge, z_hi]),
         "goal_region": _region([0.3 * R, y_row + edge, z_lo], [0.95 * R, 0.6 * R, z_hi]),
     }
@@ -617,6 +726,8 @@ def generate_scene(
         "family": family,
         "variant": built["variant"],
         "passages": built["passages"],
+        "passage_widths": built.get("passage_widths", []),
+        "passage_plugs": built.get("passage_plugs", []),
         "start_region": built["start_region"],
         "goal_region": built["goal_region"],
         "workspace": [_pt(lo), _pt(hi)],

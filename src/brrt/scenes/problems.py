@@ -153,6 +153,9 @@ def sample_problems(
     scene_id: str | None = None,
     batch: int = 64,
     strict: bool = False,
+    require_passage: bool = False,
+    passage_resolution: float = 0.02,
+    connectivity: "PassageConnectivity | None" = None,
 ) -> list[Problem]:
     """Up to ``n`` problems in ``scene``; deterministic given ``rng``'s state (and deterministic callables).
 
@@ -163,6 +166,11 @@ def sample_problems(
     checks run cheapest first, each only on the survivors of the previous one. ``max_tries`` (default
     ``max(2000, 500 n)``) bounds the number of candidate pairs. See the module docstring for the shortfall
     policy. Problem ids are ``f"{scene_id}-{k:03d}"`` (``scene_id`` defaults to ``scene.name``).
+
+    ``require_passage=True`` also keeps only pairs that can be joined only through one of the scene's passages
+    (:class:`PassageConnectivity` at ``passage_resolution``, built once, on the first pair that gets that far,
+    from ``checker`` -- or pass a prebuilt ``connectivity``); it runs after the blocked-segment test and before
+    reachability. A scene with no passages in its metadata (random clutter) ignores it.
     """
     if not isinstance(scene, Scene):
         raise BrrtInputError(f"sample_problems: expected a Scene, got {type(scene).__name__}")
@@ -184,6 +192,18 @@ def sample_problems(
     family = str((scene.metadata or {}).get("family", "unknown"))
     found: list[Problem] = []
     tries = 0
+    conn = connectivity
+    use_passages = bool(require_passage) and (
+        bool((scene.metadata or {}).get("passages")) or bool((scene.metadata or {}).get("passage_plugs"))
+        or (conn is not None and conn.has_passages)
+    )
+
+    def passage_test(i: np.ndarray) -> np.ndarray:
+        nonlocal conn
+        if conn is None:
+            conn = PassageConnectivity(scene, checker, resolution=passage_resolution)
+        return conn.filter(S[i], G[i])
+
     while len(found) < n and tries < max_tries:
         m = min(int(batch), max_tries - tries)
         tries += m
@@ -195,6 +215,7 @@ def sample_problems(
         for test in (
             lambda i: np.asarray(checker.points_free(S[i]), dtype=bool) & np.asarray(checker.points_free(G[i]), bool),
             lambda i: ~_segments_free(checker, S[i], G[i]),
+            *((passage_test,) if use_passages else ()),
             lambda i: np.asarray(reachable(np.concatenate([S[i], G[i]])), dtype=bool).reshape(2, -1).all(axis=0),
         ):
             if len(idx) == 0:
@@ -216,7 +237,8 @@ def sample_problems(
     if len(found) < n:
         msg = (
             f"scene {sid!r} ({family}): found {len(found)} of {n} problems in {max_tries} tries "
-            f"(free, reachable, >= {min_distance} m apart, straight segment blocked)"
+            f"(free, reachable, >= {min_distance} m apart, straight segment blocked"
+            + (", only through a passage)" if use_passages else ")")
         )
         if strict:
             raise ProblemSamplingError(msg)
@@ -273,3 +295,201 @@ def problem_stats(problems: Sequence[Problem]) -> dict[str, Any]:
         "distance_min": stat(np.min),
         "distance_max": stat(np.max),
     }
+
+
+# ------------------------------------------------------------------------------------------ passage necessity
+Plug = tuple[np.ndarray, np.ndarray, float, "np.ndarray | None"]
+
+
+def _passage_plugs(scene: Scene, checker: Any) -> list[Plug]:
+    """``(a, b, radius, path)`` capsules that close the scene's openings, from its metadata.
+
+    ``passage_plugs`` (``[{"a": [x, y, z], "b": [x, y, z], "radius": rho, "path": [[x, y, z], ...]}, ...]``:
+    every opening the generator made, reachable or not, each closed by the points within ``rho`` of the segment
+    ``a -> b``; ``path``, optional, a polyline through the opening that is free for the tool by construction)
+    where the scene has it; else a ball of radius ``passage_widths[i] / 2`` round each of the ``passages``; else (older scenes) a
+    ball round each passage whose radius is its distance to the nearest obstacle surface (clearance + tool
+    radius, from ``checker.clearances``).
+    """
+    meta = scene.metadata or {}
+    plugs = meta.get("passage_plugs")
+    what = f"scene {scene.name!r} metadata"
+    if plugs is not None:
+        out = []
+        for i, pl in enumerate(plugs):
+            try:
+                a = np.asarray(_xyz(pl["a"], f"{what} 'passage_plugs'[{i}].a"))
+                b = np.asarray(_xyz(pl["b"], f"{what} 'passage_plugs'[{i}].b"))
+                rad = float(pl["radius"])
+                path = pl.get("path")
+                path = None if path is None else np.array(
+                    [_xyz(q, f"{what} 'passage_plugs'[{i}].path") for q in path], dtype=float).reshape(-1, 3)
+            except (KeyError, TypeError, AttributeError) as exc:
+                raise BrrtInputError(f"{what} 'passage_plugs'[{i}]: expected {{'a', 'b', 'radius'}}, got {pl!r}") from exc
+            if not (math.isfinite(rad) and rad > 0):
+                raise BrrtInputError(f"{what} 'passage_plugs'[{i}].radius: expected a positive number, got {rad!r}")
+            out.append((a, b, rad, path))
+        return out
+    P = np.asarray(meta.get("passages") or np.zeros((0, 3)), dtype=float).reshape(-1, 3)
+    if len(P) == 0:
+        return []
+    widths = meta.get("passage_widths")
+    if widths is not None:
+        if len(widths) != len(P):
+            raise BrrtInputError(f"{what}: {len(widths)} 'passage_widths' for {len(P)} 'passages'")
+        radii = 0.5 * np.asarray(widths, dtype=float)
+    else:
+        radii = np.asarray(checker.clearances(P), dtype=float) + float(getattr(checker, "tool_radius", 0.0))
+    return [(p, p, float(rho), None) for p, rho in zip(P, radii) if math.isfinite(rho) and rho > 0]
+
+
+def _segment_distances(P: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    L2 = float(ab @ ab)
+    if L2 <= 0.0:
+        return np.linalg.norm(P - a, axis=1)
+    t = np.clip((P - a) @ ab / L2, 0.0, 1.0)
+    return np.linalg.norm(P - a - t[:, None] * ab, axis=1)
+
+
+class PassageConnectivity:
+    """Which start/goal pairs of a scene can only be joined through one of its passages (cached per scene).
+
+    On a grid of voxel centres over ``bounds`` (default: the box round the scene's ``workspace``,
+    ``start_region`` and ``goal_region``, padded by one voxel) at ``resolution``, a voxel is *free* when the tool
+    sphere centred there touches nothing (``checker.points_free``, vectorized: about 80k points, 0.06-0.3 s for
+    the UR5 families on this project's machine). Every opening of the scene is then *plugged* (see
+    :func:`_passage_plugs`: the voxels within the opening's half-width of its centre or axis are blocked) and the
+    free voxels of both grids are split into 6-connected components (``scipy.ndimage.label``). A pair *requires a
+    passage* when its two ends are in the same component with the openings open and in different components with
+    them plugged. Both labelings depend only on the scene, so checking many pairs costs two array lookups each.
+
+    An end point is mapped to the nearest free voxel centre among the 27 round its own voxel (an end that is free
+    may have a voxel centre that is not); an end with none, or outside the grid, requires nothing (``False``).
+
+    **An approximation at** ``resolution``. The free grid under-approximates the tool's free space: a corridor
+    whose free width for the tool centre is narrower than about a voxel can hold no 6-connected chain of free
+    voxel centres and is missed (a corridor with clearance of at least half a voxel diagonal, ``resolution *
+    sqrt(3) / 2``, beyond the tool radius is never missed). So the test errs towards *disconnected*: (a) it can call
+    a pair "requires a passage" when a sneaky way round exists that is less than about a voxel wider than the tool
+    -- itself a narrow passage, just not a listed one -- and (b) it can call a feasible pair "not connected with
+    the openings open" (a listed opening narrower than about a voxel for the tool centre), which rejects the pair.
+    For a test that errs the other way (never a false "requires"), pass a ``checker`` with the tool radius reduced
+    by ``resolution * sqrt(3) / 2``: then every free path of the real tool maps to a 6-connected chain of free
+    voxels, and "disconnected once plugged" proves that every path crosses a plug. Ways out of ``bounds`` are not
+    seen: the test answers for paths that stay inside the grid's box (the planner's workspace box domain).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        checker: Any,
+        *,
+        resolution: float = 0.02,
+        bounds: Any = None,
+    ) -> None:
+        from scipy import ndimage
+
+        if not isinstance(scene, Scene):
+            raise BrrtInputError(f"PassageConnectivity: expected a Scene, got {type(scene).__name__}")
+        res = float(resolution)
+        if not (math.isfinite(res) and res > 0):
+            raise BrrtInputError(f"PassageConnectivity: resolution must be a positive number, got {resolution!r}")
+        if bounds is None:
+            meta = scene.metadata or {}
+            boxes = [_box(meta[k], f"scene {scene.name!r} metadata {k!r}")
+                     for k in ("workspace", "start_region", "goal_region") if meta.get(k) is not None]
+            if not boxes:
+                raise BrrtInputError(f"scene {scene.name!r}: no 'workspace' or sampling regions to grid; pass bounds")
+            lo = np.min([b[0] for b in boxes], axis=0) - res
+            hi = np.max([b[1] for b in boxes], axis=0) + res
+        else:
+            lo, hi = _box(bounds, "PassageConnectivity bounds")
+        shape = tuple(int(v) for v in np.maximum(1, np.ceil((hi - lo) / res - 1e-9)))
+        self.resolution = res
+        self.origin = lo
+        self.shape = shape
+        axes = [lo[i] + res * (np.arange(shape[i]) + 0.5) for i in range(3)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        self.free = np.asarray(checker.points_free(centres), dtype=bool).reshape(shape)
+        self.plugs = _passage_plugs(scene, checker)
+        for *_, path in self.plugs:  # an opening's own free path is never lost to the resolution
+            if path is not None and len(path):
+                self.free.reshape(-1)[self._path_voxels(path)] = True
+        plug = np.zeros(len(centres), dtype=bool)
+        for a, b, rad, _ in self.plugs:
+            # only the voxels in the plug's bounding box are measured
+            blo, bhi = np.minimum(a, b) - rad, np.maximum(a, b) + rad
+            near = np.all((centres >= blo) & (centres <= bhi), axis=1).nonzero()[0]
+            if len(near):
+                plug[near[_segment_distances(centres[near], a, b) <= rad]] = True
+        self.plugged = self.free & ~plug.reshape(shape)
+        self.labels_open, self.n_open = ndimage.label(self.free)
+        self.labels_plugged, self.n_plugged = ndimage.label(self.plugged)
+
+    def _path_voxels(self, path: np.ndarray) -> np.ndarray:
+        """Flat indices of a 6-connected chain of voxels along the polyline ``path`` (inside the grid)."""
+        res = self.resolution
+        pts = [path[:1]]
+        for a, b in zip(path[:-1], path[1:]):
+            k = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / (0.25 * res))))
+            pts.append(a + (b - a) * (np.arange(1, k + 1) / k)[:, None])
+        ijk = np.floor((np.concatenate(pts) - self.origin) / res).astype(np.int64)
+        chain = [ijk[0]]
+        for v in ijk[1:]:
+            while not np.array_equal(chain[-1], v):  # one axis step at a time: 6-connected
+                w = chain[-1].copy()
+                ax = int(np.argmax(np.abs(v - w)))
+                w[ax] += int(np.sign(v[ax] - w[ax]))
+                chain.append(w)
+        C = np.array(chain)
+        C = C[np.all((C >= 0) & (C < np.asarray(self.shape)), axis=1)]
+        return np.ravel_multi_index(C.T, self.shape) if len(C) else np.zeros(0, dtype=np.int64)
+
+    @property
+    def has_passages(self) -> bool:
+        return len(self.plugs) > 0
+
+    def voxels(self, points: Any) -> np.ndarray:
+        """Flat index (N,) of the free voxel each point is mapped to (the nearest free voxel centre among the 27
+        round the point's voxel), ``-1`` where there is none."""
+        P = np.asarray(points, dtype=float).reshape(-1, 3)
+        res, shape = self.resolution, np.asarray(self.shape)
+        base = np.floor((P - self.origin) / res).astype(np.int64)  # (N, 3)
+        off = np.stack(np.meshgrid(*([np.arange(-1, 2)] * 3), indexing="ij"), axis=-1).reshape(-1, 3)
+        cand = base[:, None, :] + off[None]  # (N, 27, 3)
+        inside = np.all((cand >= 0) & (cand < shape), axis=2)
+        cc = np.where(inside[..., None], cand, 0)
+        flat = np.ravel_multi_index((cc[..., 0], cc[..., 1], cc[..., 2]), self.shape)
+        ok = inside & self.free.reshape(-1)[flat]
+        d2 = np.sum((self.origin + res * (cand + 0.5) - P[:, None, :]) ** 2, axis=2)
+        d2 = np.where(ok, d2, np.inf)
+        best = np.argmin(d2, axis=1)
+        out = flat[np.arange(len(P)), best]
+        return np.where(np.isfinite(d2[np.arange(len(P)), best]), out, -1)
+
+    def filter(self, starts: Any, goals: Any) -> np.ndarray:
+        """Bool mask (N,): pair ``i`` is connected with the openings open and disconnected with them plugged."""
+        vs, vg = self.voxels(starts), self.voxels(goals)
+        if len(vs) != len(vg):
+            raise BrrtInputError(f"PassageConnectivity.filter: {len(vs)} starts but {len(vg)} goals")
+        ok = (vs >= 0) & (vg >= 0)
+        vs, vg = np.where(ok, vs, 0), np.where(ok, vg, 0)
+        lo, lp = self.labels_open.reshape(-1), self.labels_plugged.reshape(-1)
+        connected = (lo[vs] == lo[vg]) & (lo[vs] > 0)
+        split = (lp[vs] > 0) & (lp[vg] > 0) & (lp[vs] != lp[vg])
+        return ok & connected & split
+
+    def requires_passage(self, start: Any, goal: Any) -> bool:
+        return bool(self.filter(np.reshape(np.asarray(start, dtype=float), (1, 3)),
+                                np.reshape(np.asarray(goal, dtype=float), (1, 3)))[0])
+
+
+def requires_passage(
+    scene: Scene, start: Any, goal: Any, checker: Any, *, resolution: float = 0.02, bounds: Any = None
+) -> bool:
+    """True iff ``start`` and ``goal`` are joined in the scene's free space only through one of its passages (at
+    ``resolution``; see :class:`PassageConnectivity`, which this builds once: keep one of those to check many
+    pairs of one scene)."""
+    conn = PassageConnectivity(scene, checker, resolution=resolution, bounds=bounds)
+    return conn.requires_passage(start, goal)
