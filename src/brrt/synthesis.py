@@ -258,8 +258,18 @@ def build_report(settings: SynthSettings, records: list[dict[str, Any]], wall_s:
             "families": fams,
         }
     for method in ("colour", "kinematic"):
+        # pooled over every scene's points (a scene where the robot is nearly hidden says little on its own)
+        m = [r["self_filter"][method] for r in records]
+        removed = sum(x["n_removed"] for x in m)
+        robot_pts = sum(x["n_robot_true"] for x in m)
+        hit = sum(x["n_true_removed"] for x in m)
         report["self_filter"][method] = {
-            k: _summary([r["self_filter"][method][k] for r in records])["mean"] for k in ("precision", "recall")
+            "precision": hit / removed if removed else 1.0,
+            "recall": hit / robot_pts if robot_pts else 1.0,
+            "n_robot_points": robot_pts,
+            "n_removed": removed,
+            "per_scene_precision": _summary([x["precision"] for x in m]),
+            "per_scene_recall": _summary([x["recall"] for x in m]),
         }
     report["self_filter"]["used"] = settings.preprocess.self_filter
     keys = sorted({k for r in records for k in r["timings"]})

@@ -59,8 +59,11 @@ def _check_dataset(cfg: dict) -> None:
         assert parse_octree(sdir / "octree.bt").size > 0
     report = json.loads((Path(cfg["paths"]["reports"]) / "scenes.json").read_text())
     for method in ("colour", "kinematic"):
-        assert report["self_filter"][method]["recall"] > 0.9
-        assert report["self_filter"][method]["precision"] > 0.9
+        assert report["self_filter"][method]["recall"] > 0.95
+    # the colour filter keeps scene points; the kinematic one also drops scene points within its padding of a
+    # link (an obstacle touching the arm), so its precision is lower on small samples of cluttered scenes
+    assert report["self_filter"]["colour"]["precision"] > 0.95
+    assert report["self_filter"]["kinematic"]["precision"] > 0.7
     figures = Path(cfg["paths"]["reports"]) / "figures" / "synth_scenes"
     assert {p.name for p in figures.glob("*.png")} >= {f"{f}_grid.png" for f in cfg["scene"]["families"]}
 
