@@ -1,0 +1,21 @@
+# Fine-tuning the pretrained VoxNet into the bottleneck regressor (stage finetune; brrt.learning.finetune).
+# The label dataset's training problems are split BY SCENE: test_fraction of the scenes are the test split
+# (test : train = 1 : 9), then val_fraction of the rest are held out for early stopping (never the test split).
+epochs: 170                # the paper: about 170 epochs; early stopping usually ends sooner
+patience: 20               # epochs without a validation improvement before stopping (best weights restored)
+min_delta: 0.0
+batch_size: 32
+lr: 0.001                  # Adam
+weight_decay: 0.0
+fc_hidden: 128             # the new hidden dense layer
+dropout: 0.4               # after the hidden dense layer
+test_fraction: 0.1         # of the training split's scenes
+val_fraction: 0.1          # of the remaining scenes
+cache_features: true       # frozen convs: compute their features once (eval mode) and train the dense layers on them
+seed: 0
+threads: 2                 # torch intra-op threads
+device: cpu                # cpu | cuda | cuda:N (an error where CUDA is missing, never a silent fallback)
+ablations: true            # also scratch / frozen / tune_all, on the full pool and on small_n problems
+ablation_epochs: 40        # epoch cap of the scratch and tune_all ablations (they train every conv: slow on a CPU)
+ablation_patience: 10
+small_n: 200               # the paper's dataset size

@@ -1,0 +1,165 @@
+"""Bottleneck points from a fine-tuned checkpoint: grid + start + goal (metres) -> k points (metres, base frame).
+
+The checkpoint (``data/finetune/model.pt``, written by the finetune stage) carries everything needed: the
+BottleneckNet config and weights, and in ``extra`` the label frame (``label_frame``: how start, goal and
+labels were normalized) and the grid the network was trained on (``grid``: a GridSpec dict). So::
+
+    p = load_predictor("data/finetune/model.pt")
+    points = p.predict(grid, start, goal)            # (3, 3) metres
+    points = predict_scene(scene, start, goal, p)    # senses the scene first (robot at home)
+
+Bad input (missing or foreign checkpoint, a grid of another shape or spec, a non-finite start or goal) is a
+:class:`~brrt.errors.BrrtInputError` naming the file or value.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import torch
+
+from brrt.errors import BrrtInputError
+from brrt.geometry.voxel_grid import GridSpec
+from brrt.labelling.dataset import LabelFrame
+from brrt.learning.checkpoint import load_checkpoint
+from brrt.learning.voxnet import BottleneckNet
+
+__all__ = ["Predictor", "load_predictor", "predictor_extra", "sense_grid", "predict_scene"]
+
+
+def _finite_point(p: Any, what: str) -> np.ndarray:
+    try:
+        a = np.asarray(p, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BrrtInputError(f"{what}: expected 3 numbers, got {p!r}") from None
+    if a.shape != (3,):
+        raise BrrtInputError(f"{what}: expected 3 numbers, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise BrrtInputError(f"{what}: non-finite value in {a.tolist()}")
+    return a
+
+
+def predictor_extra(frame: LabelFrame, spec: Optional[GridSpec], n_labels: int = 3) -> dict[str, Any]:
+    """The ``extra`` keys :func:`load_predictor` needs (the finetune stage writes these and more)."""
+    return {"label_frame": frame.to_dict(), "grid": spec.to_dict() if spec is not None else None,
+            "n_labels": int(n_labels)}  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class Predictor:
+    """A fine-tuned BottleneckNet with its label frame and training grid spec."""
+
+    model: BottleneckNet
+    frame: LabelFrame
+    spec: Optional[GridSpec]
+    n_labels: int
+    source: str = ""
+
+    def _check_grids(self, grids: np.ndarray) -> np.ndarray:
+        shape = tuple(self.model.config.backbone.in_shape)
+        g = np.asarray(grids, dtype=np.float32)
+        if g.ndim != 4 or tuple(g.shape[1:]) != shape:
+            raise BrrtInputError(f"{self.source or 'model'}: expected grids of shape (B, {', '.join(map(str, shape))}), "
+                                 f"got {g.shape}")  # fmt: skip
+        if not np.all(np.isfinite(g)):
+            raise BrrtInputError("grid: non-finite values")
+        return g
+
+    def check_spec(self, spec: GridSpec) -> None:
+        """The grid a scene was sensed into must be the one the network was trained on."""
+        if self.spec is None:
+            return
+        same = (tuple(spec.shape) == tuple(self.spec.shape)
+                and np.allclose(spec.origin, self.spec.origin, atol=1e-9)
+                and math.isclose(spec.voxel_size, self.spec.voxel_size, abs_tol=1e-12))  # fmt: skip
+        if not same:
+            raise BrrtInputError(
+                f"{self.source or 'model'}: trained on grid {self.spec.to_dict()}, but the sensed grid is "
+                f"{spec.to_dict()} (another robot or grid setting?)"
+            )
+
+    @torch.inference_mode()
+    def predict_batch(self, grids: Any, starts: Any, goals: Any) -> np.ndarray:
+        """``(B, X, Y, Z)`` grids, ``(B, 3)`` starts and goals (m) -> ``(B, k, 3)`` points (m, base frame)."""
+        g = self._check_grids(grids)
+        s = np.asarray(starts, dtype=np.float64).reshape(-1, 3)
+        e = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+        if not (len(s) == len(e) == len(g)):
+            raise BrrtInputError(f"predict: {len(g)} grids, {len(s)} starts and {len(e)} goals")
+        if not (np.all(np.isfinite(s)) and np.all(np.isfinite(e))):
+            raise BrrtInputError("predict: non-finite start or goal")
+        cond = self.frame.normalize(np.concatenate([s, e], axis=1)).astype(np.float32)
+        out = self.model(torch.from_numpy(g).unsqueeze(1), torch.from_numpy(cond)).double().numpy()
+        return self.frame.denormalize(out).reshape(len(g), self.n_labels, 3)
+
+    def predict(self, grid: Any, start: Any, goal: Any) -> np.ndarray:
+        """One query: a ``(X, Y, Z)`` grid, start and goal (m) -> ``(k, 3)`` bottleneck points (m)."""
+        s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
+        return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
+
+
+def load_predictor(path: str | os.PathLike) -> Predictor:
+    """Read a fine-tuned checkpoint (onto the CPU); errors name the file when it is not a bottleneck model with
+    its frame."""
+    path = Path(path)
+    try:
+        model, config, extra = load_checkpoint(path, map_location="cpu")
+    except BrrtInputError as exc:  # torch's unpickling errors run over several lines: keep the first
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else str(exc)
+        raise BrrtInputError(first if first.endswith(")") else first + " ...)") from exc
+    if not isinstance(model, BottleneckNet):
+        raise BrrtInputError(f"{path}: a {type(model).__name__} checkpoint, not a fine-tuned bottleneck model "
+                             "(data/finetune/model.pt)")  # fmt: skip
+    if "label_frame" not in extra:
+        raise BrrtInputError(f"{path}: no 'label_frame' in the checkpoint's extra (not written by the finetune stage)")
+    frame = LabelFrame.from_dict(extra["label_frame"], where=f"{path} extra 'label_frame'")
+    spec = GridSpec.from_dict(extra["grid"], where=f"{path} extra 'grid'") if extra.get("grid") is not None else None
+    k = int(extra.get("n_labels", config.n_outputs // 3))
+    if k < 1 or 3 * k != config.n_outputs:
+        raise BrrtInputError(f"{path}: {config.n_outputs} outputs do not hold {k} xyz points")
+    if spec is not None and tuple(spec.shape) != tuple(config.backbone.in_shape):
+        raise BrrtInputError(f"{path}: grid shape {spec.shape} differs from the network input {config.backbone.in_shape}")
+    if config.cond_dim != 6:
+        raise BrrtInputError(f"{path}: the network takes {config.cond_dim} condition numbers, expected 6 (start, goal)")
+    model.eval()
+    return Predictor(model=model, frame=frame, spec=spec, n_labels=k, source=str(path))
+
+
+def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Optional[float] = None
+               ) -> tuple[np.ndarray, GridSpec]:  # fmt: skip
+    """Sense ``scene`` as ``brrt sense`` does (robot at home, the robot's default camera, kinematic
+    self-filter) and return its 32³ grid and spec. ``camera_yaw`` in degrees; None faces the obstacles."""
+    import dataclasses
+
+    from brrt.config import from_mapping
+    from brrt.robots.catalog import load_robot
+    from brrt.sensing.sense import facing_yaw_deg, grid_spec, sense_scene
+    from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings, robot_defaults
+
+    model = load_robot(robot)
+    sections = robot_defaults(robot, reach=model.reach_radius())
+    sensor = from_mapping(SensorSettings, sections["sensor"], "sensor")
+    grid = from_mapping(GridSettings, sections["grid"], "grid")
+    octree = from_mapping(OctreeSettings, sections["octree"], "octree")
+    yaw = facing_yaw_deg(scene, grid_spec(grid)) if camera_yaw is None else float(camera_yaw)
+    if not math.isfinite(yaw):
+        raise BrrtInputError(f"camera yaw: non-finite value {camera_yaw!r}")
+    sensor = dataclasses.replace(sensor, yaw_deg=yaw)
+    sensed = sense_scene(scene, model, model.q_home, sensor, PreprocessSettings(), grid, octree,
+                         np.random.default_rng(seed))  # fmt: skip
+    return sensed.grid, sensed.spec
+
+
+def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str | os.PathLike, *,
+                  robot: str = "ur5", seed: int = 0, camera_yaw: Optional[float] = None) -> np.ndarray:  # fmt: skip
+    """Sense ``scene`` (see :func:`sense_grid`) and predict its ``(k, 3)`` bottleneck points (m)."""
+    s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
+    p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
+    grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
+    p.check_spec(spec)
+    return p.predict(grid, s, e)

@@ -1,0 +1,243 @@
+"""Fine-tuning: splits by scene, datasets and normalization, frozen layers stay frozen, a tiny end-to-end run
+beats the midpoint baseline, and the stage writes a checkpoint that predicts by itself (frame included)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from brrt.config import from_mapping
+from brrt.errors import BrrtInputError, ConfigError
+from brrt.geometry.voxel_grid import GridSpec
+from brrt.labelling.dataset import LabelEntry, LabelFrame, build_label_dataset, save_label_dataset
+from brrt.learning.checkpoint import save_checkpoint
+from brrt.learning.finetune import (
+    FinetuneSettings,
+    build_model,
+    evaluate_m,
+    finetune,
+    fit,
+    predict_normalized,
+    scene_split,
+    subset_by_scene,
+    tensor_dataset,
+)
+from brrt.learning.metrics import matched_error, midpoint_baseline
+from brrt.learning.predict import load_predictor
+from brrt.learning.voxnet import VoxNet, VoxNetConfig
+from tests.conftest import REPO
+
+SPEC = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
+SMALL_BACKBONE = VoxNetConfig(n_classes=3, conv1_filters=4, conv2_filters=4, fc_hidden=8)
+
+
+def wall_scene_dataset(n_scenes: int = 30, per_scene: int = 4, seed: int = 0, prefix: str = "s"):
+    """Scenes of a wall x = 0.4 (plane of voxels) with a square hole whose centre varies per scene; the labels
+    are the hole centre and points 12 cm before and after it; start and goal on either side, spread widely."""
+    rng = np.random.default_rng(seed)
+    entries, grids = [], {}
+    wall_i = int((0.4 - SPEC.origin[0]) / SPEC.voxel_size)
+    for s in range(n_scenes):
+        sid = f"{prefix}{s:03d}"
+        g = np.full(SPEC.shape, -1.0, dtype=np.float32)
+        g[wall_i] = 1.0
+        hj, hk = rng.integers(12, 20), rng.integers(12, 20)
+        g[wall_i, hj - 1 : hj + 2, hk - 1 : hk + 2] = -1.0
+        grids[sid] = g
+        hole = np.asarray(SPEC.origin) + (np.array([wall_i, hj, hk]) + 0.5) * SPEC.voxel_size
+        labels = hole + np.array([[-0.12, 0, 0], [0, 0, 0], [0.12, 0, 0]])
+        for p in range(per_scene):
+            start = np.array([0.1, *rng.uniform([-0.6, 0.1], [0.6, 0.9])])
+            goal = np.array([0.75, *rng.uniform([-0.6, 0.1], [0.6, 0.9])])
+            entries.append(LabelEntry(f"{sid}_p{p}", sid, "wall", start.tolist(), goal.tolist(), labels,
+                                      np.full(3, 0.02), 1.0, 100))  # fmt: skip
+    return build_label_dataset(entries, grids, SPEC, 3, {"settings_key": "synthetic"})
+
+
+def tiny_voxnet(seed: int = 0) -> VoxNet:
+    torch.manual_seed(seed)
+    return VoxNet(SMALL_BACKBONE)
+
+
+def tiny_settings(**kw) -> FinetuneSettings:
+    base = dict(epochs=60, patience=15, batch_size=16, fc_hidden=32, dropout=0.1, threads=1, ablations=False)
+    return FinetuneSettings(**{**base, **kw})
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return wall_scene_dataset()
+
+
+def test_scene_split_keeps_scenes_whole_and_is_about_one_to_nine(ds):
+    sp = scene_split(ds, 0.1, 0.1, seed=0)
+    parts = [set(ds.grid_index[i].tolist()) for i in (sp.train, sp.val, sp.test)]
+    assert not (parts[0] & parts[1] or parts[0] & parts[2] or parts[1] & parts[2])  # no scene straddles
+    assert sorted(np.concatenate([sp.train, sp.val, sp.test]).tolist()) == list(range(len(ds)))
+    assert sp.sizes() == {"train": 96, "val": 12, "test": 12}  # 3 of 30 scenes, then 3 of 27
+    again = scene_split(ds, 0.1, 0.1, seed=0)
+    assert np.array_equal(again.test, sp.test)
+    assert not np.array_equal(scene_split(ds, 0.1, 0.1, seed=1).test, sp.test)
+    small = subset_by_scene(ds, sp.train, 20, seed=0)
+    assert len(small) == 20 and set(small) <= set(sp.train.tolist())
+    assert all(np.sum(ds.grid_index[small] == s) == 4 for s in np.unique(ds.grid_index[small]))
+
+
+def test_tensor_dataset_shapes_and_normalization(ds):
+    td = tensor_dataset(ds, [0, 5, 9])
+    g, c, t = td.tensors
+    assert g.shape == (3, 1, 32, 32, 32) and c.shape == (3, 6) and t.shape == (3, 9)
+    assert g.dtype == c.dtype == t.dtype == torch.float32
+    assert torch.equal(g[1, 0], torch.from_numpy(ds.grids[ds.grid_index[5]]))
+    # every start, goal and label of the synthetic set lies inside the grid box: normalized into [-1, 1]
+    assert np.abs(ds.inputs).max() <= 1.0 and np.abs(ds.targets).max() <= 1.0
+    assert np.abs(ds.inputs).max() > 0.5  # and it uses the range (not squashed)
+    frame = LabelFrame.from_grid_spec(SPEC)
+    assert frame.half_extent == pytest.approx(0.96) and np.allclose(frame.centre, (0, 0, 0.4))
+    pts = np.random.default_rng(0).normal(size=(5, 9))
+    assert np.allclose(frame.denormalize(frame.normalize(pts)), pts)
+    assert np.allclose(frame.normalize([[0.96, 0.0, 0.4]]), [[1.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("cache", [False, True])
+def test_frozen_convolutions_stay_bit_identical_while_dense_layers_learn(ds, cache):
+    s = tiny_settings()
+    model = build_model("frozen", tiny_voxnet(), s)
+    assert all(not p.requires_grad for p in model.features.parameters())
+    conv0 = {k: v.clone() for k, v in model.features.state_dict().items()}
+    dense0 = model.hidden[1].weight.detach().clone()
+    sp = scene_split(ds)
+    hist = fit(model, tensor_dataset(ds, sp.train), tensor_dataset(ds, sp.val), epochs=3, patience=5,
+               batch_size=16, cache_features=cache, threads=1)  # fmt: skip
+    assert hist["cached"] is cache and hist["epochs_run"] == 3
+    assert all(torch.equal(conv0[k], v) for k, v in model.features.state_dict().items())
+    assert not torch.equal(dense0, model.hidden[1].weight)
+    assert model.param_count(trainable_only=True) < model.param_count()
+
+
+def test_tune_all_changes_the_convolutions_and_scratch_differs_from_pretrained(ds):
+    s = tiny_settings()
+    vox = tiny_voxnet(seed=5)  # not the seed of the new layers: scratch draws other convolutions
+    tuned = build_model("tune_all", vox, s)
+    assert torch.equal(tuned.features[0].weight, vox.features[0].weight)  # starts pretrained
+    scratch = build_model("scratch", vox, s)
+    assert not torch.equal(scratch.features[0].weight, vox.features[0].weight)
+    sp = scene_split(ds)
+    fit(tuned, tensor_dataset(ds, sp.train), tensor_dataset(ds, sp.val), epochs=1, batch_size=16, threads=1)
+    assert not torch.equal(tuned.features[0].weight, vox.features[0].weight)
+    with pytest.raises(BrrtInputError):
+        build_model("frozen", None, s)
+    with pytest.raises(BrrtInputError):
+        build_model("frozen_maybe", vox, s)
+
+
+def test_tiny_end_to_end_finetune_beats_the_midpoint_baseline_and_is_reproducible(ds):
+    s = tiny_settings()
+    model, res = finetune(ds, tiny_voxnet(), s)
+    test = res["split_indices"]["test"]
+    mid = float(matched_error(midpoint_baseline(ds.starts_goals_m()[test]), ds.labels_m()[test]).mean())
+    assert res["baselines"]["midpoint"] == pytest.approx(mid)
+    assert res["test_error_m"] < 0.6 * mid
+    assert res["test_error_m"] == pytest.approx(evaluate_m(ds, test, predict_normalized(model, ds, test)))
+    h = res["history"]
+    assert len(h["epoch"]) == res["epochs_run"] and h["train_loss"][-1] < h["train_loss"][0]
+    assert min(h["val_loss"]) == pytest.approx(res["best_val_loss"])
+    _, again = finetune(ds, tiny_voxnet(), s)
+    assert again["test_error_m"] == res["test_error_m"]
+    assert all(again["history"][k] == h[k] for k in ("train_loss", "val_loss", "test_loss"))
+
+
+def test_settings_reject_bad_values_and_unknown_keys_and_the_conf_file_is_complete():
+    conf = yaml.safe_load((REPO / "conf" / "finetune" / "default.yaml").read_text())
+    s = from_mapping(FinetuneSettings, conf, "finetune")
+    assert s.epochs == 170 and s.lr == 1e-3 and s.device == "cpu" and s.ablations is True
+    assert set(conf) == set(FinetuneSettings.__dataclass_fields__)
+    with pytest.raises(ConfigError):
+        from_mapping(FinetuneSettings, {**conf, "learning_rate": 0.1}, "finetune")
+    for bad in ({"test_fraction": 0.0}, {"epochs": 0}, {"dropout": 1.0}, {"device": "tpu"}):
+        with pytest.raises(ConfigError):
+            FinetuneSettings(**bad)
+
+
+def test_cuda_requested_without_cuda_is_an_error(ds):
+    if torch.cuda.is_available():
+        pytest.skip("CUDA is available here")
+    sp = scene_split(ds)
+    model = build_model("frozen", tiny_voxnet(), tiny_settings())
+    with pytest.raises(BrrtInputError, match="CUDA"):
+        fit(model, tensor_dataset(ds, sp.train), tensor_dataset(ds, sp.val), epochs=1, device="cuda")
+
+
+# ------------------------------------------------------------------------------------------------ the stage
+def write_stage_inputs(root: Path, ds, voxnet: VoxNet) -> None:
+    save_label_dataset(ds, root / "data" / "labels" / "train")
+    eval_ds = wall_scene_dataset(n_scenes=3, per_scene=2, seed=9, prefix="e")
+    save_label_dataset(eval_ds, root / "data" / "labels" / "eval")
+    save_checkpoint(root / "data" / "pretrain" / "voxnet.pt", voxnet, voxnet.config, {"class_names": ["a", "b", "c"]})
+
+
+def stage_cfg(root: Path, **kw) -> dict:
+    conf = yaml.safe_load((REPO / "conf" / "finetune" / "default.yaml").read_text())
+    conf.update(epochs=25, patience=8, batch_size=16, fc_hidden=32, dropout=0.1, threads=1, ablation_epochs=2,
+                ablation_patience=2, small_n=40, **kw)  # fmt: skip
+    return {"paths": {"data": str(root / "data"), "reports": str(root / "reports")}, "finetune": conf}
+
+
+def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predicts_alone(ds, tmp_path):
+    from pipeline.finetune import run
+
+    write_stage_inputs(tmp_path, ds, tiny_voxnet())
+    report = run(stage_cfg(tmp_path), tmp_path)
+    on_disk = json.loads((tmp_path / "reports" / "finetune.json").read_text())
+    assert on_disk == json.loads(json.dumps(report))
+    for key in ("test_error_m", "baselines", "ablations", "n_train", "n_test", "params", "trainable_params",
+                "train_time_s", "epochs_run", "eval_split"):  # fmt: skip
+        assert key in report
+    assert set(report["baselines"]) == {"mean_train_label", "midpoint", "segment_even"}
+    assert report["n_train"] + report["n_val"] + report["n_test"] == len(ds)
+    ab = report["ablations"]
+    assert set(ab) == {f"{m}_{n}" for m in ("scratch", "frozen", "tune_all") for n in ("full", "40")}
+    assert ab["frozen_full"]["test_error_m"] == report["test_error_m"]  # the main run, not trained twice
+    assert ab["frozen_40"]["n_train"] + ab["frozen_40"]["n_val"] == 40
+    assert ab["tune_all_full"]["trainable_params"] == report["params"] > ab["frozen_40"]["trainable_params"]
+    assert ab["scratch_40"]["pretrained"] is False and ab["tune_all_40"]["epochs_run"] <= 2
+
+    rows = list(csv.DictReader((tmp_path / "reports" / "finetune_history.csv").open()))
+    assert len(rows) == report["epochs_run"] and {"epoch", "train_loss", "test_loss"} <= set(rows[0])
+    png = (tmp_path / "reports" / "figures" / "finetune" / "learning_curve.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # the checkpoint carries the normalization: predictions in metres with nothing else
+    p = load_predictor(tmp_path / "data" / "finetune" / "model.pt")
+    assert p.frame == ds.frame and p.spec == SPEC and p.n_labels == 3
+    test = np.arange(len(ds))[:5]
+    sg = ds.starts_goals_m()[test]
+    pts = p.predict_batch(ds.grids[ds.grid_index[test]], sg[:, 0], sg[:, 1])
+    direct = ds.denormalize(predict_normalized(p.model, ds, test)).reshape(5, 3, 3)
+    assert np.allclose(pts, direct, atol=1e-5)
+    one = p.predict(ds.grid(0), sg[0, 0], sg[0, 1])
+    assert one.shape == (3, 3) and np.allclose(one, pts[0], atol=1e-5)
+    with pytest.raises(BrrtInputError, match="non-finite"):
+        p.predict(ds.grid(0), [np.nan, 0, 0], sg[0, 1])
+    with pytest.raises(BrrtInputError):
+        p.predict(np.zeros((16, 16, 16)), sg[0, 0], sg[0, 1])
+
+
+def test_stage_fails_clearly_without_inputs_or_with_a_wrong_pretrained_checkpoint(ds, tmp_path):
+    from pipeline.finetune import run
+
+    with pytest.raises(BrrtInputError, match="label"):
+        run(stage_cfg(tmp_path, ablations=False), tmp_path)
+    write_stage_inputs(tmp_path, ds, tiny_voxnet())
+    model = build_model("frozen", tiny_voxnet(), tiny_settings())
+    save_checkpoint(tmp_path / "data" / "pretrain" / "voxnet.pt", model)  # a BottleneckNet, not a VoxNet
+    with pytest.raises(BrrtInputError, match="VoxNet"):
+        run(stage_cfg(tmp_path, ablations=False), tmp_path)
+    with pytest.raises(ConfigError, match="finetune"):
+        run({"paths": {"data": "d", "reports": "r"}}, tmp_path)

@@ -1,0 +1,106 @@
+"""`brrt predict` and `brrt plan --model`: three finite points from a checkpoint, bad input exit 2 with one line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from brrt.cli import main
+from brrt.geometry.scene_io import save_scene
+from brrt.labelling.dataset import LabelFrame
+from brrt.learning.checkpoint import save_checkpoint
+from brrt.learning.predict import load_predictor, predictor_extra, sense_grid
+from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNetConfig
+from tests.learning.test_finetune import SPEC
+from tests.test_cli_plan import GOAL, START, wall_with_hole
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("predict")
+    save_scene(wall_with_hole(), d / "hole.json")
+    torch.manual_seed(0)
+    cfg = BottleneckNetConfig(backbone=VoxNetConfig(n_classes=3, conv1_filters=4, conv2_filters=4), fc_hidden=16)
+    net = BottleneckNet(cfg)
+    with torch.no_grad():  # a "trained" net that answers the hole centre whatever the input: (0.45, 0, 0.4)
+        for p in net.out.parameters():
+            p.zero_()
+        frame = LabelFrame.from_grid_spec(SPEC)
+        net.out.bias.copy_(torch.tensor(frame.normalize([0.45, 0.0, 0.4] * 3), dtype=torch.float32))
+    save_checkpoint(d / "model.pt", net, cfg, predictor_extra(frame, SPEC))
+    save_checkpoint(d / "random.pt", BottleneckNet(cfg), cfg, predictor_extra(frame, SPEC))
+    save_checkpoint(d / "no_frame.pt", net, cfg, {})
+    (d / "corrupt.pt").write_bytes(b"not a checkpoint at all")
+    return {"scene": d / "hole.json", "model": d / "model.pt", "random": d / "random.pt",
+            "no_frame": d / "no_frame.pt", "corrupt": d / "corrupt.pt"}  # fmt: skip
+
+
+def predict(capsys, files, tmp_path, *extra: str, model: str = "model") -> tuple[int, str, str, Path]:
+    out = tmp_path / "bottlenecks.json"
+    rc = main(["predict", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files[model]),
+               "--out", str(out), *extra])  # fmt: skip
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err, out
+
+
+def test_predict_writes_three_finite_points_in_metres(capsys, files, tmp_path):
+    rc, out_text, _, out = predict(capsys, files, tmp_path, model="random")
+    assert rc == 0, out_text
+    pts = np.array(json.loads(out.read_text())["bottlenecks"])
+    assert pts.shape == (3, 3) and np.all(np.isfinite(pts))
+    # the same numbers as the library on the same sensed grid
+    grid, spec = sense_grid(__import__("brrt.geometry.scene_io", fromlist=["x"]).load_scene(files["scene"]))
+    lib = load_predictor(files["random"]).predict(grid, [0.3, 0.25, 0.3], [0.6, 0.25, 0.5])
+    assert spec == SPEC and np.allclose(pts, lib, atol=1e-5)
+    rc, _, _, out = predict(capsys, files, tmp_path)
+    assert np.allclose(json.loads(out.read_text())["bottlenecks"], [[0.45, 0.0, 0.4]] * 3, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "model, args, message",
+    [
+        ("corrupt", (), "not a readable checkpoint"),
+        ("no_frame", (), "label_frame"),
+        ("model", ("--start", "nan,0,0.3"), "non-finite"),
+        ("model", ("--start", "1,2"), "3 comma-separated"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2_with_no_output(capsys, files, tmp_path, model, args, message):
+    out = tmp_path / "bottlenecks.json"
+    argv = ["predict", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files[model]),
+            "--out", str(out)]  # fmt: skip
+    for i in range(0, len(args), 2):
+        argv[argv.index(args[i]) + 1] = args[i + 1]
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2 and message in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_missing_checkpoint_is_exit_2(capsys, files, tmp_path):
+    files = {**files, "missing": tmp_path / "nope.pt"}
+    rc, _, err, out = predict(capsys, files, tmp_path, model="missing")
+    assert rc == 2 and "not found" in err and not out.exists()
+
+
+def test_plan_with_model_samples_the_predicted_bottlenecks(capsys, files, tmp_path):
+    out = tmp_path / "plan.json"
+    rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+               "--model", str(files["model"]), "--seed", "1", "--out", str(out)])  # fmt: skip
+    capsys.readouterr()
+    assert rc == 0
+    result = json.loads(out.read_text())
+    assert result["solved"] and result["bottlenecks_used"] and result["model"] == str(files["model"])
+    assert np.allclose(result["bottlenecks"], [[0.45, 0.0, 0.4]] * 3, atol=1e-5)
+    # --bottlenecks wins over --model; --model with plain RRT* is an error
+    rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+               "--model", str(files["model"]), "--bottlenecks", "0.45,0.01,0.4", "--out", str(out)])  # fmt: skip
+    assert rc == 0 and np.allclose(json.loads(out.read_text())["bottlenecks"], [[0.45, 0.01, 0.4]])
+    assert "model" not in json.loads(out.read_text())
+    rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files["model"]),
+               "--out", str(tmp_path / "x.json")])  # fmt: skip
+    assert rc == 2 and "only b_rrt_star" in capsys.readouterr().err and not (tmp_path / "x.json").exists()
