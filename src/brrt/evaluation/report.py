@@ -1,0 +1,238 @@
+"""The evaluate stage's report: ``evaluate.json``, ``evaluate.md`` (beside the paper's numbers), DVC plot CSVs
+and box plots like the paper's Figs. 8 (tree size) and 9 (planning time).
+
+:func:`write_report` takes the runs (rows of :func:`brrt.evaluation.benchmark.run_benchmark`) and the summary
+(:func:`brrt.evaluation.metrics.summarize`) and writes whichever of the paths it is given.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any, Mapping, Optional, Sequence
+
+import numpy as np
+
+from brrt.atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
+from brrt.evaluation.metrics import GUIDED, PAPER
+
+__all__ = ["PLOT_COLUMNS", "markdown", "plot_csv", "box_plot_png", "write_report", "verdict"]
+
+PLOT_COLUMNS = ("family", "planner", "group", "value", "ci_low", "ci_high", "n", "success")
+LABEL = {
+    "rrt_star": "RRT* (10 % goal bias)",
+    "b_rrt_star_learned": "b-RRT* (learned)",
+    "b_rrt_star_oracle": "b-RRT* (oracle)",
+    "b_rrt_star_random": "b-RRT* (random points)",
+    "ompl_rrt_star": "OMPL RRTstar",
+    "ompl_rrt_connect": "OMPL RRTConnect",
+}
+
+
+def _pct(v: Optional[float]) -> str:
+    return "–" if v is None else f"{-100 * v:+.0f} %"
+
+
+def _ci(d: Mapping[str, Any], fmt: str = "{:.3g}") -> str:
+    if d.get("median") is None:
+        return "–"
+    return f"{fmt.format(d['median'])} [{fmt.format(d['ci_low'])}, {fmt.format(d['ci_high'])}]"
+
+
+def verdict(ours: Mapping[str, Any], paper: Optional[float]) -> str:
+    """Plain words: do we meet the paper's reduction (point estimate), and is it inside our 95 % interval?"""
+    v = ours.get("value")
+    if v is None or paper is None:
+        return "–"
+    gap = 100 * (v - paper)
+    lo, hi = ours.get("ci_low"), ours.get("ci_high")
+    inside = lo is not None and hi is not None and lo <= paper <= hi
+    word = "meets" if gap >= 0 else "misses"
+    by = f"by {abs(gap):.0f} pp" if abs(gap) >= 0.5 else "exactly"
+    return f"{word} ({by}; paper's value {'inside' if inside else 'outside'} our CI)"
+
+
+def _red_cell(r: Mapping[str, Any]) -> str:
+    if r.get("value") is None:
+        return "–"
+    if r.get("ci_low") is None:
+        return _pct(r["value"])
+    return f"{_pct(r['value'])} [{_pct(r['ci_high'])}, {_pct(r['ci_low'])}]"
+
+
+def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
+    fams = summary["families"]
+    groups = [*fams.items(), ("overall", summary["overall"])]
+    planners = list(meta["planners"])
+    s = meta["settings"]
+    L: list[str] = [
+        "# Evaluation: b-RRT* against RRT* (Patil, Rout & Kalaichelvi)",
+        "",
+        f"World **{s['world']}** (tool sphere against {'the sensed OctoMap' if s['world'] == 'sensed' else 'the exact obstacles'}), "
+        f"domain {s['domain']}, {s['n_seeds']} seeds per problem and planner, time limit {s['time_limit_s']:g} s, "
+        f"max {s['max_iterations']} iterations, step {s['step']:g} m; RRT* goal bias {s['rrt_p_goal']:g}; b-RRT* "
+        f"p_goal {s['p_goal']:g}, p_bottleneck {s['p_bottleneck']:g}, sigma {s['sigma']:g}. "
+        f"{meta.get('n_runs', '?')} runs in {meta.get('total_time_s', 0):.0f} s ({meta.get('workers', '?')} workers).",
+        "",
+        "Reductions are `1 - median(b-RRT*) / median(RRT*)` over all valid runs of a family (a failed run counts "
+        "with the tree and the time it used); in brackets the paired 95 % bootstrap interval (problems "
+        f"resampled, {s['n_bootstrap']} resamples, fixed seed). The paper reports 20 runs per family.",
+        "",
+        "## Learned b-RRT* against RRT*, beside the paper",
+        "",
+        "| family | problems | tree size: ours | paper | verdict | time: ours | paper | verdict |",
+        "|---|---:|---:|---:|---|---:|---:|---|",
+    ]
+    for name, g in groups:
+        red = g["reductions"].get("b_rrt_star_learned")
+        paper = g.get("paper") or {}
+        pt, pm = paper.get("tree_size_reduction"), paper.get("time_reduction")
+        label = name if name != "overall" else "overall (paper: mean of families)"
+        if red is None:
+            L.append(f"| {label} | {g['n_problems']} | not run | {_pct(pt)} | – | not run | {_pct(pm)} | – |")
+            continue
+        L.append(
+            f"| {label} | {g['n_problems_valid']} | {_red_cell(red['tree_size'])} | {_pct(pt)} | "
+            f"{verdict(red['tree_size'], pt)} | {_red_cell(red['time'])} | {_pct(pm)} | {verdict(red['time'], pm)} |"
+        )
+    L += ["", "## Every b-RRT* variant against RRT*", "",
+          "| family | variant | tree size | time | success (variant / RRT*) |", "|---|---|---:|---:|---:|"]  # fmt: skip
+    for name, g in groups:
+        for p in GUIDED:
+            if p in g["reductions"]:
+                r = g["reductions"][p]
+                sv, sr = g["success"].get(p), g["success"].get("rrt_star")
+                succ = f"{_frac(sv)} / {_frac(sr)}"
+                L.append(f"| {name} | {LABEL[p]} | {_red_cell(r['tree_size'])} | {_red_cell(r['time'])} | {succ} |")
+    L += ["", "## Per planner (medians, 95 % bootstrap intervals)", "",
+          "| family | planner | success | tree size | planning time (s) | path length (m) | dense check passed | arm free |",
+          "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for name, g in groups:
+        for p in planners:
+            st = g["planners"].get(p)
+            if st is None:
+                continue
+            dc, arm = st["dense_check"], st["arm_collision_free"]
+            armc = "–" if arm["checked"] == 0 else f"{arm['free']}/{arm['checked']}"
+            L.append(
+                f"| {name} | {LABEL[p]} | {_frac(st['success'])} | {_ci(st['tree_size'], '{:.0f}')} | "
+                f"{_ci(st['planning_time_s'])} | {_ci(st['path_length'])} | {dc['passed']}/{dc['checked']} | {armc} |"
+            )
+    L += ["", "OMPL's planners are references: same checker (exact swept-sphere edges unless `ompl_motion=discrete`), "
+          "their own random generator; RRTstar stops at its first solution; no arm check (`arm free` –).", ""]  # fmt: skip
+
+    fails = summary["dense_check_failures"]
+    L += ["## Independent dense check against the true geometry", ""]
+    n_checked = sum(st["dense_check"]["checked"] for st in summary["overall"]["planners"].values())
+    if not fails:
+        L.append(f"Every returned raw path ({n_checked}) passes `dense_path_check` against the true scene.")
+    else:
+        where = ("In the sensed world the planner only knows what the camera saw: a path through an occluded part "
+                 "of an obstacle fails here without a planner bug. In the geometry world every failure is a bug.")
+        L += [f"**{len(fails)} of {n_checked} raw paths fail** the dense check (least clearance below 0). {where}", "",
+              "| family | problem | seed | planner | least clearance (m) | at |", "|---|---|---:|---|---:|---|"]  # fmt: skip
+        for f in fails[:200]:
+            at = "–" if f.get("dense_where") is None else ", ".join(f"{v:.3f}" for v in f["dense_where"])
+            L.append(f"| {f['family']} | {f['problem']} | {f['seed_index']} | {f['planner']} | "
+                     f"{f['dense_min_clearance']:.4f} | {at} |")  # fmt: skip
+        if len(fails) > 200:
+            L.append(f"| … {len(fails) - 200} more in evaluate.json | | | | | |")
+    so = summary.get("dense_check_failures_smoothed_only") or []
+    if so:
+        L += ["", f"{len(so)} smoothed paths fail the dense check while their raw path passes (listed in evaluate.json)."]
+    inv = summary.get("invalid") or []
+    if inv:
+        L += ["", "## Invalid problems (left out of every statistic)", "", "| family | problem | planner | error |",
+              "|---|---|---|---|"]  # fmt: skip
+        for r in inv[:100]:
+            L.append(f"| {r['family']} | {r['problem']} | {r['planner']} | {r['error'][:160]} |")
+    src = meta.get("oracle_sources")
+    if src:
+        L += ["", f"Oracle bottlenecks: {', '.join(f'{v} problems from {k}' for k, v in sorted(src.items()))}."]
+    arm = summary["overall"]["planners"].get("rrt_star", {}).get("arm_collision_free", {})
+    if arm.get("checked"):
+        L += ["", f"Whole-arm check (RRT*): {arm['free']} of {arm['checked']} solved paths free; "
+              f"{arm['colliding_at_start']} collide already at the start configuration (the problem set checks the "
+              "tool sphere and IK only, not the whole arm, at start and goal)."]  # fmt: skip
+    return "\n".join(L) + "\n"
+
+
+def _frac(v: Optional[float]) -> str:
+    return "–" if v is None else f"{100 * v:.0f} %"
+
+
+def plot_csv(summary: Mapping[str, Any], metric: str, planners: Sequence[str]) -> str:
+    """``family,planner,group,value,ci_low,ci_high,n,success`` per family (and overall) and planner."""
+    lines = [",".join(PLOT_COLUMNS)]
+    groups = [*summary["families"].items(), ("overall", summary["overall"])]
+    for name, g in groups:
+        for p in planners:
+            st = g["planners"].get(p)
+            if st is None or st[metric]["median"] is None:
+                continue
+            m = st[metric]
+            lines.append(",".join([name, p, f"{name}/{p}", f"{m['median']:.6g}", f"{m['ci_low']:.6g}",
+                                   f"{m['ci_high']:.6g}", str(m["n"]), f"{st['success']:.4f}"]))  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def box_plot_png(rows: Sequence[Mapping[str, Any]], metric: str, families: Sequence[str], planners: Sequence[str],
+                 ylabel: str, title: str) -> bytes:  # fmt: skip
+    """One panel per family, one box per planner (log scale), every valid run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(families), figsize=(4.2 * len(families), 4.0), squeeze=False)
+    for ax, fam in zip(axes[0], families):
+        data, labels = [], []
+        for p in planners:
+            v = [float(r[metric]) for r in rows if r["family"] == fam and r["planner"] == p and r.get("valid", True)
+                 and r.get(metric) is not None and float(r[metric]) > 0]  # fmt: skip
+            data.append(v if v else [np.nan])
+            labels.append(LABEL[p].replace(" (", "\n("))
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=60, fontsize=7, ha="right")
+        ax.set_yscale("log")
+        ax.set_title(fam.replace("_", " "), fontsize=10)
+        ax.set_ylabel(ylabel)
+        ax.grid(axis="y", lw=0.3, alpha=0.6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_report(
+    rows: Sequence[Mapping[str, Any]],
+    summary: Mapping[str, Any],
+    meta: Mapping[str, Any],
+    *,
+    json_path: Path,
+    md_path: Path,
+    tree_csv: Optional[Path] = None,
+    time_csv: Optional[Path] = None,
+    figures_dir: Optional[Path] = None,
+) -> dict[str, Any]:
+    """Write the report files; returns the evaluate.json document."""
+    planners = list(meta["planners"])
+    doc = {**summary, "settings": meta["settings"], "meta": {k: v for k, v in meta.items() if k != "settings"},
+           "paper": PAPER}  # fmt: skip
+    atomic_write_json(json_path, doc)
+    atomic_write_text(md_path, markdown(summary, meta))
+    if tree_csv is not None:
+        atomic_write_text(tree_csv, plot_csv(summary, "tree_size", planners))
+    if time_csv is not None:
+        atomic_write_text(time_csv, plot_csv(summary, "planning_time_s", planners))
+    if figures_dir is not None:
+        fams = list(summary["families"])
+        fig = Path(figures_dir)
+        atomic_write_bytes(fig / "tree_size.png", box_plot_png(rows, "tree_size", fams, planners, "tree size (vertices)",
+                                                               "Tree size per family (cf. the paper's Fig. 8)"))  # fmt: skip
+        atomic_write_bytes(fig / "planning_time.png", box_plot_png(rows, "planning_time_s", fams, planners,
+                                                                   "planning time (s)",
+                                                                   "Planning time per family (cf. the paper's Fig. 9)"))  # fmt: skip
+    return doc

@@ -1,0 +1,170 @@
+"""The evaluate stage on a tiny hand-built eval set: every planner runs, every path passes the dense check."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import evaluate
+from brrt.atomic import atomic_write_json
+from brrt.errors import BrrtInputError
+from brrt.evaluation.benchmark import PLANNERS, EvaluateSettings, read_runs
+from brrt.geometry.octree import write_octree
+from brrt.geometry.scene_io import save_scene, write_point_cloud
+from brrt.geometry.voxel_grid import GridSpec, save_grid
+from brrt.labelling.dataset import LabelEntry, LabelFrame, build_label_dataset, save_label_dataset
+
+from ..labelling.scenes import HOLE_CENTRE, TOOL_R, wall_with_hole
+
+REPO = Path(__file__).resolve().parents[2]
+SPEC = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
+FAMILY = "narrow_circular"
+ENDS = [((0.3, 0.25, 0.1), (0.7, -0.25, 0.5)), ((0.3, 0.0, 0.3), (0.7, 0.1, 0.35))]
+
+
+def _box_points(scene, spacing: float = 0.01) -> np.ndarray:
+    """Points filling every (axis-aligned) box of the scene: the 'sensed' cloud of a perfect sensor."""
+    out = []
+    for o in scene.obstacles:
+        c, h = np.asarray(o.pose.position), np.asarray(o.shape.size) / 2
+        ax = [np.arange(c[i] - h[i], c[i] + h[i] + 1e-9, spacing) for i in range(3)]
+        out.append(np.stack(np.meshgrid(*ax, indexing="ij"), -1).reshape(-1, 3))
+    P = np.concatenate(out)
+    return P[np.all(np.abs(P) < 1.5, axis=1)]
+
+
+def make_eval_set(data: Path) -> None:
+    """One narrow_circular scene (a wall with a square hole), two eval problems, labels for the first only."""
+    root = data / "synth_scenes"
+    sid = "eval-narrow_circular-0000"
+    scene = wall_with_hole(sid)
+    d = root / "scenes" / sid
+    d.mkdir(parents=True)
+    save_scene(scene, d / "scene.json")
+    grid = np.random.default_rng(0).uniform(-1, 1, (32, 32, 32)).astype(np.float32)
+    save_grid(d, grid, SPEC)
+    P = _box_points(scene)
+    write_point_cloud(d / "cloud.ply", P)
+    write_octree(d / "octree.bt", P, 0.02)
+    probs = [{"id": f"{sid}-{i:03d}", "scene": sid, "scene_id": sid, "family": FAMILY, "start": list(a),
+              "goal": list(b), "seed": 1} for i, (a, b) in enumerate(ENDS)]  # fmt: skip
+    atomic_write_json(root / "problems.json", {"train": [], "eval": probs})
+    atomic_write_json(root / "manifest.json", {"robot": {"name": "ur5", "tool_radius": TOOL_R}, "grid": SPEC.to_dict(),
+                                               "octree_resolution": 0.02})  # fmt: skip
+    hx, hy, hz = HOLE_CENTRE
+    labels = np.array([[hx - 0.08, hy, hz], [hx, hy, hz], [hx + 0.08, hy, hz]])
+    e = LabelEntry(problem_id=probs[0]["id"], scene_id=sid, family=FAMILY, start=ENDS[0][0], goal=ENDS[0][1],
+                   labels=labels, label_clearance=np.full(3, 0.03), path_length=1.0, tree_size=100)  # fmt: skip
+    ds = build_label_dataset([e], {sid: grid}, SPEC, 3, {"split": "eval"})
+    save_label_dataset(ds, data / "labels" / "eval")
+
+
+def random_checkpoint(path: Path) -> None:
+    """A randomly initialised BottleneckNet checkpoint (the learned planner's input, untrained)."""
+    import torch
+
+    from brrt.learning.checkpoint import save_checkpoint
+    from brrt.learning.predict import predictor_extra
+    from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig
+
+    torch.manual_seed(0)
+    m = BottleneckNet(BottleneckNetConfig())
+    save_checkpoint(path, m, m.config, predictor_extra(LabelFrame.from_grid_spec(SPEC), SPEC))
+
+
+def _cfg(tmp: Path, **over) -> dict:
+    ev = yaml.safe_load((REPO / "conf" / "evaluate" / "default.yaml").read_text())
+    ev.update(families=[FAMILY], n_problems_per_family=2, n_seeds=2, time_limit_s=30.0, max_iterations=4000,
+              domain="workspace_box", workers=1, n_bootstrap=200, arm_check=False)  # fmt: skip
+    ev.update(over)
+    return {"evaluate": ev, "robot": {"name": "ur5", "tool_radius": TOOL_R},
+            "paths": {"data": str(tmp / "data"), "reports": str(tmp / "reports")}}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("evaluate")
+    make_eval_set(tmp / "data")
+    random_checkpoint(tmp / "data" / "finetune" / "model.pt")
+    doc = evaluate.run(_cfg(tmp), Path("/"))
+    return tmp, doc
+
+
+def test_conf_file_matches_the_settings():
+    ev = yaml.safe_load((REPO / "conf" / "evaluate" / "default.yaml").read_text())
+    s = EvaluateSettings(**ev)  # every key known
+    d = s.to_dict()
+    assert ev == d  # and every setting has its line, with the dataclass default
+    assert (s.p_goal, s.p_bottleneck, s.rrt_p_goal, s.world) == (0.2, 0.4, 0.1, "sensed")
+
+
+def test_every_planner_runs_and_every_path_passes_the_dense_check(evaluated):
+    tmp, doc = evaluated
+    rows = read_runs(tmp / "data" / "evaluate" / "runs.jsonl")
+    assert len(rows) == 2 * 2 * len(PLANNERS)
+    assert [r["planner"] for r in rows[: len(PLANNERS)]] == list(PLANNERS)  # fixed order
+    for p in PLANNERS:
+        mine = [r for r in rows if r["planner"] == p]
+        assert all(r["valid"] for r in mine), [r["error"] for r in mine]
+        assert sum(r["solved"] for r in mine) >= 3, p
+        for r in mine:
+            if r["solved"]:
+                assert r["dense_free"] is True and r["dense_min_clearance"] >= -1e-6, (p, r["problem"])
+                assert len(r["path"]) >= 2 and r["tree_size"] > 0 and r["planning_time_s"] > 0
+    ours = [r for r in rows if r["planner"] in ("rrt_star", "b_rrt_star_oracle")]
+    by = {(r["problem"], r["seed_index"]): set() for r in ours}
+    for r in ours:
+        by[(r["problem"], r["seed_index"])].add(r["seed"])
+    assert all(len(v) == 1 for v in by.values())  # our planners share the seed of each run
+    assert len({r["seed"] for r in ours}) == 4
+    src = {(r["problem"][-3:], r["bottleneck_source"]) for r in rows if r["planner"] == "b_rrt_star_oracle"}
+    assert src == {("000", "labels"), ("001", "passages")}  # labels where present, the passages stand in
+    fam = doc["families"][FAMILY]
+    assert fam["dense_check_failed"] == 0 and doc["dense_check_failures"] == []
+    assert set(fam["success"]) == set(PLANNERS) and fam["n_problems"] == 2 and fam["n_seeds"] == 2
+    md = (tmp / "reports" / "evaluate.md").read_text()
+    assert "-96 %" in md and "Every returned raw path" in md
+    for f in ("evaluate.json", "evaluate_tree_size.csv", "evaluate_time.csv", "figures/evaluate/tree_size.png",
+              "figures/evaluate/planning_time.png"):  # fmt: skip
+        assert (tmp / "reports" / f).is_file(), f
+    assert json.loads((tmp / "reports" / "evaluate.json").read_text())["meta"]["oracle_sources"] == {
+        "labels": 1, "passages": 1}
+
+
+def test_results_do_not_depend_on_the_worker_count(evaluated, tmp_path):
+    tmp, _ = evaluated
+    cfg = _cfg(tmp, planners=["rrt_star", "b_rrt_star_oracle"], workers=2, n_bootstrap=50, output_suffix="w2")
+    evaluate.run(cfg, Path("/"))
+    keys = ("problem", "seed_index", "seed", "planner", "solved", "tree_size", "iterations", "collision_checks",
+            "path_length", "path")  # fmt: skip
+    one = [{k: r[k] for k in keys} for r in read_runs(tmp / "data" / "evaluate" / "runs.jsonl")
+           if r["planner"] in ("rrt_star", "b_rrt_star_oracle")]  # fmt: skip
+    two = [{k: r[k] for k in keys} for r in read_runs(tmp / "data" / "evaluate_sweeps" / "runs_w2.jsonl")]
+    assert one == two
+    assert (tmp / "reports" / "sweeps" / "evaluate_w2.json").is_file()
+
+
+def test_sweep_outputs_are_separate():
+    s = EvaluateSettings(p_goal=0.3, p_bottleneck=0.5, output_suffix="auto")
+    p = evaluate.output_paths(s, Path("d"), Path("r"))
+    assert p["json"] == Path("r/sweeps/evaluate_p0.3_0.5.json") and p["figures"] is None
+    assert p["runs"] == Path("d/evaluate_sweeps/runs_p0.3_0.5.jsonl")
+    plain = evaluate.output_paths(EvaluateSettings(), Path("d"), Path("r"))
+    assert plain["json"] == Path("r/evaluate.json") and plain["runs"] == Path("d/evaluate/runs.jsonl")
+    multi = evaluate.output_paths(EvaluateSettings(), Path("d"), Path("r"), multirun=True)
+    assert multi["json"] == Path("r/sweeps/evaluate_p0.2_0.4.json")
+
+
+def test_bad_settings_name_the_key(tmp_path):
+    with pytest.raises(BrrtInputError, match="evaluate.planners"):
+        evaluate.run(_cfg(tmp_path, planners=["rrt_star", "prm"]), Path("/"))
+    with pytest.raises(BrrtInputError, match="evaluate.p_bottleneck"):
+        evaluate.run(_cfg(tmp_path, p_goal=0.7, p_bottleneck=0.5), Path("/"))
+    with pytest.raises(BrrtInputError, match="model.pt: fine-tuned model missing"):
+        evaluate.run(_cfg(tmp_path), Path("/"))
+    with pytest.raises(BrrtInputError, match="manifest.json: missing"):
+        evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))

@@ -1,0 +1,104 @@
+"""The report writer on a synthetic runs table: evaluate.json keys, the md table beside the paper, plot files."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from brrt.evaluation.benchmark import FAMILIES, PLANNERS
+from brrt.evaluation.metrics import summarize
+from brrt.evaluation.report import verdict, write_report
+
+FACTOR = {"rrt_star": 1.0, "b_rrt_star_learned": 0.1, "b_rrt_star_oracle": 0.05, "b_rrt_star_random": 0.9,
+          "ompl_rrt_star": 1.2, "ompl_rrt_connect": 0.3}  # fmt: skip
+
+
+def factor(fam: str, p: str) -> float:
+    # learned b-RRT* is 10x cheaper than RRT* except in narrow_circular, where it only halves the cost
+    return 0.5 if (fam == "narrow_circular" and p == "b_rrt_star_learned") else FACTOR[p]
+
+
+def synthetic_rows(n_problems: int = 4, n_seeds: int = 3) -> list[dict]:
+    rng = np.random.default_rng(0)
+    rows = []
+    for fam in FAMILIES:
+        for i in range(n_problems):
+            base = float(rng.lognormal(7, 0.5))
+            for k in range(n_seeds):
+                for p in PLANNERS:
+                    solved = not (p == "rrt_star" and i == 0 and k == 0)
+                    bad = fam == "short_cluttered" and p == "ompl_rrt_connect" and i == 1 and k == 0
+                    rows.append({
+                        "family": fam, "problem": f"{fam}-{i}", "scene": f"{fam}-s", "seed_index": k, "seed": k,
+                        "planner": p, "world": "geometry", "valid": True, "error": "", "solved": solved,
+                        "tree_size": int(base * factor(fam, p) * rng.uniform(0.9, 1.1)),
+                        "planning_time_s": base * factor(fam, p) * 1e-3, "path_length": 1.0 if solved else None,
+                        "dense_free": (not bad) if solved else None, "dense_min_clearance": -0.01 if bad else 0.01,
+                        "dense_where": [0.1, 0.2, 0.3], "dense_smoothed_free": None,
+                        "arm_collision_free": True if p in ("rrt_star",) else None,
+                        "bottleneck_source": "labels" if p == "b_rrt_star_oracle" else None,
+                    })  # fmt: skip
+    rows.append({"family": "narrow_circular", "problem": "narrow_circular-x", "scene": "s", "seed_index": 0, "seed": 0,
+                 "planner": "rrt_star", "world": "geometry", "valid": False, "solved": False,
+                 "error": "start outside the domain"})  # fmt: skip
+    return rows
+
+
+def test_report_on_a_synthetic_table(tmp_path):
+    rows = synthetic_rows()
+    summary = summarize(rows, PLANNERS, FAMILIES, n_boot=300, seed=0)
+    settings = {"world": "geometry", "domain": "workspace_box", "n_seeds": 3, "time_limit_s": 1.0,
+                "max_iterations": 10, "step": 0.05, "rrt_p_goal": 0.1, "p_goal": 0.2, "p_bottleneck": 0.4,
+                "sigma": 0.0, "n_bootstrap": 300}  # fmt: skip
+    meta = {"settings": settings, "planners": list(PLANNERS), "n_runs": len(rows), "total_time_s": 1.0, "workers": 1}
+    paths = dict(json_path=tmp_path / "r" / "evaluate.json", md_path=tmp_path / "r" / "evaluate.md",
+                 tree_csv=tmp_path / "r" / "evaluate_tree_size.csv", time_csv=tmp_path / "r" / "evaluate_time.csv",
+                 figures_dir=tmp_path / "r" / "fig")  # fmt: skip
+    write_report(rows, summary, meta, **paths)
+    doc = json.loads(paths["json_path"].read_text())
+    assert set(doc["families"]) == set(FAMILIES)
+    for g in [*doc["families"].values(), doc["overall"]]:
+        for key in ("tree_size_reduction", "time_reduction", "success", "n_problems", "n_seeds", "planners",
+                    "dense_check_passed", "dense_check_failed"):  # fmt: skip
+            assert key in g
+        assert set(g["success"]) == set(PLANNERS)
+        assert -1.0 < g["time_reduction"] < 1.0 and -1.0 < g["tree_size_reduction"] < 1.0
+        st = g["planners"]["rrt_star"]["tree_size"]
+        assert st["ci_low"] <= st["median"] <= st["ci_high"]
+    for fam in ("elongated_human", "short_cluttered"):
+        assert doc["families"][fam]["time_reduction"] == pytest.approx(0.9, abs=0.02)  # 10x less time by construction
+        assert 0.85 < doc["families"][fam]["tree_size_reduction"] < 0.95
+    nc = doc["families"]["narrow_circular"]
+    assert nc["time_reduction"] == pytest.approx(0.5, abs=0.02)
+    assert nc["tree_size_reduction_oracle"] > 0.9 and abs(nc["time_reduction_random"] - 0.1) < 0.05
+    assert nc["n_problems"] == 5 and nc["n_problems_valid"] == 4 and nc["n_seeds"] == 3
+    assert nc["success"]["rrt_star"] == pytest.approx(11 / 12)  # the invalid run is left out
+    assert doc["families"]["short_cluttered"]["dense_check_failed"] == 1
+    assert [f["planner"] for f in doc["dense_check_failures"]] == ["ompl_rrt_connect"]
+    assert doc["invalid"][0]["problem"] == "narrow_circular-x"
+
+    md = paths["md_path"].read_text()
+    for paper in ("-87 %", "-96 %", "-95 %", "-56 %", "-72 %", "-68 %"):
+        assert paper in md
+    eh = next(x for x in md.splitlines() if x.startswith("| elongated_human | 4 |"))
+    assert "-90 %" in eh and eh.count("meets") == 2 and "misses" not in eh  # -90 % against -87 % and -56 %
+    nc_line = next(x for x in md.splitlines() if x.startswith("| narrow_circular | 4 |"))
+    assert "-50 %" in nc_line and "misses (by 46 pp" in nc_line and "misses (by 22 pp" in nc_line
+    assert "1 of" in md and "fail" in md  # the dense check failure is reported
+    assert "OMPL RRTstar" in md and "OMPL RRTConnect" in md
+
+    with paths["tree_csv"].open() as fh:
+        recs = list(csv.DictReader(fh))
+    assert recs and set(recs[0]) >= {"family", "planner", "value"}
+    assert {r["family"] for r in recs} == {*FAMILIES, "overall"}
+    for name in ("tree_size.png", "planning_time.png"):
+        assert (paths["figures_dir"] / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_verdict_words():
+    assert verdict({"value": 0.9, "ci_low": 0.8, "ci_high": 0.95}, 0.87).startswith("meets (by 3 pp; paper's value inside")
+    assert verdict({"value": 0.5, "ci_low": 0.4, "ci_high": 0.6}, 0.96).startswith("misses (by 46 pp; paper's value outside")
+    assert verdict({"value": None}, 0.5) == "–"
