@@ -3,7 +3,9 @@
     brrt sense SCENE --out DIR [--seed N] [--robot NAME]
     brrt plan SCENE --start X,Y,Z --goal X,Y,Z [--planner rrt_star|b_rrt_star] [--bottlenecks "X,Y,Z;..."]
               [--seed N] [--time-limit S] [--step D] [--tool-radius R] [--world geometry|sensed]
-              [--robot NAME] [--reach-map PATH] --out result.json
+              [--robot NAME] [--reach-map PATH] [--mcap FILE] [--rrd FILE] [--model CKPT] --out result.json
+    brrt predict SCENE --start X,Y,Z --goal X,Y,Z --model CKPT [--seed N] [--robot NAME] [--camera-yaw DEG|auto]
+              --out bottlenecks.json
 
 Exit codes: 0 success, 2 bad input (one line on stderr, no traceback, no partial output), 3 no plan found.
 Heavy libraries (open3d, pinocchio, torch) are imported inside the subcommands, so ``brrt --help`` and the
@@ -125,8 +127,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.planner not in PLANNERS:
         raise BrrtInputError(f"--planner: unknown planner {args.planner!r} (expected one of {', '.join(PLANNERS)})")
     bottlenecks = parse_bottlenecks(args.bottlenecks, "--bottlenecks") if args.bottlenecks is not None else None
-    if args.planner == "b_rrt_star" and bottlenecks is None:
-        raise BrrtInputError("--bottlenecks: b_rrt_star needs bottleneck points (--bottlenecks \"X,Y,Z;X,Y,Z;...\")")
+    model_path = Path(args.model) if args.model is not None else None
+    if model_path is not None:
+        if args.planner != "b_rrt_star":
+            raise BrrtInputError(f"--model: only b_rrt_star uses predicted bottlenecks (got --planner {args.planner})")
+        if not model_path.is_file():
+            raise BrrtInputError(f"{model_path}: checkpoint file not found (--model)")
+    if args.planner == "b_rrt_star" and bottlenecks is None and model_path is None:
+        raise BrrtInputError("--bottlenecks: b_rrt_star needs bottleneck points (--bottlenecks \"X,Y,Z;X,Y,Z;...\" "
+                             "or --model CKPT to predict them)")  # fmt: skip
+    use_model = model_path is not None and bottlenecks is None
     time_limit = parse_number(args.time_limit, "--time-limit")
     step = parse_number(args.step, "--step")
     for name, value in (("--time-limit", time_limit), ("--step", step)):
@@ -148,6 +158,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if not scene_path.is_file():
         raise BrrtInputError(f"{scene_path}: file does not exist")
     out = Path(args.out)
+    _check_log_paths(args)
 
     domain = None
     if args.reach_map is not None:
@@ -161,15 +172,24 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from brrt.robots.catalog import load_robot
     from brrt.settings import robot_defaults
 
+    predictor = None
+    if use_model:  # torch only here, and only when a model is asked for
+        from brrt.learning.predict import load_predictor
+
+        predictor = load_predictor(model_path)
     robot = load_robot(args.robot)
     if radius is None:
         radius = _default_tool_radius(args.robot, robot)
+    sensed = None
     if cloud:
         from brrt.geometry.scene_io import read_point_cloud
 
         points, _ = read_point_cloud(scene_path)
         res = float(robot_defaults(args.robot, reach=robot.reach_radius())["octree"]["resolution"])
         world = sensed_world(points, res, source=str(scene_path))
+        if predictor is not None:
+            raise BrrtInputError(f"--model: predicting needs a scene file to sense (got the point cloud {scene_path}); "
+                                 "pass --bottlenecks instead")  # fmt: skip
     else:
         from brrt.geometry.scene_io import load_scene
 
@@ -187,13 +207,28 @@ def cmd_plan(args: argparse.Namespace) -> int:
             world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
                                  octree=sensed.octree)  # fmt: skip
 
-    result = plan_scene(
-        world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
-        step=step, tool_radius=radius, robot=robot, domain=domain,
-    )  # fmt: skip
+    if predictor is not None:
+        from brrt.learning.predict import sense_grid
+
+        if sensed is not None:
+            grid_values, spec = sensed.grid, sensed.spec
+        else:
+            grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed)
+        predictor.check_spec(spec)
+        bottlenecks = predictor.predict(grid_values, start, goal)
+
+    with _solve_capture(args) as solves:
+        result = plan_scene(
+            world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
+            step=step, tool_radius=radius, robot=robot, domain=domain,
+        )  # fmt: skip
     if args.reach_map is not None:
         result["reach_map"] = str(args.reach_map)
+    if predictor is not None:
+        result["model"] = str(model_path)
     atomic_write_json(out, result)
+    if args.mcap is not None or args.rrd is not None:
+        _write_plan_logs(args, result, robot, world, sensed, solves)
     if not result["solved"]:
         print(f"brrt plan: no path found ({result['message']}, {result['iterations']} iterations, "
               f"{result['planning_time_s']:.2f} s); wrote {out}", file=sys.stderr)  # fmt: skip
@@ -202,6 +237,78 @@ def cmd_plan(args: argparse.Namespace) -> int:
     arm_text = {True: "arm collision-free", False: "ARM COLLIDES", None: "no joint path"}[arm]
     print(f"{out}: solved in {result['planning_time_s']:.3f} s, tree {result['tree_size']}, "
           f"length {result['path_length']:.3f} m, {len(result['waypoints'])} waypoints, {arm_text}")  # fmt: skip
+    return EXIT_OK
+
+
+def _check_log_paths(args: argparse.Namespace) -> None:
+    for flag, path, suffix in (("--mcap", args.mcap, ".mcap"), ("--rrd", args.rrd, ".rrd")):
+        if path is not None and Path(path).suffix.lower() != suffix:
+            raise BrrtInputError(f"{flag}: expected a {suffix} file name, got {path!r}")
+
+
+def _solve_capture(args: argparse.Namespace):
+    """Records the search (for its tree) only when logs are asked for: rerun and mcap load only then."""
+    import contextlib
+
+    if args.mcap is None and args.rrd is None:
+        return contextlib.nullcontext([])
+    from brrt.logs.export import capture_solve
+
+    return capture_solve()
+
+
+def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sensed, solves: list) -> None:
+    """``--mcap``/``--rrd``: the plan executed at 50 Hz within the joint velocity limits, logged like export_logs."""
+    from brrt.logs.export import execute, run_log_from_result, write_logs
+
+    t, Q = execute(result, robot, rate_hz=50.0)
+    tree = solves[-1] if solves else None
+    run = run_log_from_result(
+        Path(args.out).stem, result, robot, t=t, Q=Q, scene=world.scene,
+        tree_positions=None if tree is None else tree.tree_positions,
+        tree_parents=None if tree is None else tree.tree_parents,
+        cloud_points=world.points, cloud_colors=None if sensed is None else sensed.colors,
+        grid=None if sensed is None else sensed.grid, grid_spec=None if sensed is None else sensed.spec,
+        bottlenecks_predicted=result.get("bottlenecks") or None,
+        metadata={"command": "brrt plan", "rate_hz": 50.0, "v_max": [float(v) for v in robot.v_max]},
+    )  # fmt: skip
+    rec = write_logs(run, robot, args.mcap, args.rrd, check=False)
+    files = ", ".join(str(p) for p in (args.mcap, args.rrd) if p is not None)
+    print(f"{files}: {rec['n_samples']} trajectory samples over {rec['duration_s']:.2f} s")
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    """Sense the scene (robot at home), run the fine-tuned network, write the points in metres (base frame)."""
+    import time
+
+    from brrt.atomic import atomic_write_json
+
+    start = parse_point(args.start, "--start")
+    goal = parse_point(args.goal, "--goal")
+    yaw = None if args.camera_yaw == "auto" else parse_number(args.camera_yaw, "--camera-yaw")
+    scene_path, model_path = Path(args.scene), Path(args.model)
+    if not scene_path.is_file():
+        raise BrrtInputError(f"{scene_path}: file does not exist")
+    if not model_path.is_file():
+        raise BrrtInputError(f"{model_path}: checkpoint file not found (--model)")
+
+    from brrt.geometry.scene_io import load_scene
+    from brrt.learning.predict import load_predictor, sense_grid
+
+    predictor = load_predictor(model_path)
+    scene = load_scene(scene_path)
+    grid, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
+    predictor.check_spec(spec)
+    t0 = time.perf_counter()
+    points = predictor.predict(grid, start, goal)
+    dt = time.perf_counter() - t0
+    out = Path(args.out)
+    atomic_write_json(out, {
+        "bottlenecks": [[round(float(v), 6) for v in p] for p in points],
+        "start": list(start), "goal": list(goal), "scene": str(scene_path), "model": str(model_path),
+        "frame": "robot base, metres",
+    })  # fmt: skip
+    print(f"{out}: {len(points)} bottleneck points predicted in {dt * 1000:.1f} ms")
     return EXIT_OK
 
 
@@ -237,7 +344,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reach-map", default=None, metavar="PATH", help="sample the reach map (.npz) instead of "
                                                                       "the workspace box")  # fmt: skip
     p.add_argument("--out", required=True, help="result JSON path (written atomically)")
+    p.add_argument("--mcap", default=None, metavar="FILE", help="also write the run log as MCAP (Foxglove schemas)")
+    p.add_argument("--rrd", default=None, metavar="FILE", help="also write the run log as a Rerun .rrd")
+    p.add_argument("--model", default=None, metavar="CKPT",
+                   help="fine-tuned checkpoint (data/finetune/model.pt): b_rrt_star samples the bottlenecks it "
+                        "predicts for the sensed scene (when --bottlenecks is not given)")  # fmt: skip
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser("predict", help="predict the bottleneck points of a query with a fine-tuned network")
+    p.add_argument("scene", help="scene file: brrt .json or MoveIt planning-scene .yaml (sensed with the robot at home)")
+    p.add_argument("--start", required=True, metavar="X,Y,Z", help="tool-sphere centre at the start (base frame, m)")
+    p.add_argument("--goal", required=True, metavar="X,Y,Z", help="tool-sphere centre at the goal (base frame, m)")
+    p.add_argument("--model", required=True, metavar="CKPT", help="fine-tuned checkpoint (data/finetune/model.pt)")
+    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
+    p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
+                   help="camera heading about the base z axis; auto (default) faces the scene's obstacles")
+    p.add_argument("--out", required=True, help='output JSON {"bottlenecks": [[x,y,z], ...]} (written atomically)')
+    p.set_defaults(func=cmd_predict)
     return parser
 
 
