@@ -166,3 +166,164 @@ stages:
           y: test_accuracy
       - reports/figures/pretrain:
           cache: false
+
+  finetune:
+    cmd: python pipeline/finetune.py
+    deps:
+      - pipeline/finetune.py
+      - pipeline/_stage.py
+      - src/brrt/learning/finetune.py
+      - src/brrt/learning/metrics.py
+      - src/brrt/learning/voxnet.py
+      - src/brrt/learning/train.py
+      - src/brrt/learning/checkpoint.py
+      - src/brrt/labelling/dataset.py
+      - data/labels
+      - data/pretrain
+    params:
+      - finetune.epochs
+      - finetune.patience
+      - finetune.min_delta
+      - finetune.batch_size
+      - finetune.lr
+      - finetune.weight_decay
+      - finetune.fc_hidden
+      - finetune.dropout
+      - finetune.test_fraction
+      - finetune.val_fraction
+      - finetune.cache_features
+      - finetune.seed
+      - finetune.threads
+      - finetune.device
+      - finetune.ablations
+      - finetune.ablation_epochs
+      - finetune.ablation_patience
+      - finetune.small_n
+      - paths.data
+      - paths.reports
+    outs:
+      - data/finetune
+    metrics:
+      - reports/finetune.json:
+          cache: false
+    plots:
+      - reports/finetune_history.csv:
+          cache: false
+          x: epoch
+          y: test_loss
+      - reports/figures/finetune:
+          cache: false
+
+  evaluate:
+    cmd: python pipeline/evaluate.py
+    deps:
+      - pipeline/evaluate.py
+      - pipeline/_stage.py
+      - src/brrt/evaluation/benchmark.py
+      - src/brrt/evaluation/metrics.py
+      - src/brrt/evaluation/report.py
+      - src/brrt/evaluation/ompl_baseline.py
+      - src/brrt/planning
+      - src/brrt/learning/predict.py
+      - src/brrt/labelling/dataset.py
+      - data/synth_scenes
+      - data/reachability/reach_map.npz
+      - data/labels
+      - data/finetune/model.pt
+    params:
+      - robot.name
+      - robot.tool_radius
+      - evaluate.families
+      - evaluate.n_problems_per_family
+      - evaluate.n_seeds
+      - evaluate.planners
+      - evaluate.time_limit_s
+      - evaluate.max_iterations
+      - evaluate.step
+      - evaluate.k_nearest
+      - evaluate.rrt_p_goal
+      - evaluate.p_goal
+      - evaluate.p_bottleneck
+      - evaluate.sigma
+      - evaluate.n_random_bottlenecks
+      - evaluate.world
+      - evaluate.domain
+      - evaluate.smooth
+      - evaluate.arm_check
+      - evaluate.ompl_motion
+      - evaluate.dense_spacing
+      - evaluate.n_bootstrap
+      - evaluate.seed
+      - evaluate.output_suffix
+      - paths.data
+      - paths.reports
+    outs:
+      - data/evaluate
+      - reports/evaluate.md:
+          cache: false
+    metrics:
+      - reports/evaluate.json:
+          cache: false
+    plots:
+      - reports/evaluate_tree_size.csv:
+          cache: false
+          template: bar_horizontal
+          x: value
+          y: group
+      - reports/evaluate_time.csv:
+          cache: false
+          template: bar_horizontal
+          x: value
+          y: group
+      - reports/figures/evaluate:
+          cache: false
+
+  export_logs:
+    cmd: python pipeline/export_logs.py
+    deps:
+      - pipeline/export_logs.py
+      - pipeline/_stage.py
+      - src/brrt/logs
+      - src/brrt/planning
+      - src/brrt/robots
+      - src/brrt/geometry
+      - src/brrt/evaluation/benchmark.py
+      - src/brrt/labelling/dataset.py
+      - src/brrt/labelling/bottlenecks.py
+      - src/brrt/learning/predict.py
+      - src/brrt/reachability/reach_map.py
+      - data/synth_scenes
+      - data/reachability
+      - data/labels
+      - data/finetune
+    params:
+      - robot.name
+      - robot.tool_radius
+      - export_logs.runs
+      - export_logs.per_family
+      - export_logs.planners
+      - export_logs.seed
+      - export_logs.seed_index
+      - export_logs.world
+      - export_logs.domain
+      - export_logs.step
+      - export_logs.time_limit_s
+      - export_logs.max_iterations
+      - export_logs.rate_hz
+      - export_logs.velocity_scale
+      - export_logs.a_max
+      - export_logs.expert_labels
+      - export_logs.check
+      - paths.data
+      - paths.reports
+    outs:
+      - data/logs
+    metrics:
+      - reports/export_logs.json:
+          cache: false
+
+plots:
+  - finetune_loss:
+      x: epoch
+      y:
+        reports/finetune_history.csv: [train_loss, test_loss]

@@ -99,4 +99,74 @@ pretrain:
   threads: 2
   device: cpu
   save_dataset: true
+finetune:
+  epochs: 170
+  patience: 20
+  min_delta: 0.0
+  batch_size: 32
+  lr: 0.001
+  weight_decay: 0.0
+  fc_hidden: 128
+  dropout: 0.4
+  test_fraction: 0.1
+  val_fraction: 0.1
+  cache_features: true
+  seed: 0
+  threads: 2
+  device: cpu
+  ablations: true
+  ablation_epochs: 40
+  ablation_patience: 10
+  small_n: 200
+evaluate:
+  families:
+  - elongated_human
+  - narrow_circular
+  - short_cluttered
+  n_problems_per_family: 20
+  n_seeds: 5
+  planners:
+  - rrt_star
+  - b_rrt_star_learned
+  - b_rrt_star_oracle
+  - b_rrt_star_random
+  - ompl_rrt_star
+  - ompl_rrt_connect
+  time_limit_s: 10.0
+  max_iterations: 100000
+  step: 0.05
+  k_nearest: 3
+  rrt_p_goal: 0.1
+  p_goal: 0.2
+  p_bottleneck: 0.4
+  sigma: 0.0
+  n_random_bottlenecks: 3
+  world: sensed
+  domain: reach_map
+  smooth: true
+  arm_check: true
+  ompl_motion: exact
+  dense_spacing: 0.005
+  n_bootstrap: 2000
+  seed: 0
+  workers: 2
+  output_suffix: ''
+export_logs:
+  runs: []
+  per_family: 1
+  planners:
+  - rrt_star
+  - b_rrt_star_learned
+  seed: 0
+  seed_index: 0
+  world: sensed
+  domain: reach_map
+  step: 0.05
+  time_limit_s: 30.0
+  max_iterations: 20000
+  rate_hz: 50.0
+  velocity_scale: 1.0
+  a_max: null
+  expert_labels: true
+  check: true
 profile_name: default

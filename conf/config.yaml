@@ -9,6 +9,9 @@ defaults:
   - scene: default
   - label_expert: default
   - pretrain: default
+  - finetune: default
+  - evaluate: default
+  - export_logs: default
   - profile: default
 
 seed: 0

@@ -21,7 +21,10 @@ from brrt.settings import (
     SensorSettings,
 )
 from label_expert import LabelExpertSettings  # pipeline/label_expert.py (on sys.path via conftest)
+from brrt.evaluation.benchmark import EvaluateSettings
+from brrt.learning.finetune import FinetuneSettings
 from brrt.learning.train import PretrainSettings
+from brrt.logs.export import ExportSettings
 from brrt.reachability.reach_map import ReachSettings
 from tests.conftest import REPO, compose
 
@@ -35,12 +38,15 @@ SECTIONS = {
     "pretrain": PretrainSettings,
     "reachability": ReachSettings,
     "label_expert": LabelExpertSettings,
+    "finetune": FinetuneSettings,
+    "evaluate": EvaluateSettings,
+    "export_logs": ExportSettings,
 }
 # keys a stage reads that do not change its outputs, so dvc.yaml leaves them out on purpose
-NOT_DECLARED = {"label_expert.workers"}
+NOT_DECLARED = {"label_expert.workers", "evaluate.workers"}
 
 # the stage that reads each section (dvc.yaml must declare every key of it)
-STAGE_OF = {"pretrain": "pretrain", "reachability": "reachability", "label_expert": "label_expert"}
+STAGE_OF = {name: name for name in ("pretrain", "reachability", "label_expert", "finetune", "evaluate", "export_logs")}
 
 
 def test_committed_params_equal_the_composition_of_conf(tmp_path):

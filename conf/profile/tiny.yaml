@@ -12,3 +12,18 @@ pretrain:
   epochs: 2
 reachability:
   resolution: 0.05
+finetune:
+  epochs: 20
+  patience: 5
+  ablation_epochs: 2
+  ablation_patience: 2
+  small_n: 10
+evaluate:
+  n_problems_per_family: 2
+  n_seeds: 2
+  time_limit_s: 2.0
+  max_iterations: 5000
+  n_bootstrap: 200
+export_logs:
+  per_family: 1
+  max_iterations: 5000
