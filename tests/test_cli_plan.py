@@ -209,3 +209,16 @@ def test_scene_sensed_with_the_camera(files, tmp_path, capsys):
     assert set(r["arm_checks"]) == {"scene", "octree"}  # the arm is checked against the truth and the map
     assert r["arm_collision_free"] == (r["arm_checks"]["scene"]["free"] and r["arm_checks"]["octree"]["free"])
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05, tol=0.01).free
+
+
+def test_an_empty_point_cloud_is_bad_input(tmp_path, capsys):
+    empty = tmp_path / "empty.ply"
+    empty.write_bytes(
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty double x\nproperty double y\n"
+        b"property double z\nend_header\n"
+    )
+    out = tmp_path / "r.json"
+    code, _, err = run(capsys, str(empty), "--start", START, "--goal", GOAL, "--out", str(out))
+    assert code == 2
+    assert "empty.ply" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
