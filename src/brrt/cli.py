@@ -217,18 +217,19 @@ def cmd_plan(args: argparse.Namespace) -> int:
         predictor.check_spec(spec)
         bottlenecks = predictor.predict(grid_values, start, goal)
 
-    with _solve_capture(args) as solves:
-        result = plan_scene(
-            world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
-            step=step, tool_radius=radius, robot=robot, domain=domain,
-        )  # fmt: skip
+    want_logs = args.mcap is not None or args.rrd is not None
+    result = plan_scene(
+        world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
+        step=step, tool_radius=radius, robot=robot, domain=domain, keep_tree=want_logs,
+    )  # fmt: skip
+    tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
     if args.reach_map is not None:
         result["reach_map"] = str(args.reach_map)
     if predictor is not None:
         result["model"] = str(model_path)
     atomic_write_json(out, result)
-    if args.mcap is not None or args.rrd is not None:
-        _write_plan_logs(args, result, robot, world, sensed, solves)
+    if want_logs:
+        _write_plan_logs(args, result, robot, world, sensed, tree)
     if not result["solved"]:
         print(f"brrt plan: no path found ({result['message']}, {result['iterations']} iterations, "
               f"{result['planning_time_s']:.2f} s); wrote {out}", file=sys.stderr)  # fmt: skip
@@ -246,27 +247,15 @@ def _check_log_paths(args: argparse.Namespace) -> None:
             raise BrrtInputError(f"{flag}: expected a {suffix} file name, got {path!r}")
 
 
-def _solve_capture(args: argparse.Namespace):
-    """Records the search (for its tree) only when logs are asked for: rerun and mcap load only then."""
-    import contextlib
-
-    if args.mcap is None and args.rrd is None:
-        return contextlib.nullcontext([])
-    from brrt.logs.export import capture_solve
-
-    return capture_solve()
-
-
-def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sensed, solves: list) -> None:
+def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sensed, tree: dict | None) -> None:
     """``--mcap``/``--rrd``: the plan executed at 50 Hz within the joint velocity limits, logged like export_logs."""
     from brrt.logs.export import execute, run_log_from_result, write_logs
 
     t, Q = execute(result, robot, rate_hz=50.0)
-    tree = solves[-1] if solves else None
     run = run_log_from_result(
         Path(args.out).stem, result, robot, t=t, Q=Q, scene=world.scene,
-        tree_positions=None if tree is None else tree.tree_positions,
-        tree_parents=None if tree is None else tree.tree_parents,
+        tree_positions=None if tree is None else tree["positions"],
+        tree_parents=None if tree is None else tree["parents"],
         cloud_points=world.points, cloud_colors=None if sensed is None else sensed.colors,
         grid=None if sensed is None else sensed.grid, grid_spec=None if sensed is None else sensed.spec,
         bottlenecks_predicted=result.get("bottlenecks") or None,

@@ -130,7 +130,7 @@ def test_the_logged_tree_and_path_are_plan_scenes(exported, scene_dir, ur5):
                   settings={"max_iterations": SETTINGS.max_iterations})  # fmt: skip
     result, tree_pos, tree_par = plan_with_tree(data.scene, PROBLEM["start"], PROBLEM["goal"], **kwargs)
     plain = plan_scene(data.scene, PROBLEM["start"], PROBLEM["goal"], **kwargs)
-    assert result["waypoints"] == plain["waypoints"] and result["smoothed"] == plain["smoothed"]  # capture is inert
+    assert result["waypoints"] == plain["waypoints"] and result["smoothed"] == plain["smoothed"]  # keeping the tree changes nothing
     assert len(tree_pos) == len(tree_par) == result["final_tree_size"] == rec["tree_vertices"]
     msgs = read_mcap(out / f"{spec.name}.mcap")
     tree = msgs["/plan/tree"][0][1].entities[0].lines[0]

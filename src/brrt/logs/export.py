@@ -30,7 +30,6 @@ The planning core is untouched: the tree is taken from the one :func:`~brrt.plan
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
@@ -41,7 +40,7 @@ import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Literal, Mapping, Optional, Sequence
+from typing import Any, Literal, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -56,7 +55,6 @@ __all__ = [
     "select_runs",
     "load_scene_data",
     "load_expert_labels",
-    "capture_solve",
     "plan_with_tree",
     "execute",
     "run_log_from_result",
@@ -222,45 +220,14 @@ def load_expert_labels(labels_dir: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------------------------- planning
-@contextlib.contextmanager
-def capture_solve() -> Iterator[list[Any]]:
-    """Record the ``PlanResult`` of every :func:`brrt.planning.rrt_star.solve` call made inside the block.
-
-    ``plan_scene`` imports ``solve`` from its module at call time, so wrapping the module attribute sees it;
-    the wrapper returns the result unchanged (the plan is exactly ``plan_scene``'s)."""
-    import brrt.planning.rrt_star as rrt_star
-
-    original = rrt_star.solve
-    captured: list[Any] = []
-
-    def recording_solve(*args: Any, **kwargs: Any) -> Any:
-        res = original(*args, **kwargs)
-        captured.append(res)
-        return res
-
-    rrt_star.solve = recording_solve
-    try:
-        yield captured
-    finally:
-        rrt_star.solve = original
-
-
 def plan_with_tree(world: Any, start: Any, goal: Any, **kwargs: Any) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
-    """:func:`~brrt.planning.pipeline.plan_scene` plus its search tree: ``(result, tree_positions, tree_parents)``.
-
-    Uses ``result["tree"]`` (``{"positions", "parents"}``) when ``plan_scene`` returns one, else the tree of the
-    ``solve`` call it makes."""
+    """:func:`~brrt.planning.pipeline.plan_scene` plus its search tree: ``(result, tree_positions, tree_parents)``
+    (the result without its ``tree`` entry, so it stays JSON-ready)."""
     from brrt.planning.pipeline import plan_scene
 
-    with capture_solve() as calls:
-        result = plan_scene(world, start, goal, **kwargs)
-    tree = result.get("tree") if isinstance(result.get("tree"), Mapping) else None
-    if tree is not None:
-        return result, np.asarray(tree["positions"], dtype=np.float64), np.asarray(tree["parents"], dtype=np.int64)
-    if not calls:
-        return result, np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
-    res = calls[-1]
-    return result, np.asarray(res.tree_positions, dtype=np.float64), np.asarray(res.tree_parents, dtype=np.int64)
+    result = plan_scene(world, start, goal, keep_tree=True, **kwargs)
+    tree = result.pop("tree")
+    return result, tree["positions"], tree["parents"]
 
 
 def execute(result: Mapping[str, Any], robot: Any, *, rate_hz: float = 50.0, velocity_scale: float = 1.0,

@@ -210,8 +210,12 @@ def plan_scene(
     joint_path_enabled: bool = True,
     start_branches: int = 8,
     arm_check: bool = True,
+    keep_tree: bool = False,
 ) -> dict[str, Any]:
     """Plan one query in one world; returns the result dict (JSON-ready; see :data:`RESULT_KEYS`).
+
+    ``keep_tree`` adds ``result["tree"] = {"positions": (N, 3) array, "parents": (N,) array}``, the search tree
+    (for logs and figures); it is not JSON: take it out before writing the result.
 
     ``robot`` defaults to the UR5; ``domain`` to :func:`workspace_domain` (pass a reach map to sample it
     instead); ``rotation`` to the robot's planning orientation. ``settings`` overrides
@@ -323,6 +327,9 @@ def plan_scene(
     }
     if world.kind == "sensed":
         out["octree_resolution"] = world.resolution
+    if keep_tree:
+        out["tree"] = {"positions": np.asarray(res.tree_positions, dtype=np.float64),
+                       "parents": np.asarray(res.tree_parents, dtype=np.int64)}
     if not res.solved:
         out["timings"]["total_s"] = time.perf_counter() - t_total
         return out
