@@ -12,18 +12,9 @@ import yaml
 pytest.importorskip("mcap_protobuf")
 
 import export_logs  # noqa: E402
-from brrt.config import from_mapping  # noqa: E402
+import synth_scenes  # noqa: E402
 from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.evaluation.benchmark import run_seed  # noqa: E402
-from brrt.settings import (  # noqa: E402
-    GridSettings,
-    OctreeSettings,
-    PreprocessSettings,
-    RobotSettings,
-    SceneSettings,
-    SensorSettings,
-)
-from brrt.synthesis import SynthSettings, synthesize  # noqa: E402
 from tests.logs.test_export import assert_within_velocity_limits, joint_states, read_mcap  # noqa: E402
 
 REPO = Path(export_logs.__file__).resolve().parents[1]
@@ -45,17 +36,8 @@ def stage_cfg(tmp_path_factory) -> dict:
                         problems_per_scene=2)  # fmt: skip
     cfg["sensor"].update(width=256, height=212)
     cfg["paths"] = {"data": str(tmp / "data"), "reports": str(tmp / "reports")}
-    settings = SynthSettings(
-        seed=int(cfg["seed"]),
-        robot=from_mapping(RobotSettings, cfg["robot"], "robot"),
-        scene=from_mapping(SceneSettings, cfg["scene"], "scene"),
-        sensor=from_mapping(SensorSettings, cfg["sensor"], "sensor"),
-        preprocess=from_mapping(PreprocessSettings, cfg["preprocess"], "preprocess"),
-        grid=from_mapping(GridSettings, cfg["grid"], "grid"),
-        octree=from_mapping(OctreeSettings, cfg["octree"], "octree"),
-    )
-    synthesize(settings, out_dir=tmp / "data" / "synth_scenes", report_path=tmp / "reports" / "scenes.json",
-               figures_dir=tmp / "reports" / "figures", workers=1)  # fmt: skip
+    cfg["workers"] = 1
+    synth_scenes.run(cfg, REPO)  # the synth_scenes stage itself, into tmp
     # the sensed world (the default, as evaluate); the scene's box instead of the reach map (no reachability stage)
     cfg["export_logs"].update(planners=PLANNERS, expert_labels=False, max_iterations=4000, domain="workspace_box")
     return cfg
