@@ -5,14 +5,22 @@
 
 Problems: for each of the paper's families (``elongated_human``, ``narrow_circular``, ``short_cluttered``),
 ``--scenes`` scenes from ``generate_scene(family, default_rng(s))`` and ``--problems`` problems per scene from
-``sample_problems`` with the real ``SceneChecker`` (both ends free, the straight swept segment blocked) and, as the
-reachability predicate, the family's workspace box (no IK: the planner's domain is that box, so every end must lie
-in it); plus two synthetic scenes (``wall_with_hole``, ``box_with_slot``, family ``synthetic``). b-RRT* gets
-oracle bottlenecks: the scene generator's ``passages`` (the synthetic scenes: points through their opening).
+``sample_problems`` with the real ``SceneChecker`` (both ends free, the straight swept segment blocked, and
+``require_passage=True``: the ends are joined only through one of the scene's openings) and, as the reachability
+predicate, the family's workspace box (no IK: the planner's domain is that box, so every end must lie in it); plus
+two synthetic scenes (``wall_with_hole``, ``box_with_slot``, family ``synthetic``). b-RRT* gets oracle bottlenecks:
+:func:`brrt.scenes.problems.opening_points` of the scene inside the workspace box (every opening's entry,
+narrowest cross-section and exit; the synthetic scenes: points through their opening).
+
+Planners: ours (RRT*, b-RRT*), OMPL's RRTstar with our exact swept-sphere edge test as its motion validator
+(``ompl_RRTstar_exact``: the same collision model, the headline reference), OMPL's RRTstar with its discrete motion
+validator over ``point_free`` every tool radius (``ompl_RRTstar``: a weaker model, blind to contacts shallower than
+0.13 tool radii between two checked states) and RRTConnect (discrete).
 
 Writes ``reports/bench_planners.json`` (per problem and planner: median time to first solution, median tree size,
-success rate, every run; per family and overall: the median-time ratios), ``reports/bench_planners.md`` (tables)
-and ``reports/bench_planners.log`` (OMPL's benchmark log format, one experiment whose planners are
+success rate, every run; per family and overall: the median-time ratios against both OMPL RRTstar variants and
+the b-RRT* / RRT* tree-size ratio with a bootstrap interval), ``reports/bench_planners.md`` (tables) and
+``reports/bench_planners.log`` (OMPL's benchmark log format, one experiment whose planners are
 ``<problem>/<planner>``, readable by ``ompl_benchmark_statistics.py``).
 
 OMPL's random generator is process-global and seeded once, so each seed's OMPL runs happen in a fresh
@@ -56,11 +64,17 @@ STEP = 0.05
 GOAL_BIAS = 0.1
 FAMILIES = ("elongated_human", "narrow_circular", "short_cluttered")
 OMPL_CONFIGS = {  # name -> OmplSettings keyword arguments
+    # The headline reference: OMPL's RRTstar with our exact swept-sphere edge test as its motion validator (a
+    # Python MotionValidator calling checker.segment_free): the same collision model as ours.
+    "ompl_RRTstar_exact": {"planner": "RRTstar", "motion": "exact"},
+    # OMPL's own discrete motion validator (states every tool radius, point_free each): a weaker model (between
+    # two checked spheres it misses contacts up to 0.13 tool radii deep: grazed edges and corners), cheaper.
     "ompl_RRTstar": {"planner": "RRTstar", "motion": "discrete"},
     "ompl_RRTConnect": {"planner": "RRTConnect", "motion": "discrete"},
 }
-OMPL_EXACT = {"ompl_RRTstar_exact": {"planner": "RRTstar", "motion": "exact"}}  # with --exact
+HEADLINE = "ompl_RRTstar_exact"
 OURS = ("brrt_RRTstar", "brrt_bRRTstar")
+N_BOOT = 2000
 
 
 # ---------------------------------------------------------------------------------------------------- scenes
@@ -95,7 +109,7 @@ def box_with_slot() -> tuple[Scene, list[list[float]]]:
 def build_cases(n_scenes: int = 3, n_problems: int = 2) -> dict[str, dict[str, Any]]:
     """name -> {family, scene, start, goal, lo, hi, tool_radius, bottlenecks}; deterministic."""
     from brrt.scenes.families import generate_scene
-    from brrt.scenes.problems import sample_problems
+    from brrt.scenes.problems import opening_points, sample_problems
 
     cases: dict[str, dict[str, Any]] = {}
     lo, hi = [-0.5] * 3, [0.5] * 3
@@ -119,11 +133,16 @@ def build_cases(n_scenes: int = 3, n_problems: int = 2) -> dict[str, dict[str, A
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a short scene is reported by the count of problems, not a warning
                 probs = sample_problems(scene, n_problems, np.random.default_rng(100 + k),
-                                        checker=SceneChecker(scene, r), reachable=in_workspace, tool_radius=r)
+                                        checker=SceneChecker(scene, r), reachable=in_workspace, tool_radius=r,
+                                        require_passage=True)
+            # The oracle: every opening the planner's domain (the workspace box) lets it use, each as its entry,
+            # narrowest cross-section and exit (metadata "passages" lists only those within the arm's reach, and
+            # one point per opening).
+            oracle = opening_points(scene, BoxDomain(ws_lo, ws_hi).contains)
             for p in probs:
                 cases[p.id] = dict(family=fam, variant=m["variant"], scene=scene, start=list(p.start),
                                    goal=list(p.goal), lo=ws_lo.tolist(), hi=ws_hi.tolist(), tool_radius=r,
-                                   bottlenecks=m["passages"])
+                                   bottlenecks=oracle.tolist(), n_passages_metadata=len(m["passages"]))
     return cases
 
 
@@ -147,17 +166,16 @@ def run_ours(case: dict[str, Any], planner: str, seed: int, time_limit: float) -
     }
 
 
-def worker(seed: int, time_limit: float, cases_file: str, exact: bool) -> None:
+def worker(seed: int, time_limit: float, cases_file: str) -> None:
     """One process, one OMPL seed: every problem and OMPL planner, JSON lines on stdout."""
     from brrt.evaluation.ompl_baseline import OmplSettings, ompl_solve, set_seed_once
 
     set_seed_once(seed + 1)  # OMPL rejects seed 0
     with open(cases_file, "rb") as fh:
         cases = pickle.load(fh)
-    configs = {**OMPL_CONFIGS, **(OMPL_EXACT if exact else {})}
     for name, case in cases.items():
         problem = _problem(case)
-        for pname, kw in configs.items():
+        for pname, kw in OMPL_CONFIGS.items():
             checker = SceneChecker(case["scene"], case["tool_radius"])
             st = OmplSettings(range=STEP, goal_bias=GOAL_BIAS, time_limit_s=time_limit, **kw)
             r = ompl_solve(problem, checker, st)
@@ -187,22 +205,56 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _pooled_tree_ratio(per_problem: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    a = np.concatenate([b for b, _ in per_problem])
+    r = np.concatenate([r for _, r in per_problem])
+    return float(np.median(a) / np.median(r))
+
+
+def tree_ratio_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[str]) -> dict[str, Any]:
+    """b-RRT* (oracle) / RRT* tree size at the first path: the ratio of the medians pooled over the problems'
+    runs, the median of the per-problem ratios, and a two-level bootstrap 95 % interval of the pooled ratio
+    (problems resampled, then each chosen problem's seeds, independently per planner; ``N_BOOT`` draws,
+    ``default_rng(0)``). A failed run counts at the tree it had grown when it stopped (a lower bound)."""
+    per = [(np.array([r["tree_size"] for r in runs[n]["brrt_bRRTstar"]], dtype=float),
+            np.array([r["tree_size"] for r in runs[n]["brrt_RRTstar"]], dtype=float)) for n in names]
+    rng = np.random.default_rng(0)
+    boot = []
+    for _ in range(N_BOOT):
+        pick = rng.integers(0, len(per), len(per))
+        boot.append(_pooled_tree_ratio([(per[i][0][rng.integers(0, len(per[i][0]), len(per[i][0]))],
+                                         per[i][1][rng.integers(0, len(per[i][1]), len(per[i][1]))]) for i in pick]))
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return {
+        "problems": len(names), "runs_per_problem": len(per[0][0]) if per else 0,
+        "pooled_ratio": _pooled_tree_ratio(per),
+        "per_problem_median_ratio": _median([float(np.median(b) / np.median(r)) for b, r in per]),
+        "bootstrap_95": [float(lo), float(hi)],
+        "median_tree_brrt_RRTstar": _median([float(v) for _, r in per for v in r]),
+        "median_tree_brrt_bRRTstar": _median([float(v) for b, _ in per for v in b]),
+    }
+
+
 def group_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[str], planners: list[str]) -> dict:
-    """Pooled over the problems ``names`` (all their runs): per planner median time / success, and the ratios
-    ours / OMPL RRTstar of the pooled medians and the median over problems of the per-problem median ratios."""
+    """Pooled over the problems ``names`` (all their runs): per planner median time / success; for each OMPL
+    RRTstar variant the ratios ours / OMPL of the pooled medians, and the median and max over problems of the
+    per-problem median ratios; and the oracle tree ratio (:func:`tree_ratio_stats`)."""
     out: dict[str, Any] = {"problems": len(names), "planners": {}}
     for p in planners:
         rr = [r for n in names for r in runs[n][p]]
         out["planners"][p] = {"n": len(rr), "median_time_s": _median([r["time_s"] for r in rr]),
+                              "median_tree_size": _median([r["tree_size"] for r in rr]),
                               "success": float(np.mean([r["solved"] for r in rr])) if rr else 0.0}
-    ref = out["planners"]["ompl_RRTstar"]["median_time_s"]
-    for ours in OURS:
-        mine = out["planners"][ours]["median_time_s"]
-        per = [_median([r["time_s"] for r in runs[n][ours]]) / _median([r["time_s"] for r in runs[n]["ompl_RRTstar"]])
-               for n in names]
-        out[f"{ours}_vs_ompl_RRTstar"] = mine / ref
-        out[f"{ours}_vs_ompl_RRTstar_per_problem_median"] = _median(per)
-        out[f"{ours}_vs_ompl_RRTstar_per_problem_max"] = float(np.max(per))
+    for ref_name in ("ompl_RRTstar_exact", "ompl_RRTstar"):
+        ref = out["planners"][ref_name]["median_time_s"]
+        for ours in OURS:
+            mine = out["planners"][ours]["median_time_s"]
+            per = [_median([r["time_s"] for r in runs[n][ours]]) / _median([r["time_s"] for r in runs[n][ref_name]])
+                   for n in names]
+            out[f"{ours}_vs_{ref_name}"] = mine / ref
+            out[f"{ours}_vs_{ref_name}_per_problem_median"] = _median(per)
+            out[f"{ours}_vs_{ref_name}_per_problem_max"] = float(np.max(per))
+    out["tree_ratio_oracle"] = tree_ratio_stats(runs, names)
     return out
 
 
@@ -210,44 +262,75 @@ def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], 
                    meta: dict[str, Any]) -> None:
     planners = meta["planners"]
     load = meta["load"]
+    S = meta["seeds"]
     lines = [
-        "# Planner benchmark: time to first solution",
+        "# Planner benchmark: time to first solution, and b-RRT*'s tree",
         "",
         f"Command: `{meta['command']}` -- took {meta['total_time_s']:.0f} s on host `{meta['host']}` "
         f"({meta['cpus']} CPUs), {meta['date']}. Load average (1 min) {load['start']:.1f} at the start, "
         f"{load['end']:.1f} at the end, {load['min']:.1f}-{load['max']:.1f} over the seeds (the machine is shared; "
         "OMPL and ours alternate seed by seed, so load hits both).",
         "",
-        f"{meta['seeds']} seeds per planner and problem, step {STEP} m, goal bias {GOAL_BIAS}, time limit "
-        f"{meta['time_limit_s']} s. Same `SceneChecker` (exact swept-sphere edges for ours; OMPL's discrete motion "
-        "validator at the tool radius over the same `point_free`) behind every planner. Median time over all "
-        "runs (a failure counts as the time it used); tree size = vertices when the first path was found. "
-        "Problems: `generate_scene` + `sample_problems` (real `SceneChecker`; reachability = the family's "
-        "workspace box, which is also the sampling domain), b-RRT* with the generator's `passages` as oracle "
-        "bottlenecks.",
+        f"{S} seeds per planner and problem, step {STEP} m, goal bias {GOAL_BIAS}, time limit "
+        f"{meta['time_limit_s']} s, a fresh `SceneChecker` of the scene behind every run. Planners: ours "
+        "(`brrt_RRTstar`: goal-biased RRT*, k = 3; `brrt_bRRTstar`: b-RRT* with oracle bottlenecks), OMPL's "
+        "RRTstar (its C++ core) with **our exact swept-sphere edge test as its motion validator** "
+        "(`ompl_RRTstar_exact`, a Python `MotionValidator` calling `segment_free`: the same collision model as "
+        "ours; the headline comparison), OMPL's RRTstar with its own **discrete** motion validator "
+        "(`ompl_RRTstar`: `point_free` every tool radius along an edge, a weaker model: between two checked "
+        "spheres it misses contacts up to (1 - sqrt(3)/2) r, 13 % of the tool radius, deep -- a grazed edge or "
+        "corner) and RRTConnect (discrete). Median time over all runs (a failure counts as the "
+        "time it used); tree size = vertices when the first path was found (at the stop for a failure).",
         "",
-        "## Ratio of median times, ours / OMPL RRTstar (< 1: ours faster)",
+        "Problems: `generate_scene` + `sample_problems(require_passage=True)` (real `SceneChecker`; "
+        "reachability = the family's workspace box, which is also the sampling domain; every problem can be "
+        "solved only through one of the scene's openings). b-RRT*'s oracle bottlenecks: "
+        "`brrt.scenes.problems.opening_points` -- for every opening inside the workspace box, its entry, narrowest "
+        "cross-section and exit (the synthetic scenes: points through their opening).",
         "",
-        "| family | problems | runs each | RRT* / OMPL RRTstar (pooled medians) | per-problem ratio: median | "
-        "per-problem ratio: max | b-RRT* / OMPL RRTstar | median s: ours RRT* | median s: OMPL RRTstar | "
-        "success ours / OMPL |",
+        "## Time: ours / OMPL RRTstar, ratio of median times (< 1: ours faster)",
+        "",
+        "| family | problems x seeds | RRT* / OMPL exact (pooled medians) | per-problem ratio: median / max | "
+        "b-RRT* / OMPL exact | RRT* / OMPL discrete | median s: ours RRT* | median s: OMPL exact | "
+        "median s: OMPL discrete | success ours / OMPL exact / OMPL discrete |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for g, st in groups.items():
         pp = st["planners"]
         lines.append(
-            f"| {g} | {st['problems']} | {meta['seeds']} | **{st['brrt_RRTstar_vs_ompl_RRTstar']:.3f}** | "
-            f"{st['brrt_RRTstar_vs_ompl_RRTstar_per_problem_median']:.3f} | "
-            f"{st['brrt_RRTstar_vs_ompl_RRTstar_per_problem_max']:.3f} | {st['brrt_bRRTstar_vs_ompl_RRTstar']:.3f} | "
-            f"{pp['brrt_RRTstar']['median_time_s']:.4f} | {pp['ompl_RRTstar']['median_time_s']:.4f} | "
-            f"{pp['brrt_RRTstar']['success']:.0%} / {pp['ompl_RRTstar']['success']:.0%} |"
+            f"| {g} | {st['problems']} x {S} | **{st['brrt_RRTstar_vs_ompl_RRTstar_exact']:.3f}** | "
+            f"{st['brrt_RRTstar_vs_ompl_RRTstar_exact_per_problem_median']:.3f} / "
+            f"{st['brrt_RRTstar_vs_ompl_RRTstar_exact_per_problem_max']:.3f} | "
+            f"{st['brrt_bRRTstar_vs_ompl_RRTstar_exact']:.3f} | {st['brrt_RRTstar_vs_ompl_RRTstar']:.3f} | "
+            f"{pp['brrt_RRTstar']['median_time_s']:.4f} | {pp['ompl_RRTstar_exact']['median_time_s']:.4f} | "
+            f"{pp['ompl_RRTstar']['median_time_s']:.4f} | {pp['brrt_RRTstar']['success']:.0%} / "
+            f"{pp['ompl_RRTstar_exact']['success']:.0%} / {pp['ompl_RRTstar']['success']:.0%} |"
+        )
+    lines += [
+        "",
+        "## Tree size: b-RRT* (oracle bottlenecks) / goal-biased RRT* (ours, same seeds)",
+        "",
+        f"Ratio of the median tree sizes pooled over the problems' runs (< 0.5: at most half the tree); bootstrap "
+        f"95 % interval over problems and seeds ({N_BOOT} draws).",
+        "",
+        "| family | problems x seeds | tree ratio (pooled medians) | bootstrap 95 % | per-problem ratio: median | "
+        "median tree: RRT* | median tree: b-RRT* |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for g, st in groups.items():
+        t = st["tree_ratio_oracle"]
+        lines.append(
+            f"| {g} | {t['problems']} x {t['runs_per_problem']} | **{t['pooled_ratio']:.3f}** | "
+            f"{t['bootstrap_95'][0]:.3f}-{t['bootstrap_95'][1]:.3f} | {t['per_problem_median_ratio']:.3f} | "
+            f"{t['median_tree_brrt_RRTstar']:.0f} | {t['median_tree_brrt_bRRTstar']:.0f} |"
         )
     lines += [
         "",
         "## Per problem",
         "",
-        "| problem | family (variant) | planner | median time (s) | median tree size | success | median path length (m) |",
-        "|---|---|---|---:|---:|---:|---:|",
+        "| problem | family (variant) | oracle points | planner | median time (s) | median tree size | success | "
+        "median path length (m) |",
+        "|---|---|---:|---|---:|---:|---:|---:|",
     ]
     for name, per in results.items():
         c = cases[name]
@@ -255,8 +338,8 @@ def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], 
         for p in planners:
             s = per[p]
             pl = "-" if s["median_path_length"] is None else f"{s['median_path_length']:.3f}"
-            lines.append(f"| {name} | {fam} | {p} | {s['median_time_s']:.4f} | {s['median_tree_size']:.0f} | "
-                         f"{s['success']:.0%} | {pl} |")
+            lines.append(f"| {name} | {fam} | {len(c['bottlenecks'])} | {p} | {s['median_time_s']:.4f} | "
+                         f"{s['median_tree_size']:.0f} | {s['success']:.0%} | {pl} |")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -267,7 +350,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=None, help="scenes per family (default 3; --quick: 1)")
     ap.add_argument("--problems", type=int, default=None, help="problems per scene (default 2; --quick: 1)")
     ap.add_argument("--quick", action="store_true", help="a small run (smoke test of the whole benchmark)")
-    ap.add_argument("--exact", action="store_true", help="also OMPL RRTstar with our exact edge check")
     ap.add_argument("--out", type=Path, default=Path("reports"))
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
@@ -279,13 +361,13 @@ def main(argv: list[str] | None = None) -> int:
     n_scenes = args.scenes if args.scenes is not None else (1 if q else 3)
     n_problems = args.problems if args.problems is not None else (1 if q else 2)
     if args.worker:
-        worker(args.seed, time_limit, args.cases_file, args.exact)
+        worker(args.seed, time_limit, args.cases_file)
         return 0
     from brrt.evaluation.ompl_baseline import write_benchmark_log
 
     t_start = time.time()
     cases = build_cases(n_scenes, n_problems)
-    ompl_configs = {**OMPL_CONFIGS, **(OMPL_EXACT if args.exact else {})}
+    ompl_configs = dict(OMPL_CONFIGS)
     planners = [*OURS, *ompl_configs]
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {s: {p: [] for p in planners} for s in cases}
     loads = [os.getloadavg()[0]]
@@ -296,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def run_ompl(seed: int) -> None:
             cmd = [sys.executable, __file__, "--worker", "--seed", str(seed), "--time-limit", str(time_limit),
-                   "--cases-file", cases_file] + (["--exact"] if args.exact else [])
+                   "--cases-file", cases_file]
             out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
             for line in out.splitlines():
                 if line.startswith("{"):

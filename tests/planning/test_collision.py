@@ -187,3 +187,45 @@ def test_oriented_box_prefilter_never_changes_fcls_answer():
     ref = _brute_force(c2, A, B)
     assert np.array_equal(np.array([c2.segment_free(a, b) for a, b in zip(A, B)]), ref)
     assert np.array_equal(c2.segments_free(A, B), ref)
+
+
+def test_exact_primitive_tests_and_cell_memo_agree_with_fcl_and_skip_it():
+    """The plain-float primitive tests (spheres, capsules, cylinders, boxes, rotated and not) and the broad phase's
+    cell memo give fcl's answer on every query near the surfaces, and leave most of them to no fcl call."""
+    from brrt.geometry.scene import Capsule, Cylinder, Sphere
+
+    tilt = (0.2, -0.3, 0.1, float(np.sqrt(1 - 0.14)))
+    scene = Scene(
+        (
+            Obstacle("floor", Box((1.0, 1.0, 0.02)), Pose((0.0, 0.0, -0.01))),
+            Obstacle("person", Cylinder(0.12, 0.6), Pose((0.15, 0.1, 0.3))),
+            Obstacle("capsule", Capsule(0.08, 0.4), Pose((-0.15, 0.1, 0.3))),
+            Obstacle("ball", Sphere(0.07), Pose((0.0, -0.2, 0.2))),
+            Obstacle("tilted_cyl", Cylinder(0.05, 0.3), Pose((-0.2, -0.2, 0.3), tilt)),
+            Obstacle("tilted_box", Box((0.2, 0.05, 0.15)), Pose((0.2, -0.2, 0.35), tilt)),
+            Obstacle("box", Box((0.1, 0.3, 0.1)), Pose((0.0, 0.3, 0.05))),
+        ),
+        name="primitives",
+    )
+    c = SceneChecker(scene, TOOL_R)
+    rng = np.random.default_rng(7)
+    centres = np.array([o.pose.position for o in scene.obstacles[1:]])
+    # Points near every surface (and some anywhere), segments of a planner step or so, some long ones.
+    A = np.concatenate([centres[rng.integers(0, len(centres), 3000)] + rng.normal(0, 0.12, (3000, 3)),
+                        rng.uniform([-0.5, -0.5, -0.05], [0.5, 0.5, 0.7], (1000, 3))])
+    B = A + rng.normal(0, 0.04, A.shape)
+    B[:200] = A[:200] + rng.normal(0, 0.4, (200, 3))
+    ref = _brute_force(c, A, B)
+    assert 0.2 < ref.mean() < 0.8
+    assert np.array_equal(np.array([c.segment_free(a, b) for a, b in zip(A, B)]), ref)
+    assert np.array_equal(c.segments_free(A, B), ref)
+    pts = _brute_force(c, A, A)
+    assert np.array_equal(np.array([c.point_free(a) for a in A]), pts)
+    assert np.array_equal(c.points_free(A), pts)
+    # Most narrow-phase queries were decided without fcl, and the memo holds entries.
+    assert c.n_fcl < 0.5 * c.n_narrow and len(c._cells) > 0
+    # A micrometre decides: a tool centre just inside / outside r + R of a capsule's axis, or r above a box.
+    assert not c.point_free([-0.15 + 0.08 + TOOL_R - 1e-6, 0.1, 0.3])
+    assert c.point_free([-0.15 + 0.08 + TOOL_R + 1e-6, 0.1, 0.3])
+    assert not c.segment_free([-0.45, -0.45, TOOL_R - 1e-6], [0.45, -0.45, TOOL_R - 1e-6])
+    assert c.segment_free([-0.45, -0.45, TOOL_R + 1e-6], [0.45, -0.45, TOOL_R + 1e-6])

@@ -21,3 +21,21 @@ def test_nearest_and_k_nearest_match_brute_force_and_reuse_scores():
         idx.nearest(q)
         assert idx.k_nearest_last(3) == order[:3].tolist()
     assert idx.k_nearest(pts[0], 1000) == list(range(400))
+
+
+def test_index_grows_past_its_first_block_and_stops_at_capacity():
+    import pytest
+
+    rng = np.random.default_rng(1)
+    idx = NearestIndex(3000)
+    pts = rng.uniform(-1, 1, (3000, 3))
+    for p in pts:
+        idx.add(p)
+    assert idx._size >= 3000 and np.array_equal(idx.points[:3000], pts)  # grown from 1024 by doubling
+    for q in rng.uniform(-1, 1, (20, 3)):
+        order = np.argsort(np.linalg.norm(pts - q, axis=1), kind="stable")
+        assert idx.nearest(q) == order[0]
+        assert idx.nearest_h(np.append(q, 1.0)) == order[0]
+        assert idx.k_nearest(q, 3) == order[:3].tolist()
+    with pytest.raises(IndexError):
+        idx.add(pts[0])

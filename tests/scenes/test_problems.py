@@ -325,3 +325,28 @@ def test_connectivity_sees_a_way_round_an_unlisted_opening(params):
     assert conn.requires_passage(start, goal)
     assert conn.filter([start, start, pts[0]], [goal, [0.4, 0.3, 0.4], goal]).tolist() == [True, False, False]
     assert not conn.requires_passage(start, [5.0, 0.0, 0.4])  # outside the grid
+
+
+@pytest.mark.parametrize("family", ["elongated_human", "narrow_circular", "short_cluttered"])
+def test_opening_points_cover_every_opening_with_free_points(family, params):
+    from brrt.scenes.problems import opening_points
+
+    for seed in range(4):
+        sc, ch = _setup(family, seed, params)
+        meta = sc.metadata
+        mids = opening_points(sc, through=False)
+        pts = opening_points(sc)
+        # One narrowest point per plug (a shared path through two walls adds nothing), plus each path's two ends.
+        assert len(mids) == len(meta["passage_plugs"])
+        assert len(mids) < len(pts) <= 3 * len(mids)
+        # The metadata's passages (the openings within reach) are among them, at the same spots.
+        for q in meta["passages"]:
+            assert np.min(np.linalg.norm(mids - np.asarray(q), axis=1)) < 1e-9
+        # Every point is free for the tool: an oracle bottleneck the planner can actually reach.
+        assert ch.points_free(pts).all()
+        # The domain filter keeps exactly the points inside it.
+        lo, hi = (np.asarray(v) for v in meta["workspace"])
+        inside = np.all((pts >= lo) & (pts <= hi), axis=1)
+        kept = opening_points(sc, lambda P: np.all((P >= lo) & (P <= hi), axis=1))
+        assert np.array_equal(kept, pts[inside])
+        assert np.array_equal(opening_points(sc), pts)  # deterministic

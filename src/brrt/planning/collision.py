@@ -22,7 +22,16 @@ Meshes are triangle *surfaces* to fcl (a sphere entirely inside a closed mesh do
 starts outside cannot get inside without crossing the surface, which the edge check catches.
 
 ``n_checks`` counts queries (one per point or per segment, whichever phase decides it), for the planner's
-``collision_checks`` metric; ``n_narrow`` counts the fcl calls actually made.
+``collision_checks`` metric; ``n_narrow`` counts the queries that reach the narrow phase, ``n_fcl`` those of
+them that needed fcl.
+
+Two more conservative-or-exact shortcuts keep the planner's per-iteration cost low. The broad phase memoises,
+per range of 10 cm cells, the obstacles whose inflated AABB overlaps it, so a query loops only over those.
+:class:`SceneChecker`'s narrow phase first tries exact plain-float tests per primitive (sphere and capsule
+obstacles: segment-to-segment distance against the sum of radii; cylinders: free beyond their enclosing capsule,
+a hit when the nearest axis point is inside the axis; boxes: the exact gap where the segment lies within the
+box's extent on two of its axes) and calls fcl only for the obstacles those leave undecided (meshes, cylinder
+caps, box edges and corners).
 """
 
 from __future__ import annotations
@@ -42,6 +51,10 @@ except ImportError as exc:  # pragma: no cover - the environment always has it
 
 _EPS_LEN = 1e-12
 _SCALAR_MAX = 12  # up to this many obstacles, the scalar broad phase loops in Python; above, one numpy test
+_CELL = 0.1  # broad-phase memo cell (m): a planner step (5 cm) spans one or two cells per axis
+_INV_CELL = 1.0 / _CELL
+_CELL_SPAN = 3  # queries spanning more cells than this per axis skip the memo
+_MEMO_MIN = 6  # scenes with more obstacles than this use the memo
 
 
 @runtime_checkable
@@ -103,6 +116,89 @@ def _obb_separated(o: tuple[float, ...], ax: float, ay: float, az: float, bx: fl
     return (u > e2 and v > e2) or (u < -e2 and v < -e2)
 
 
+def _seg_seg(ax: float, ay: float, az: float, bx: float, by: float, bz: float,
+             cx: float, cy: float, cz: float, dx: float, dy: float, dz: float) -> tuple[float, float]:
+    """``(squared distance, t)`` between segments a->b and c->d, ``t`` in [0, 1] the parameter of the closest
+    point on c->d (Ericson, Real-Time Collision Detection 5.1.9; plain floats)."""
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = dx - cx, dy - cy, dz - cz
+    wx, wy, wz = ax - cx, ay - cy, az - cz
+    a = ux * ux + uy * uy + uz * uz
+    e = vx * vx + vy * vy + vz * vz
+    f = vx * wx + vy * wy + vz * wz
+    if a <= _EPS_LEN * _EPS_LEN:
+        s = 0.0
+        t = min(1.0, max(0.0, f / e)) if e > _EPS_LEN * _EPS_LEN else 0.0
+    else:
+        c = ux * wx + uy * wy + uz * wz
+        if e <= _EPS_LEN * _EPS_LEN:
+            t = 0.0
+            s = min(1.0, max(0.0, -c / a))
+        else:
+            b = ux * vx + uy * vy + uz * vz
+            den = a * e - b * b
+            s = min(1.0, max(0.0, (b * f - c * e) / den)) if den > 1e-18 * a * e else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = min(1.0, max(0.0, -c / a))
+            elif t > 1.0:
+                t = 1.0
+                s = min(1.0, max(0.0, (b - c) / a))
+    px, py, pz = wx + ux * s - vx * t, wy + uy * s - vy * t, wz + uz * s - vz * t
+    return px * px + py * py + pz * pz, t
+
+
+def _prim_decides(pr: tuple[Any, ...], r: float, ax: float, ay: float, az: float, bx: float, by: float,
+                  bz: float) -> bool | None:
+    """Exact answer, where plain geometry gives one, to "does the tool (radius ``r``) swept from a to b touch the
+    primitive ``pr``": True (touches), False (misses) or None (undecided: ask fcl). Touching counts as a hit.
+
+    * sphere (centre, R) and capsule (axis segment, R): the sweep overlaps iff the distance between the tool's
+      segment and the centre / axis segment is below R + r (exact).
+    * cylinder (axis segment, R): it lies inside the capsule of the same axis and radius, so a distance of at
+      least R + r misses; a smaller one whose nearest axis point is strictly inside the axis overlaps (the
+      nearest tool point is then level with the cylinder's side, nearer than r to it); the caps are fcl's.
+    * box (centre, rotation, half extents h): in the box's frame, where the segment lies within the box's extent
+      on two axes, its distance to the box is the gap along the third (exact); elsewhere (near edges and
+      corners) fcl decides.
+    """
+    kind = pr[0]
+    if kind == 1:  # box
+        _, cx, cy, cz, r00, r01, r02, r10, r11, r12, r20, r21, r22, h0, h1, h2 = pr
+        px, py, pz = ax - cx, ay - cy, az - cz
+        qx, qy, qz = bx - cx, by - cy, bz - cz
+        u0, v0 = px * r00 + py * r10 + pz * r20, qx * r00 + qy * r10 + qz * r20
+        u1, v1 = px * r01 + py * r11 + pz * r21, qx * r01 + qy * r11 + qz * r21
+        u2, v2 = px * r02 + py * r12 + pz * r22, qx * r02 + qy * r12 + qz * r22
+        in0 = -h0 <= u0 <= h0 and -h0 <= v0 <= h0
+        in1 = -h1 <= u1 <= h1 and -h1 <= v1 <= h1
+        in2 = -h2 <= u2 <= h2 and -h2 <= v2 <= h2
+        if in0 and in1:
+            lo, hi, h = (u2, v2, h2) if u2 <= v2 else (v2, u2, h2)
+        elif in0 and in2:
+            lo, hi, h = (u1, v1, h1) if u1 <= v1 else (v1, u1, h1)
+        elif in1 and in2:
+            lo, hi, h = (u0, v0, h0) if u0 <= v0 else (v0, u0, h0)
+        else:
+            return None
+        return max(lo - h, -h - hi, 0.0) < r
+    if kind == 2:  # sphere
+        _, cx, cy, cz, R = pr
+        d2, _t = _seg_seg(ax, ay, az, bx, by, bz, cx, cy, cz, cx, cy, cz)
+        return d2 < (R + r) * (R + r)
+    _, cx, cy, cz, dx, dy, dz, R = pr
+    d2, t = _seg_seg(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz)
+    lim = (R + r) * (R + r)
+    if kind == 3:  # capsule
+        return d2 < lim
+    if d2 >= lim:  # cylinder
+        return False
+    if 0.0 < t < 1.0:
+        return True
+    return None
+
+
 def _as_points(points: Any, what: str) -> np.ndarray:
     if type(points) is np.ndarray and points.dtype == np.float64 and points.ndim == 2 and points.shape[1] == 3:
         return points
@@ -135,6 +231,7 @@ class _BroadPhaseChecker:
         self.tool_radius = r
         self.n_checks = 0
         self.n_narrow = 0
+        self.n_fcl = 0
         # Obstacle AABBs inflated by the tool radius (plus a hair so touching contacts reach the narrow phase).
         pad = r + 1e-7
         self._lo = np.asarray(aabb_lo, dtype=np.float64).reshape(-1, 3) - pad
@@ -166,6 +263,12 @@ class _BroadPhaseChecker:
             (*lo_j, *hi_j, o) for lo_j, hi_j, o in zip(self._lo.tolist(), self._hi.tolist(), self._obb)
         ]
         self._scalar = m <= _SCALAR_MAX
+        # Cell memo of the broad phase: the world is cut into cubes of ``_CELL`` metres; a query whose box spans
+        # at most ``_CELL_SPAN`` cells per axis is looked up by its range of cells, whose entry (computed on first
+        # use, then reused) lists the obstacles whose inflated AABB overlaps that whole range: a superset of
+        # those the query's own box overlaps, so nothing is skipped that the full test would keep.
+        self._cells: dict[tuple[int, int, int, int, int, int], tuple[int, ...]] = {}
+        self._memo = m > _MEMO_MIN  # with a handful of obstacles, testing them all is as cheap as a lookup
 
     # -- narrow phase, provided by subclasses -------------------------------------------------------------------
     def _sphere_hits(self, p: np.ndarray, obstacles: list[int]) -> bool:
@@ -213,6 +316,30 @@ class _BroadPhaseChecker:
     def _near(self, lx: float, ly: float, lz: float, hx: float, hy: float, hz: float,
               ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> list[int]:
         """Obstacles the query box [l, h] (the AABB of segment a->b) may touch: AABB overlap, then the OBB test."""
+        if self._memo:
+            fl = math.floor
+            i0, j0, k0 = fl(lx * _INV_CELL), fl(ly * _INV_CELL), fl(lz * _INV_CELL)
+            i1, j1, k1 = fl(hx * _INV_CELL), fl(hy * _INV_CELL), fl(hz * _INV_CELL)
+            key = (i0, j0, k0, i1, j1, k1) if (i1 - i0 < _CELL_SPAN and j1 - j0 < _CELL_SPAN
+                                               and k1 - k0 < _CELL_SPAN) else None
+        else:
+            key = None
+        if key is not None:
+            cand = self._cells.get(key)
+            if cand is None:
+                cand = self._cells[key] = self._cell_candidates(key)
+            if not cand:
+                return []
+            boxes = self._boxes
+            out = []
+            for j in cand:
+                l0, l1, l2, h0, h1, h2, o = boxes[j]
+                if lx > h0 or hx < l0 or ly > h1 or hy < l1 or lz > h2 or hz < l2:
+                    continue
+                if o is not None and _obb_separated(o, ax, ay, az, bx, by, bz):
+                    continue
+                out.append(j)
+            return out
         if self._scalar:
             out = []
             for j, (l0, l1, l2, h0, h1, h2, o) in enumerate(self._boxes):
@@ -229,6 +356,19 @@ class _BroadPhaseChecker:
             return cand
         obb = self._obb
         return [j for j in cand if obb[j] is None or not _obb_separated(obb[j], ax, ay, az, bx, by, bz)]
+
+    def _cell_candidates(self, key: tuple[int, int, int, int, int, int]) -> tuple[int, ...]:
+        """Obstacles whose inflated AABB overlaps the box of cells ``key`` (padded by a hair for rounding)."""
+        i0, j0, k0, i1, j1, k1 = key
+        eps = 1e-9
+        lo = (i0 * _CELL - eps, j0 * _CELL - eps, k0 * _CELL - eps)
+        hi = ((i1 + 1) * _CELL + eps, (j1 + 1) * _CELL + eps, (k1 + 1) * _CELL + eps)
+        if len(self._boxes) > _SCALAR_MAX:
+            return tuple(((np.array(lo) <= self._hi) & (np.array(hi) >= self._lo)).all(axis=1).nonzero()[0].tolist())
+        return tuple(
+            j for j, (l0, l1, l2, h0, h1, h2, _) in enumerate(self._boxes)
+            if not (lo[0] > h0 or hi[0] < l0 or lo[1] > h1 or hi[1] < l1 or lo[2] > h2 or hi[2] < l2)
+        )
 
     # -- public interface ---------------------------------------------------------------------------------------
     def point_free(self, p: Any) -> bool:
@@ -351,10 +491,13 @@ class SceneChecker(_BroadPhaseChecker):
         self.scene = scene
         objs, los, his, frames = [], [], [], []
         self._all_primitive = True
+        # Per obstacle, the data of the exact plain-float tests of _prim_decides (None: meshes, fcl only).
+        self._prims: list[tuple[Any, ...] | None] = []
         for ob in scene.obstacles:
             geom, local_lo, local_hi = self._geometry(ob.shape, ob.name)
             rot = ob.pose.rotation
             pos = np.asarray(ob.pose.position, dtype=np.float64)
+            self._prims.append(self._prim(ob.shape, np.asarray(rot, dtype=np.float64), pos))
             objs.append(fcl.CollisionObject(geom, fcl.Transform(rot, pos)))
             c_local = 0.5 * (local_lo + local_hi)
             h_local = 0.5 * (local_hi - local_lo)
@@ -385,6 +528,19 @@ class SceneChecker(_BroadPhaseChecker):
         self._dcallback = fcl.defaultDistanceCallback
 
     @staticmethod
+    def _prim(shape: Any, rot: np.ndarray, pos: np.ndarray) -> tuple[Any, ...] | None:
+        if isinstance(shape, Box):
+            h = 0.5 * np.asarray(shape.size, dtype=np.float64)
+            return (1, *pos.tolist(), *rot.reshape(9).tolist(), *h.tolist())
+        if isinstance(shape, Sphere):
+            return (2, *pos.tolist(), float(shape.radius))
+        if isinstance(shape, (Capsule, Cylinder)):
+            half = 0.5 * float(shape.height) * rot[:, 2]
+            return (3 if isinstance(shape, Capsule) else 4, *(pos - half).tolist(), *(pos + half).tolist(),
+                    float(shape.radius))
+        return None
+
+    @staticmethod
     def _geometry(shape: Any, name: str) -> tuple[Any, np.ndarray, np.ndarray]:
         if isinstance(shape, Box):
             s = np.asarray(shape.size)
@@ -406,7 +562,28 @@ class SceneChecker(_BroadPhaseChecker):
             return m, shape.vertices.min(axis=0), shape.vertices.max(axis=0)
         raise BrrtInputError(f"obstacle {name!r}: unsupported shape type {type(shape).__name__}")
 
+    def _undecided(self, ax: float, ay: float, az: float, bx: float, by: float, bz: float,
+                   obstacles: list[int]) -> list[int] | None:
+        """None if a primitive test proves a hit; else the obstacles no primitive test could decide (for fcl)."""
+        prims, r = self._prims, self._r_fcl
+        rest = []
+        for j in obstacles:
+            pr = prims[j]
+            hit = None if pr is None else _prim_decides(pr, r, ax, ay, az, bx, by, bz)
+            if hit is None:
+                rest.append(j)
+            elif hit:
+                return None
+        return rest
+
     def _sphere_hits(self, p: np.ndarray, obstacles: list[int]) -> bool:
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        obstacles = self._undecided(x, y, z, x, y, z, obstacles)
+        if obstacles is None:
+            return True
+        if not obstacles:
+            return False
+        self.n_fcl += 1
         self._sphere.setTranslation(p)
         sph, req, res, objs, collide = self._sphere, self._creq, self._cres, self._objects, fcl.collide
         for j in obstacles:
@@ -416,21 +593,17 @@ class SceneChecker(_BroadPhaseChecker):
         return False
 
     def _capsule_hits(self, a: np.ndarray, b: np.ndarray, length: float, obstacles: list[int]) -> bool:
-        # One reused capsule: its length is set in place, its pose from a quaternion (cheaper than a Transform).
-        self._capsule_geom.lz = length
-        cap = self._capsule
-        inv = 1.0 / length
-        cap.setQuatRotation(_quat_z_to(float(b[0] - a[0]) * inv, float(b[1] - a[1]) * inv, float(b[2] - a[2]) * inv))
-        cap.setTranslation(0.5 * (a + b))
-        req, res, objs, collide = self._creq, self._cres, self._objects, fcl.collide
-        for j in obstacles:
-            if collide(cap, objs[j], req, res):
-                res.contacts.clear()
-                return True
-        return False
+        return self._capsule_hits_xyz(float(a[0]), float(a[1]), float(a[2]), float(b[0]), float(b[1]),
+                                      float(b[2]), length, obstacles)
 
     def _capsule_hits_xyz(self, ax: float, ay: float, az: float, bx: float, by: float, bz: float, length: float,
                           obstacles: list[int]) -> bool:
+        obstacles = self._undecided(ax, ay, az, bx, by, bz, obstacles)
+        if obstacles is None:
+            return True
+        if not obstacles:
+            return False
+        self.n_fcl += 1
         self._capsule_geom.lz = length
         cap = self._capsule
         inv = 1.0 / length

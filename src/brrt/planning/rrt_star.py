@@ -15,6 +15,7 @@ optimising for ``extra_time_s``, or runs to the iteration/time budget (``stop_at
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -119,7 +120,29 @@ def solve(
 
     ``clearance_spacing`` (default ``min(step / 4, 0.01)``) is the sampling of the returned path for
     ``min_clearance``.
+
+    Python's cyclic garbage collector is paused for the search (the loop makes no reference cycles; reference
+    counting still frees everything at once) and restored after: otherwise its collections, triggered by the
+    loop's small allocations, scan every object of the calling process (a benchmark's or a pipeline stage's
+    whole heap) and cost a large share of a short search.
     """
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _solve(problem, checker, sampler, settings, rng, clearance_spacing)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+
+def _solve(
+    problem: PlanningProblem,
+    checker: CollisionChecker,
+    sampler: Sampler,
+    settings: RRTStarSettings,
+    rng: np.random.Generator,
+    clearance_spacing: float | None,
+) -> PlanResult:
     t0 = time.perf_counter()
     checks0 = checker.n_checks
     start = np.array(problem.start, dtype=np.float64)
@@ -135,7 +158,6 @@ def solve(
         contains = None  # steering between two points of a convex domain cannot leave it
 
     index = NearestIndex(max_it + 2)
-    P = index.points
     PT: list[tuple[float, float, float]] = []  # the same positions as plain floats (no small numpy arrays)
     parent: list[int] = []
     cost: list[float] = []
@@ -170,7 +192,7 @@ def solve(
             chain = [goal_idx]
             while parent[chain[-1]] >= 0:
                 chain.append(parent[chain[-1]])
-            wp = P[np.array(chain[::-1])].copy()
+            wp = index.points[np.array(chain[::-1])].copy()
             wp[-1] = goal
             final_cost = float(cost[goal_idx])
         else:
@@ -193,7 +215,7 @@ def solve(
             iterations_to_first=int(it_first),
             final_tree_size=int(n),
             tree_parents=np.array(parent, dtype=np.int64),
-            tree_positions=P[:n].copy(),
+            tree_positions=index.points[:n].copy(),
             tree_costs=np.array(cost, dtype=np.float64),
             goal_index=goal_idx,
             message=message,
@@ -222,25 +244,27 @@ def solve(
     deadline = t0 + float(settings.time_limit_s)
     if first is not None and settings.extra_time_s > 0.0:
         deadline = min(deadline, t0 + first[0] + settings.extra_time_s)
-    samples = np.empty((0, 3))
+    samples_h = np.empty((0, 4))
     sample_list: list[list[float]] = []
     it = 0
     message = "iteration budget exhausted"
     perf = time.perf_counter
     sqrt = math.sqrt
     segment_free = checker.segment_free
-    nearest, k_nearest, k_nearest_last = index.nearest, index.k_nearest, index.k_nearest_last
+    nearest, k_nearest, k_nearest_last = index.nearest_h, index.k_nearest_h, index.k_nearest_last
     while it < max_it:
         j = it % _SAMPLE_BLOCK
         if j == 0:
             samples = sampler.sample_n(rng, min(_SAMPLE_BLOCK, max_it - it))
             sample_list = samples.tolist()
+            samples_h = np.ones((len(samples), 4))  # homogeneous (x, y, z, 1): the NN index's query form
+            samples_h[:, :3] = samples
         it += 1
         if perf() > deadline:
             it -= 1
             message = "time limit reached"
             break
-        i_near = nearest(samples[j])
+        i_near = nearest(samples_h[j])
         rx, ry, rz = sample_list[j]
         px, py, pz = PT[i_near]
         dx, dy, dz = rx - px, ry - py, rz - pz
@@ -252,7 +276,7 @@ def solve(
             x_new = (px + dx * f, py + dy * f, pz + dz * f)
             if contains is not None and not bool(contains(np.array([x_new]))[0]):
                 continue
-            nb = k_nearest(np.array(x_new), k)
+            nb = k_nearest(np.array((x_new[0], x_new[1], x_new[2], 1.0)), k)
         else:  # the sample itself: its neighbours come from the scores nearest() just computed
             x_new = (rx, ry, rz)
             if contains is not None and not bool(contains(np.array([x_new]))[0]):

@@ -493,3 +493,46 @@ def requires_passage(
     pairs of one scene)."""
     conn = PassageConnectivity(scene, checker, resolution=resolution, bounds=bounds)
     return conn.requires_passage(start, goal)
+
+
+
+def opening_points(
+    scene: Scene, contains: Callable[[np.ndarray], np.ndarray] | None = None, *, through: bool = True
+) -> np.ndarray:
+    """Oracle bottleneck points for every opening the scene's generator made (``passage_plugs``), ``(K, 3)``.
+
+    Per opening, its narrowest cross-section: a hole's (or tube's) centre for a plug that is a ball (``a ==
+    b``), else, for a slot closed along the axis ``a -> b`` (the gap between two people or two table items, equally
+    narrow all along that axis), the middle of the plug's free ``path`` through it (the generator's passage
+    height), or the axis midpoint where it gives no path. With ``through=True`` (default) also the two ends of
+    each opening's free ``path`` (where a way through enters and leaves the passage: just outside a person's
+    funnel-shaped slot, in front of and behind the table row, either side of a wall or tube): a passage has
+    length, and a single point in the middle of a long one (the short-cluttered row, a tube) draws the tree into
+    it but not out of it. Points shared by several openings (one path through two walls) are listed once.
+
+    Unlike ``metadata["passages"]``, which lists only the openings within 0.85 reach of the shoulder (those an
+    arm can use), this lists every opening and keeps the points for which ``contains(points)`` (the planner's
+    sampling domain, e.g. a workspace box) is true: an oracle for a planner whose domain is not the arm's reach
+    must not miss an opening that the domain lets the planner use. Scenes without ``passage_plugs`` (older ones)
+    give their ``passages``.
+    """
+    meta = scene.metadata or {}
+    if meta.get("passage_plugs") is None:
+        P = np.asarray(meta.get("passages") or np.zeros((0, 3)), dtype=float).reshape(-1, 3)
+    else:
+        pts: list[np.ndarray] = []
+        for a, b, _, path in _passage_plugs(scene, None):
+            has_path = path is not None and len(path) >= 2
+            if np.array_equal(a, b):
+                mid = a
+            elif has_path:
+                mid = 0.5 * (path[0] + path[-1])
+            else:
+                mid = 0.5 * (a + b)
+            for q in ([path[0], mid, path[-1]] if (through and has_path) else [mid]):
+                if not any(np.allclose(q, o, atol=1e-9) for o in pts):
+                    pts.append(np.asarray(q, dtype=float))
+        P = np.array(pts, dtype=float).reshape(-1, 3)
+    if contains is not None and len(P):
+        P = P[np.asarray(contains(P), dtype=bool).reshape(len(P))]
+    return P
