@@ -193,7 +193,8 @@ def test_plan_help_is_fast_and_lists_the_options():
                          text=True, timeout=60)  # fmt: skip
     assert res.returncode == 0
     for opt in ("--start", "--goal", "--planner", "--bottlenecks", "--seed", "--time-limit", "--step",
-                "--tool-radius", "--world", "--robot", "--reach-map", "--out"):  # fmt: skip
+                "--tool-radius", "--world", "--sensed-margin", "--single-camera", "--robot", "--reach-map",
+                "--out"):  # fmt: skip
         assert opt in res.stdout
     imported = {line.split("|")[-1].strip() for line in res.stderr.splitlines() if "|" in line}
     assert not {"torch", "open3d", "pinocchio", "fcl"} & imported
@@ -208,7 +209,29 @@ def test_scene_sensed_with_the_camera(files, tmp_path, capsys):
     assert r["world"] == "sensed" and r["solved"] is True
     assert set(r["arm_checks"]) == {"scene", "octree"}  # the arm is checked against the truth and the map
     assert r["arm_collision_free"] == (r["arm_checks"]["scene"]["free"] and r["arm_checks"]["octree"]["free"])
-    assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05, tol=0.01).free
+    # the fused camera rig and the default safety margin: the raw and the smoothed path clear the true wall
+    assert r["sensed_margin"] == pytest.approx(0.01) and r["tool_radius"] == 0.05
+    assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
+    assert dense_path_check(np.array(r["smoothed"]), wall_with_hole(), 0.05).free
+
+
+def test_sensed_margin_option(files, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    rc, _, err = run(capsys, str(files["cloud"]), "--start", START, "--goal", GOAL, "--sensed-margin", "0.03",
+                     "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    r = json.loads(out.read_text())
+    assert r["sensed_margin"] == 0.03 and r["tool_radius"] == 0.05
+    assert r["min_clearance"] >= -1e-9  # measured for the inflated sphere: at least 3 cm beyond the real one
+    rc, _, err = run(capsys, str(files["cloud"]), "--start", START, "--goal", GOAL, "--out", str(out))
+    assert rc == 0 and json.loads(out.read_text())["sensed_margin"] == pytest.approx(0.01)  # auto
+    bad = tmp_path / "bad.json"
+    for extra, needle in ((["--sensed-margin", "-0.01"], "--sensed-margin"),
+                          (["--sensed-margin", "0.02", "--world", "geometry"], "sensed world only"),
+                          (["--sensed-margin", "0.3"], "safety margin")):  # fmt: skip
+        scene = files["hole"] if "geometry" in extra else files["cloud"]
+        rc, _, err = run(capsys, str(scene), "--start", START, "--goal", GOAL, *extra, "--out", str(bad))
+        assert rc == 2 and needle in err and not bad.exists(), err
 
 
 def test_an_empty_point_cloud_is_bad_input(tmp_path, capsys):

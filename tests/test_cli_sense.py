@@ -116,3 +116,18 @@ def test_sensing_a_scene_with_nothing_but_the_robot_is_an_empty_cloud_error():
         sense_scene(Scene((), name="empty"), robot, robot.q_home, SensorSettings(noise=False),
                     PreprocessSettings(kinematic_padding=0.05), GridSettings(), OctreeSettings(),
                     np.random.default_rng(0))
+
+
+def test_sense_fuses_the_camera_rig_and_keeps_the_primary_grid(scene_file, tmp_path):
+    rig, one = tmp_path / "rig", tmp_path / "one"
+    res = _run("sense", str(scene_file), "--out", str(rig), "--seed", "3")
+    assert res.returncode == 0, res.stderr
+    assert "from 4 cameras" in res.stdout
+    res = _run("sense", str(scene_file), "--out", str(one), "--seed", "3", "--single-camera")
+    assert res.returncode == 0, res.stderr
+    assert "from 1 camera " in res.stdout
+    p_rig, _ = read_point_cloud(rig / "cloud.ply")
+    p_one, _ = read_point_cloud(one / "cloud.ply")
+    assert len(p_rig) > 1.2 * len(p_one)  # the other cameras add what the paper's one does not see
+    assert (rig / "grid.npy").read_bytes() == (one / "grid.npy").read_bytes()  # the network grid: primary camera
+    assert (rig / "octree.bt").read_bytes() != (one / "octree.bt").read_bytes()

@@ -92,13 +92,16 @@ def cmd_sense(args: argparse.Namespace) -> int:
     else:
         yaw = float(parse_number(args.camera_yaw, "--camera-yaw"))
     sensor = dataclasses.replace(sensor, yaw_deg=yaw)
+    if args.single_camera:
+        sensor = dataclasses.replace(sensor, extra_views=())
     sensed = sense_scene(scene, robot, robot.q_home, sensor, pre, grid, octree, np.random.default_rng(args.seed))
     out = Path(args.out)
     with atomic_directory(out) as tmp:
         write_sensed(sensed, tmp)
     m = sensed.self_filter
     print(
-        f"{out}: {len(sensed.points)} points (camera yaw {yaw:.0f} deg), grid {list(sensed.grid.shape)} "
+        f"{out}: {len(sensed.points)} points from {len(sensed.sensor_origins)} camera"
+        f"{'s' if len(sensed.sensor_origins) != 1 else ''} (rig yaw {yaw:.0f} deg), grid {list(sensed.grid.shape)} "
         f"(occupied {float((sensed.grid > 0).mean()):.1%}); robot removal "
         f"kinematic P={m['kinematic']['precision']:.3f} R={m['kinematic']['recall']:.3f}, "
         f"colour P={m['colour']['precision']:.3f} R={m['colour']['recall']:.3f}"
@@ -118,7 +121,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     import numpy as np
 
     from brrt.atomic import atomic_write_json
-    from brrt.planning.pipeline import PLANNERS, geometry_world, parse_bottlenecks, plan_scene, sensed_world
+    from brrt.planning.pipeline import (
+        PLANNERS,
+        default_sensed_margin,
+        geometry_world,
+        parse_bottlenecks,
+        plan_scene,
+        sensed_world,
+    )
 
     # Cheap checks first, before any file or robot is loaded.
     scene_path = Path(args.scene)
@@ -147,6 +157,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         radius = parse_number(args.tool_radius, "--tool-radius")
         if radius <= 0:
             raise BrrtInputError(f"--tool-radius: must be positive, got {radius:g}")
+    margin = None  # None: default_sensed_margin(resolution)
+    if args.sensed_margin != "auto":
+        margin = parse_number(args.sensed_margin, "--sensed-margin")
+        if margin < 0:
+            raise BrrtInputError(f"--sensed-margin: must be >= 0 or auto, got {margin:g}")
     suffix = scene_path.suffix.lower()
     cloud = suffix in (".ply", ".pcd")
     if not cloud and suffix not in (".json", ".yaml", ".yml"):
@@ -155,6 +170,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     kind = args.world or ("sensed" if cloud else "geometry")
     if cloud and kind == "geometry":
         raise BrrtInputError(f"--world geometry: {scene_path} is a point cloud, which is a sensed world")
+    if kind == "geometry" and margin:
+        raise BrrtInputError("--sensed-margin: the safety margin applies to a sensed world only (the geometry is exact)")
+    if kind == "geometry" and args.single_camera:
+        raise BrrtInputError("--single-camera: only a sensed world is sensed with cameras")
     if not scene_path.is_file():
         raise BrrtInputError(f"{scene_path}: file does not exist")
     out = Path(args.out)
@@ -186,7 +205,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         points, _ = read_point_cloud(scene_path)
         res = float(robot_defaults(args.robot, reach=robot.reach_radius())["octree"]["resolution"])
-        world = sensed_world(points, res, source=str(scene_path))
+        world = sensed_world(points, res, source=str(scene_path),
+                             margin=default_sensed_margin(res) if margin is None else margin)  # fmt: skip
         if predictor is not None:
             raise BrrtInputError(f"--model: predicting needs a scene file to sense (got the point cloud {scene_path}); "
                                  "pass --bottlenecks instead")  # fmt: skip
@@ -203,9 +223,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
             _, _, sensor, pre, grid, octree = _robot_sections(args.robot)
             sensor = dataclasses.replace(sensor, yaw_deg=facing_yaw_deg(scene, grid_spec(grid)))
+            if args.single_camera:
+                sensor = dataclasses.replace(sensor, extra_views=())
             sensed = sense_scene(scene, robot, robot.q_home, sensor, pre, grid, octree, np.random.default_rng(args.seed))
             world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
-                                 octree=sensed.octree)  # fmt: skip
+                                 octree=sensed.octree,
+                                 margin=default_sensed_margin(octree.resolution) if margin is None else margin)  # fmt: skip
 
     if predictor is not None:
         from brrt.learning.predict import sense_grid
@@ -311,7 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
     p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
-                   help="camera heading about the base z axis; auto (default) faces the scene's obstacles")
+                   help="camera rig heading about the base z axis; auto (default) faces the scene's obstacles")
+    p.add_argument("--single-camera", action="store_true",
+                   help="sense with the paper's one camera only, not the fused rig of sensor.extra_views")
     p.set_defaults(func=cmd_sense)
 
     p = sub.add_parser("plan", help="plan a tool-sphere path (RRT* or b-RRT*), its joint trajectory and arm check")
@@ -329,6 +354,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--world", default=None, choices=("geometry", "sensed"),
                    help="geometry (exact obstacles, default for scene files) or sensed (simulated camera -> "
                         "OctoMap; always for point clouds)")  # fmt: skip
+    p.add_argument("--sensed-margin", default="auto", metavar="M|auto",
+                   help="sensed world: plan with the tool sphere inflated by M m against the octree (auto, the default: "
+                        "max(half an octree leaf, 1.5 depth-noise sigma), 1 cm for the UR5)")  # fmt: skip
+    p.add_argument("--single-camera", action="store_true",
+                   help="--world sensed on a scene file: sense with the paper's one camera only, not the fused rig")
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
     p.add_argument("--reach-map", default=None, metavar="PATH", help="sample the reach map (.npz) instead of "
                                                                       "the workspace box")  # fmt: skip

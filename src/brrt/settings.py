@@ -48,6 +48,36 @@ class OctreeSettings:
 
 
 @dataclass(frozen=True)
+class CameraView:
+    """An extra fixed eye-to-hand camera of the rig (same intrinsics, range and noise as the primary one).
+
+    Each ``None`` field takes the primary camera's value; ``azimuth_deg`` then swings the camera about the vertical
+    axis through its ``look_at`` point (so ``{azimuth_deg: 120}`` is the primary camera moved 120 degrees round the
+    workspace, looking at the same point from the same distance and height). ``sensor.yaw_deg`` turns the whole rig.
+    """
+
+    position: Optional[tuple[float, float, float]] = None
+    look_at: Optional[tuple[float, float, float]] = None
+    tilt_deg: Optional[float] = None   # None: the primary camera's tilt
+    azimuth_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.tilt_deg is not None and not -90.0 < self.tilt_deg < 90.0:
+            raise ConfigError(f"config key 'sensor.extra_views[].tilt_deg' must be in (-90, 90), got {self.tilt_deg}")
+
+
+# The default rig: the paper's camera (in front of the robot) plus one on either side and one behind the robot, 90
+# degrees apart round the workspace, as in a work cell with a camera on each wall. Measured on the eval scenes
+# (README, synth_scenes): with the paper's camera alone about half of the obstacle surface within reach has no
+# sensed point within 3 cm (the backs of people, the far faces of walls and shelf panels); with two more cameras
+# at +-120 degrees 15 % of the people's surface is still missed (a person's back hidden by its neighbours); with
+# this rig 2 %, and what is left is mostly the undersides of shelf boards (no camera looks up).
+DEFAULT_EXTRA_VIEWS: tuple[CameraView, ...] = (
+    CameraView(azimuth_deg=90.0), CameraView(azimuth_deg=-90.0), CameraView(azimuth_deg=180.0)
+)
+
+
+@dataclass(frozen=True)
 class SensorSettings:
     width: int = 512
     height: int = 424
@@ -60,8 +90,16 @@ class SensorSettings:
     tilt_deg: Optional[float] = 45.0
     yaw_deg: float = 0.0      # rotates position and look_at about the base z axis
     noise: bool = True
+    # More fixed cameras whose self-filtered clouds are fused (base frame) into cloud.ply and octree.bt, the map the
+    # planner checks collisions against; () is the paper's single camera.
+    extra_views: tuple[CameraView, ...] = DEFAULT_EXTRA_VIEWS
+    # Which views the 32^3 network grid is ray-traced from: "primary" (the paper's single camera, what the network
+    # was designed for: occluded space stays unknown) or "all" (each view's rays from its own origin, log-odds summed).
+    grid_views: Literal["primary", "all"] = "primary"
 
     def __post_init__(self) -> None:
+        if self.grid_views not in ("primary", "all"):
+            raise ConfigError(f"config key 'sensor.grid_views' must be primary or all, got {self.grid_views!r}")
         if self.width <= 0 or self.height <= 0:
             raise ConfigError("config keys 'sensor.width'/'sensor.height' must be positive")
         if not 0 < self.min_range < self.max_range:

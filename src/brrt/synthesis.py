@@ -16,6 +16,7 @@ Layout of ``out_dir``::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -44,6 +45,7 @@ from brrt.settings import (
 SPLIT_STREAM = {"train": 1, "eval": 2}
 MAX_SCENE_ATTEMPTS = 20
 MIN_SCENE_POINTS = 500  # a scene whose sensed cloud (robot removed) has fewer points is redrawn
+SENSED_TOPUP_ROUNDS = 3  # rounds of fresh problems for those whose start or goal the sensed octree blocks
 
 
 @dataclass(frozen=True)
@@ -150,7 +152,7 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
     ctx = _context(settings)
     params = family_params(ctx["robot"], settings)
     t_start = time.perf_counter()
-    rejected: dict[str, int] = {"problems": 0, "view": 0}
+    rejected: dict[str, int] = {"problems": 0, "view": 0, "sensed": 0, "sensed_endpoints": 0}
     for attempt in range(MAX_SCENE_ATTEMPTS):
         rng = job_rng(settings, job, attempt)
         scene = generate_scene(job.family, rng, params, name=job.scene_id)
@@ -184,6 +186,25 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
         if sensed is None or len(sensed.points) < MIN_SCENE_POINTS:
             rejected["view"] += 1
             continue
+        # Every problem must also be posable in the sensed world: start and goal clear of the scene's own octree by
+        # the tool radius plus the default safety margin (what the evaluate stage plans with). Problems that are
+        # not are replaced by fresh draws (counted in the report), a few rounds at most, else the scene is redrawn.
+        problems = _sensed_valid(problems, sensed, settings, rejected)
+        for _ in range(SENSED_TOPUP_ROUNDS):
+            if len(problems) >= job.n_problems:
+                break
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ProblemSamplingWarning)
+                more = sample_problems(
+                    scene, job.n_problems - len(problems), rng, checker=checker, reachable=ctx["reachable"],
+                    tool_radius=settings.robot.tool_radius, min_distance=settings.scene.min_distance,
+                    max_tries=settings.scene.max_tries, scene_id=job.scene_id, require_passage=True,
+                )  # fmt: skip
+            problems += _sensed_valid(more, sensed, settings, rejected)
+        if len(problems) < job.n_problems:
+            rejected["sensed"] += 1
+            continue
+        problems = [dataclasses.replace(p, id=f"{job.scene_id}-{k:03d}") for k, p in enumerate(problems)]
         break
     else:
         raise RuntimeError(
@@ -211,6 +232,22 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
         "rejected": rejected,
         "timings": {**sensed.timings, "scene_and_problems_s": t_scene},
     }
+
+
+def _sensed_valid(problems: list[Any], sensed: Any, settings: SynthSettings, rejected: dict[str, int]) -> list[Any]:
+    """The problems whose start and goal are clear of the sensed octree by tool radius + default margin."""
+    from brrt.geometry.octree import fcl_octree
+    from brrt.planning.collision import OctreeChecker
+    from brrt.planning.pipeline import default_sensed_margin
+
+    if not problems:
+        return []
+    r = settings.robot.tool_radius + default_sensed_margin(settings.octree.resolution)
+    checker = OctreeChecker(fcl_octree(sensed.octree), r)
+    P = np.array([[p.start, p.goal] for p in problems], dtype=np.float64).reshape(-1, 3)
+    ok = np.asarray(checker.points_free(P), dtype=bool).reshape(-1, 2).all(axis=1)
+    rejected["sensed_endpoints"] += int((~ok).sum())
+    return [p for p, k in zip(problems, ok) if k]
 
 
 def _run_job_star(args: tuple[SynthSettings, SceneJob, Path]) -> dict[str, Any]:
@@ -272,6 +309,16 @@ def build_report(settings: SynthSettings, records: list[dict[str, Any]], wall_s:
             "per_scene_recall": _summary([x["recall"] for x in m]),
         }
     report["self_filter"]["used"] = settings.preprocess.self_filter
+    from brrt.planning.pipeline import default_sensed_margin
+
+    report["sensed_validity"] = {
+        "note": "problems drawn with start or goal not clear of the scene's sensed octree by tool radius + margin "
+                "were replaced by fresh draws (scenes redrawn when that failed)",
+        "margin": default_sensed_margin(settings.octree.resolution),
+        "cameras": 1 + len(settings.sensor.extra_views),
+        "problems_replaced": sum(int(r["rejected"].get("sensed_endpoints", 0)) for r in records),
+        "scenes_redrawn": sum(int(r["rejected"].get("sensed", 0)) for r in records),
+    }  # fmt: skip
     keys = sorted({k for r in records for k in r["timings"]})
     report["timings"] = {
         "note": "wall-clock seconds; the only part of this report that differs between identical runs",

@@ -79,7 +79,8 @@ def random_checkpoint(path: Path) -> None:
 def _cfg(tmp: Path, **over) -> dict:
     ev = yaml.safe_load((REPO / "conf" / "evaluate" / "default.yaml").read_text())
     ev.update(families=[FAMILY], n_problems_per_family=2, n_seeds=2, time_limit_s=30.0, max_iterations=4000,
-              domain="workspace_box", workers=1, n_bootstrap=200, arm_check=False)  # fmt: skip
+              domain="workspace_box", workers=1, n_bootstrap=200, arm_check=False,
+              sensed_margin=0.0)  # a perfect "sensor" (the boxes filled with points): no margin; 16 cm hole  # fmt: skip
     ev.update(over)
     return {"evaluate": ev, "robot": {"name": "ur5", "tool_radius": TOOL_R},
             "paths": {"data": str(tmp / "data"), "reports": str(tmp / "reports")}}  # fmt: skip
@@ -168,3 +169,20 @@ def test_bad_settings_name_the_key(tmp_path):
         evaluate.run(_cfg(tmp_path), Path("/"))
     with pytest.raises(BrrtInputError, match="manifest.json: missing"):
         evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))
+
+
+def test_problems_invalid_under_the_safety_margin_are_counted_not_dropped(evaluated, tmp_path):
+    tmp, _ = evaluated
+    # 15 cm of margin: the starts and goals (19-21 cm from the wall) are free for the real sphere, not beyond it
+    cfg = _cfg(tmp, planners=["rrt_star", "ompl_rrt_connect"], n_seeds=1, sensed_margin=0.15, n_bootstrap=20,
+               output_suffix="m10")  # fmt: skip
+    doc = evaluate.run(cfg, Path("/"))
+    rows = read_runs(tmp / "data" / "evaluate_sweeps" / "runs_m10.jsonl")
+    assert len(rows) == 2 * 2  # every run is there, none dropped
+    assert all(r["sensed_margin"] == 0.15 for r in rows)
+    reasons = {r["invalid_reason"] for r in rows if not r["valid"]}
+    assert reasons and reasons <= {"start_in_margin", "goal_in_margin"}, [r["error"] for r in rows]
+    assert doc["invalid_reasons"] and sum(v["runs"] for v in doc["invalid_reasons"].values()) == sum(
+        not r["valid"] for r in rows)
+    md = (tmp / "reports" / "sweeps" / "evaluate_m10.md").read_text()
+    assert "Invalid runs by reason" in md and "_in_margin" in md and "safety margin of 0.15 m" in md

@@ -20,7 +20,11 @@ swept-sphere edge test (``ompl_motion="exact"``; ``"discrete"`` is OMPL's own va
 inside the bounding box of the domain with points outside the domain invalid.
 
 World (``world``): ``sensed`` (the paper's setting: the tool sphere against the scene's ``octree.bt``, the arm
-against that octree and the true scene) or ``geometry`` (the exact obstacles). Every returned raw path (and our
+against that octree and the true scene) or ``geometry`` (the exact obstacles). In the sensed world every planner,
+ours and OMPL's, plans with the tool sphere inflated by ``sensed_margin`` (``null``: derived from the octree
+resolution, :func:`brrt.planning.pipeline.default_sensed_margin`): the octree is an estimate of the surfaces. A
+problem whose start or goal is clear of the octree for the real sphere but not by the margin is an invalid run
+with ``invalid_reason`` "start_in_margin" / "goal_in_margin" (counted and listed in the report, never dropped). Every returned raw path (and our
 smoothed one) is checked again, independently, against the TRUE scene geometry with
 :func:`~brrt.planning.smoothing.dense_path_check`; in the sensed world a failure there may be the sensor's
 fault (an occluded obstacle face), in the geometry world it is a planner bug.
@@ -66,6 +70,8 @@ __all__ = [
     "learned_bottlenecks",
     "random_bottlenecks",
     "run_benchmark",
+    "resolved_margin",
+    "invalid_reason",
     "read_runs",
     "write_runs",
 ]
@@ -102,6 +108,7 @@ class EvaluateSettings:
     arm_check: bool = True
     ompl_motion: Literal["exact", "discrete"] = "exact"
     dense_spacing: float = 0.005
+    sensed_margin: Optional[float] = None  # m added to the tool sphere against the sensed octree; None: derived
     n_bootstrap: int = 2000
     seed: int = 0
     workers: int = 2
@@ -136,6 +143,8 @@ class EvaluateSettings:
                 raise bad(key, f"must be a probability in [0, 1], got {getattr(self, key)}")
         if self.p_goal + self.p_bottleneck > 1.0 + 1e-12:
             raise bad("p_bottleneck", f"p_goal + p_bottleneck must be <= 1, got {self.p_goal} + {self.p_bottleneck}")
+        if self.sensed_margin is not None and not (math.isfinite(self.sensed_margin) and self.sensed_margin >= 0):
+            raise bad("sensed_margin", f"must be null or a number >= 0, got {self.sensed_margin}")
         if not (math.isfinite(self.sigma) and self.sigma >= 0):
             raise bad("sigma", f"must be >= 0, got {self.sigma}")
         if any(c in self.output_suffix for c in "/\\") or self.output_suffix in (".", ".."):
@@ -283,7 +292,37 @@ def _scene(scene_dir: str) -> Any:
     return _cached("scene:" + scene_dir, lambda: load_scene(Path(scene_dir) / "scene.json"))
 
 
-def _world(scene_dir: str, kind: str, resolution: float) -> Any:
+def resolved_margin(s: EvaluateSettings, octree_resolution: float) -> float:
+    """The safety margin the planners use: ``sensed_margin``, or the default derived from the octree resolution;
+    0 in the geometry world."""
+    if s.world == "geometry":
+        return 0.0
+    if s.sensed_margin is not None:
+        return float(s.sensed_margin)
+    from brrt.planning.pipeline import default_sensed_margin
+
+    return default_sensed_margin(octree_resolution)
+
+
+def invalid_reason(error: str) -> str:
+    """A short class of an invalid run's error: start_in_margin, goal_in_margin, start_in_collision,
+    goal_in_collision, unreachable, outside_domain, no_bottlenecks or other."""
+    e = error.lower()
+    what = "start" if e.startswith("start") else "goal" if e.startswith("goal") else ""
+    if "safety margin" in e and what:
+        return f"{what}_in_margin"
+    if "in collision" in e and what:
+        return f"{what}_in_collision"
+    if "reachable workspace" in e:
+        return "unreachable"
+    if "domain" in e:
+        return "outside_domain"
+    if "bottleneck" in e:
+        return "no_bottlenecks"
+    return "other"
+
+
+def _world(scene_dir: str, kind: str, resolution: float, margin: float = 0.0) -> Any:
     from brrt.planning.pipeline import geometry_world, sensed_world
 
     def make() -> Any:
@@ -295,19 +334,22 @@ def _world(scene_dir: str, kind: str, resolution: float) -> Any:
         d = Path(scene_dir)
         bt = (d / "octree.bt").read_bytes()
         points, _ = read_point_cloud(d / "cloud.ply")
-        return sensed_world(points, resolution, scene=scene, source=str(d), octree=bt)
+        return sensed_world(points, resolution, scene=scene, source=str(d), octree=bt, margin=margin)
 
-    return _cached(f"world:{kind}:{scene_dir}", make)
+    return _cached(f"world:{kind}:{margin!r}:{scene_dir}", make)
 
 
 def _checker(world: Any, tool_radius: float) -> Any:
-    from brrt.planning.collision import OctreeChecker, SceneChecker
+    """The planners' tool-sphere checker (the sensed world's inflated by its margin; the dense check never uses
+    it)."""
+    from brrt.planning.pipeline import planning_checker
 
-    if world.kind == "geometry":
-        return SceneChecker(world.scene, tool_radius)
-    from brrt.geometry.octree import fcl_octree
+    return planning_checker(world, tool_radius)
 
-    return OctreeChecker(fcl_octree(world.octree), tool_radius)
+
+def _job_world(job: Mapping[str, Any]) -> Any:
+    return _world(job["scene_dir"], job["settings"]["world"], float(job["octree_resolution"]),
+                  float(job.get("sensed_margin", 0.0)))  # fmt: skip
 
 
 def _domain(job: Mapping[str, Any]) -> Any:
@@ -342,7 +384,8 @@ def _base_row(job: Mapping[str, Any], planner: str) -> dict[str, Any]:
     return {
         "family": job["family"], "problem": job["id"], "scene": job["scene"], "seed_index": int(job["k"]),
         "seed": int(job["seed"]), "planner": planner, "world": job["settings"]["world"], "valid": True,
-        "error": "", "bottleneck_source": None, "bottlenecks": None,
+        "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None,
+        "sensed_margin": float(job.get("sensed_margin", 0.0)),
     }  # fmt: skip
 
 
@@ -355,7 +398,7 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
     r = float(job["tool_radius"])
     robot = _robot(job["robot"])
     scene = _scene(job["scene_dir"])
-    world = _world(job["scene_dir"], s["world"], float(job["octree_resolution"]))
+    world = _job_world(job)
     domain = _domain(job)
     rows = []
     for planner in job["planners"]:
@@ -384,7 +427,7 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
                 arm_check=s["arm_check"],
             )  # fmt: skip
         except BrrtInputError as exc:  # an invalid problem (outside the domain, no IK, start in collision)
-            row.update(valid=False, error=str(exc), solved=False)
+            row.update(valid=False, error=str(exc), invalid_reason=invalid_reason(str(exc)), solved=False)
             rows.append(row)
             continue
         raw = res["waypoints"] if res["solved"] else []
@@ -456,7 +499,7 @@ def run_ompl_jobs(jobs: Sequence[Mapping[str, Any]], seed: int) -> Iterator[dict
         s = job["settings"]
         r = float(job["tool_radius"])
         scene = _scene(job["scene_dir"])
-        world = _world(job["scene_dir"], s["world"], float(job["octree_resolution"]))
+        world = _job_world(job)
         domain = _domain(job)
         for planner in job["planners"]:
             row = _base_row(job, planner)
@@ -465,14 +508,21 @@ def run_ompl_jobs(jobs: Sequence[Mapping[str, Any]], seed: int) -> Iterator[dict
             try:
                 checker = _InDomain(_checker(world, r), domain)
                 for what, p in (("start", job["start"]), ("goal", job["goal"])):
+                    if not bool(domain.contains(np.asarray(p, dtype=np.float64).reshape(1, 3))[0]):
+                        raise BrrtInputError(f"{what} {list(p)} is outside the domain")
                     if not checker.point_free(p):
-                        raise BrrtInputError(f"{what} {list(p)} is in collision or outside the domain")
+                        if world.kind == "sensed" and world.margin > 0 and _checker(
+                                _world(job["scene_dir"], "sensed", float(job["octree_resolution"])), r).point_free(p):
+                            raise BrrtInputError(f"{what} {list(p)} is within the safety margin: the tool sphere (radius "
+                                                 f"{r:g} m) is clear of the sensed octree but not by the margin "
+                                                 f"{world.margin:g} m")  # fmt: skip
+                        raise BrrtInputError(f"{what} {list(p)} is in collision")
                 problem = PlanningProblem(job["start"], job["goal"], _bounding_box(domain))
                 st = OmplSettings(planner=OMPL[planner], range=s["step"], goal_bias=s["rrt_p_goal"],
                                   time_limit_s=s["time_limit_s"], motion=s["ompl_motion"])  # fmt: skip
                 res = ompl_solve(problem, checker, st)
             except BrrtInputError as exc:
-                row.update(valid=False, error=str(exc), solved=False)
+                row.update(valid=False, error=str(exc), invalid_reason=invalid_reason(str(exc)), solved=False)
                 yield row
                 continue
             raw = res.waypoints.tolist() if res.solved else []
@@ -543,7 +593,7 @@ def _jobs(problems: Sequence[Mapping[str, Any]], s: EvaluateSettings, *, synth_d
                 "scene_dir": str(Path(synth_dir) / "scenes" / p["scene"]), "k": k,
                 "seed": run_seed(s.seed, p["id"], k), "settings": sd, "robot": robot,
                 "tool_radius": float(tool_radius), "octree_resolution": float(octree_resolution),
-                "domain": domain, "bottlenecks": per,
+                "sensed_margin": resolved_margin(s, octree_resolution), "domain": domain, "bottlenecks": per,
             })  # fmt: skip
     return jobs
 
@@ -602,7 +652,8 @@ def run_benchmark(
     skipped = [(j, p) for j in jobs for p in ours if p not in j["planners"]]
     for j, p in skipped:
         row = _base_row(j, p)
-        row.update(valid=False, solved=False, error="no bottleneck points (no label and no passages)")
+        row.update(valid=False, solved=False, error="no bottleneck points (no label and no passages)",
+                   invalid_reason="no_bottlenecks")
         rows.append(row)
         bar.update(1)
 

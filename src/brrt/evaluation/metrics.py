@@ -259,4 +259,26 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], famili
         "dense_check_failures": failures,
         "dense_check_failures_smoothed_only": smooth_fail,
         "invalid": [{"family": f, "problem": p, "planner": pl, "error": e} for f, p, pl, e in invalid],
+        "invalid_reasons": invalid_reasons(rows),
+        "sensed_margin": _margin(rows),
     }
+
+
+def _margin(rows: Sequence[Mapping[str, Any]]) -> Optional[float]:
+    """The sensed world's safety margin the runs planned with (None: geometry world, or rows without it)."""
+    ms = sorted({float(r["sensed_margin"]) for r in rows if r.get("world") == "sensed" and r.get("sensed_margin") is not None})
+    return ms[0] if len(ms) == 1 else (max(ms) if ms else None)
+
+
+def invalid_reasons(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
+    """``{reason: {"runs": n, "problems": m}}`` over the invalid runs (``invalid_reason``, "other" where a row has
+    none), e.g. how many problems the sensed world's safety margin made unplannable (start_in_margin, ...)."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        if r.get("valid", True):
+            continue
+        k = r.get("invalid_reason") or "other"
+        d = out.setdefault(k, {"runs": 0, "problems": set()})
+        d["runs"] += 1
+        d["problems"].add(r["problem"])
+    return {k: {"runs": v["runs"], "problems": len(v["problems"])} for k, v in sorted(out.items())}

@@ -140,6 +140,19 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
     so = summary.get("dense_check_failures_smoothed_only") or []
     if so:
         L += ["", f"{len(so)} smoothed paths fail the dense check while their raw path passes (listed in evaluate.json)."]
+    margin = summary.get("sensed_margin", meta.get("sensed_margin"))
+    if meta.get("settings", {}).get("world") == "sensed" and margin is not None:
+        views = meta.get("sensor_views")
+        rig = f" (the fused cloud of {views} cameras)" if views else ""
+        L += ["", f"Sensed world: the planners check the tool sphere (radius {meta.get('tool_radius')} m) inflated by a "
+              f"safety margin of {margin:g} m against each scene's octree{rig}, {meta.get('octree_resolution')} m "
+              "leaves; the dense check uses the real radius against the true geometry."]  # fmt: skip
+    reasons = summary.get("invalid_reasons") or {}
+    if reasons:
+        L += ["", "Invalid runs by reason (runs / distinct problems): "
+              + "; ".join(f"{k} {v['runs']} / {v['problems']}" for k, v in reasons.items())
+              + ". `*_in_margin`: the start or goal is clear of the sensed octree for the real tool sphere but not "
+              "by the safety margin (the planner would have to leave it through space it cannot trust)."]  # fmt: skip
     inv = summary.get("invalid") or []
     if inv:
         L += ["", "## Invalid problems (left out of every statistic)", "", "| family | problem | planner | error |",

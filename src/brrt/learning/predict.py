@@ -150,6 +150,8 @@ def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Option
     if not math.isfinite(yaw):
         raise BrrtInputError(f"camera yaw: non-finite value {camera_yaw!r}")
     sensor = dataclasses.replace(sensor, yaw_deg=yaw)
+    if sensor.grid_views == "primary":
+        sensor = dataclasses.replace(sensor, extra_views=())  # the grid is the primary camera's: skip the rig
     sensed = sense_scene(scene, model, model.q_home, sensor, PreprocessSettings(), grid, octree,
                          np.random.default_rng(seed))  # fmt: skip
     return sensed.grid, sensed.spec

@@ -17,6 +17,13 @@ Worlds (:class:`World`):
   that robot points the self-filter missed stay in the octree and can make the arm check against it fail near
   the sensing configuration.
 
+Safety margin (``World.margin``, sensed worlds only): the planner's tool sphere is checked against the sensed
+octree with radius ``tool_radius + margin`` (searching, shortcutting and smoothing alike), because the map is only
+an estimate of the surfaces: depth noise, down-sampling and voxelisation put the true surface up to about a voxel
+and a few noise sigmas from the occupied leaves (:func:`default_sensed_margin`). The reported ``tool_radius`` stays
+the real one, and anything that checks a path against the true geometry uses the real radius. A start or goal that
+is free for the real sphere but not for the inflated one is a :class:`BrrtInputError` naming the margin.
+
 Sampling domain: the reach map when one is given (anything with ``sample(rng, n)`` and ``contains(P)``), else
 :func:`workspace_domain`, the axis-aligned bounding box of the robot's workspace sphere
 (``robot.workspace_sphere()``) with its bottom clipped to z = 0 (the mounting plane). Start and goal must lie in
@@ -35,7 +42,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping, Optional
 
 import numpy as np
@@ -49,6 +56,7 @@ __all__ = [
     "World",
     "geometry_world",
     "sensed_world",
+    "default_sensed_margin",
     "workspace_domain",
     "parse_bottlenecks",
     "plan_scene",
@@ -65,7 +73,8 @@ RESULT_KEYS = (
 @dataclass(frozen=True, eq=False)
 class World:
     """What the planner plans in: ``kind`` "geometry" (``scene``) or "sensed" (``points`` -> ``octree`` bytes at
-    ``resolution``; ``scene`` is the ground truth when known, used only for the arm check)."""
+    ``resolution``; ``scene`` is the ground truth when known, used only for the arm check). ``margin``: the safety
+    margin added to the tool sphere against the sensed octree (0 in a geometry world)."""
 
     kind: str
     scene: Optional[Scene] = None
@@ -73,6 +82,7 @@ class World:
     octree: Optional[bytes] = None
     resolution: Optional[float] = None
     source: str = ""
+    margin: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in ("geometry", "sensed"):
@@ -81,22 +91,48 @@ class World:
             raise BrrtInputError("world: a geometry world needs a Scene")
         if self.kind == "sensed" and self.octree is None:
             raise BrrtInputError("world: a sensed world needs an octree")
+        m = float(self.margin)
+        if not (math.isfinite(m) and m >= 0):
+            raise BrrtInputError(f"world: the safety margin must be a finite number >= 0, got {self.margin!r}")
+        if self.kind == "geometry" and m > 0:
+            raise BrrtInputError("world: a safety margin applies to a sensed world only (the geometry is exact)")
+        object.__setattr__(self, "margin", m)
 
 
 def geometry_world(scene: Scene, source: str = "") -> World:
     return World("geometry", scene=scene, source=source or getattr(scene, "name", ""))
 
 
+def default_sensed_margin(resolution: float, noise_sigma: float = 0.0055) -> float:
+    """The default safety margin of a sensed world: ``max(resolution / 2, 1.5 * noise_sigma)`` (rounded to the mm).
+
+    Why: an occupied leaf holds at least one (down-sampled) surface point somewhere inside it, so the leaf covers
+    the surface within it; what it can miss is the true surface up to about half a leaf beyond the point (where
+    the neighbouring samples are sparse: grazing incidence, silhouettes) and the surface in front of a point the
+    depth noise pushed backwards (``noise_sigma``, 5.5 mm: the Kinect model's axial sigma at 1.9 m, the cameras'
+    distance to the middle of the workspace). For the UR5's 2 cm octree this is 1 cm. Measured on the eval scenes
+    with the fused camera rig (README, evaluate): without a margin the surfaces the rig sees are penetrated by up to
+    8 mm; with 1 cm none is, while every centimetre more closes a share of the tool-sized openings (their slack is
+    2-8 cm in all, and the 2 cm leaves already take up to 2 cm of it per side).
+    """
+    r = float(resolution)
+    if not (math.isfinite(r) and r > 0):
+        raise BrrtInputError(f"octree resolution: must be a positive finite number, got {resolution!r}")
+    return round(max(0.5 * r, 1.5 * float(noise_sigma)), 3)
+
+
 def sensed_world(points: Any, resolution: float, scene: Optional[Scene] = None, source: str = "",
-                 octree: Optional[bytes] = None) -> World:  # fmt: skip
-    """A sensed world from a point cloud (base frame): its OctoMap at ``resolution`` (or the given ``octree``)."""
+                 octree: Optional[bytes] = None, margin: float = 0.0) -> World:  # fmt: skip
+    """A sensed world from a point cloud (base frame): its OctoMap at ``resolution`` (or the given ``octree``),
+    planned in with the tool sphere inflated by ``margin`` (see :func:`default_sensed_margin`)."""
     from brrt.geometry.octree import octree_bytes
 
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         raise BrrtInputError(f"{source or 'point cloud'}: no points")
     tree = octree if octree is not None else octree_bytes(p, resolution)
-    return World("sensed", scene=scene, points=p, octree=tree, resolution=float(resolution), source=source)
+    return World("sensed", scene=scene, points=p, octree=tree, resolution=float(resolution), source=source,
+                 margin=margin)  # fmt: skip
 
 
 def workspace_domain(robot: Any) -> BoxDomain:
@@ -163,14 +199,19 @@ def _rows(a: Any, digits: int = 9) -> list[list[float]]:
     return [[round(float(v), digits) for v in row] for row in np.asarray(a, dtype=np.float64)]
 
 
-def _checker(world: World, tool_radius: float) -> Any:
+def planning_checker(world: World, tool_radius: float) -> Any:
+    """The tool-sphere checker the planner uses in ``world``: the exact scene, or the sensed octree with the sphere
+    inflated by the world's safety margin (``tool_radius + world.margin``)."""
     from brrt.planning.collision import OctreeChecker, SceneChecker
 
     if world.kind == "geometry":
         return SceneChecker(world.scene, tool_radius)
     from brrt.geometry.octree import fcl_octree
 
-    return OctreeChecker(fcl_octree(world.octree), tool_radius)
+    return OctreeChecker(fcl_octree(world.octree), float(tool_radius) + world.margin)
+
+
+_checker = planning_checker
 
 
 def _ik_at(robot: Any, p: np.ndarray, rotation: np.ndarray, domain: Any, what: str) -> np.ndarray:
@@ -259,9 +300,14 @@ def plan_scene(
         robot = load_robot("ur5")
     R = robot.default_tool_rotation() if rotation is None else np.asarray(rotation, dtype=np.float64)
 
-    checker = _checker(world, r)
+    checker = planning_checker(world, r)
     for what, p in (("start", p_start), ("goal", p_goal)):
         if not checker.point_free(p):
+            if world.kind == "sensed" and world.margin > 0 and planning_checker(replace(world, margin=0.0), r).point_free(p):
+                raise BrrtInputError(
+                    f"{what} {np.round(p, 4).tolist()} is within the safety margin: the tool sphere (radius {r:g} m) "
+                    f"is clear of the sensed octree but not by the margin {world.margin:g} m"
+                )
             raise BrrtInputError(
                 f"{what} {np.round(p, 4).tolist()} is in collision: the tool sphere (radius {r:g} m) touches "
                 f"{'an obstacle' if world.kind == 'geometry' else 'the sensed octree'}"
@@ -327,6 +373,7 @@ def plan_scene(
     }
     if world.kind == "sensed":
         out["octree_resolution"] = world.resolution
+        out["sensed_margin"] = world.margin
     if keep_tree:
         out["tree"] = {"positions": np.asarray(res.tree_positions, dtype=np.float64),
                        "parents": np.asarray(res.tree_parents, dtype=np.int64)}

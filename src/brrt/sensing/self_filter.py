@@ -166,7 +166,20 @@ def kinematic_self_filter(
     simplification; unsigned distance, so surface points on either side of a link's skin count."""
     if not (math.isfinite(float(padding)) and float(padding) >= 0):
         raise BrrtInputError(f"kinematic_self_filter padding: must be a finite number >= 0, got {padding!r}")
-    return link_distance(points, link_meshes) <= float(padding)
+    p, _ = _check_cloud(points)
+    mask = np.zeros(len(p), dtype=bool)
+    verts = [np.asarray(item[1], dtype=np.float64).reshape(-1, 3) for item in link_meshes if len(item) == 3]
+    verts = [v for v in verts if len(v)]
+    if not verts or len(p) == 0:
+        return link_distance(p, link_meshes) <= float(padding)
+    # Exact broad phase: a point outside the links' bounding box grown by the padding is farther than the padding
+    # from every triangle, so only the points inside it need the (costly) distance query.
+    v = np.concatenate(verts)
+    lo, hi = v.min(axis=0) - float(padding) - 1e-6, v.max(axis=0) + float(padding) + 1e-6
+    near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
+    if len(near):
+        mask[near] = link_distance(p[near], link_meshes) <= float(padding)
+    return mask
 
 
 def removal_metrics(pred_mask: np.ndarray, true_mask: np.ndarray) -> dict[str, float | int]:

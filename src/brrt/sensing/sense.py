@@ -1,9 +1,26 @@
 """The whole sensing chain for one scene: capture -> base frame -> crop -> down-sample -> self-identification ->
 32³ ray-traced grid and OctoMap. Shared by the ``synth_scenes`` stage and ``brrt sense``.
+
+Multi-view rig (``sensor.extra_views``): the primary camera is the paper's; every extra fixed camera (same
+intrinsics and noise model) captures its own frame, which goes through the same per-camera chain (base frame, crop,
+down-sample, self-identification). The self-filtered clouds are then fused in the base frame and down-sampled
+once more at ``preprocess.voxel_size`` (so overlapping views do not pile up points): that fused cloud is
+``cloud.ply`` and the source of ``octree.bt``, the map the planner checks collisions against. A single camera
+leaves the far side of every obstacle unseen (the backs of people, the inner faces of a double wall), and a planner
+in the sensed world then cuts through it; a ring of cameras closes those gaps.
+
+The 32³ network grid is ray-traced from the primary camera only by default (``sensor.grid_views: primary``): it is
+the paper's environment descriptor, in which space occluded from the one camera is unknown (0), and the learned
+model is trained on exactly that. ``grid_views: all`` integrates every view's rays from its own origin instead
+(per-view clamped log-odds summed and clamped again, as OctoMap integrates successive scans).
+
+Random numbers: the views draw their noise from the one generator in order (primary first), so the primary's
+frame, and with ``extra_views: []`` every output, is exactly what the single-camera chain produced.
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,17 +33,20 @@ from brrt.geometry.meshing import scene_meshes
 from brrt.geometry.octree import octree_bytes
 from brrt.geometry.scene import Scene
 from brrt.geometry.voxel_grid import GridSpec, occupancy_grid
-from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
+from brrt.settings import CameraView, GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
 from brrt.sensing.camera import CameraConfig, RGBDCamera
-from brrt.sensing.preprocess import preprocess
+from brrt.sensing.preprocess import preprocess, voxel_downsample
 from brrt.sensing.self_filter import colour_self_filter, kinematic_self_filter, removal_metrics
 
 
-def camera_config(s: SensorSettings) -> CameraConfig:
-    """The simulated Kinect v2 from the ``sensor`` config section."""
+def _rz(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def _config(s: SensorSettings, position: Any, look_at: Any, tilt_deg: Any) -> CameraConfig:
     extra: dict[str, Any] = {} if s.noise else {"noise_a": 0.0, "noise_b": 0.0, "color_noise": 0.0}
-    yaw = np.radians(s.yaw_deg)
-    rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    rz = _rz(s.yaw_deg)
     return CameraConfig(
         width=s.width,
         height=s.height,
@@ -34,11 +54,37 @@ def camera_config(s: SensorSettings) -> CameraConfig:
         vfov_deg=s.vfov_deg,
         min_range=s.min_range,
         max_range=s.max_range,
-        position=tuple(float(v) for v in rz @ np.asarray(s.position, dtype=float)),
-        look_at=tuple(float(v) for v in rz @ np.asarray(s.look_at, dtype=float)),
-        tilt_deg=s.tilt_deg,
+        position=tuple(float(v) for v in rz @ np.asarray(position, dtype=float)),
+        look_at=tuple(float(v) for v in rz @ np.asarray(look_at, dtype=float)),
+        tilt_deg=tilt_deg,
         **extra,
     )
+
+
+def camera_config(s: SensorSettings) -> CameraConfig:
+    """The simulated Kinect v2 from the ``sensor`` config section (the primary camera)."""
+    return _config(s, s.position, s.look_at, s.tilt_deg)
+
+
+def view_config(s: SensorSettings, view: CameraView) -> CameraConfig:
+    """An extra camera of the rig: ``view``'s fields over the primary's, swung by ``view.azimuth_deg`` about the
+    vertical axis through its look-at point, then the whole rig turned by ``sensor.yaw_deg``."""
+    pos = np.asarray(s.position if view.position is None else view.position, dtype=float)
+    target = np.asarray(s.look_at if view.look_at is None else view.look_at, dtype=float)
+    pos = target + _rz(view.azimuth_deg) @ (pos - target)
+    tilt = s.tilt_deg if view.tilt_deg is None else view.tilt_deg
+    return _config(s, pos, target, tilt)
+
+
+@functools.lru_cache(maxsize=16)
+def _camera(config: CameraConfig) -> RGBDCamera:
+    """One camera per configuration and process (its ray table costs ~0.1 s to build; a rig is reused per scene)."""
+    return RGBDCamera(config)
+
+
+def camera_configs(s: SensorSettings) -> list[CameraConfig]:
+    """Every camera of the rig, the primary first."""
+    return [camera_config(s)] + [view_config(s, v) for v in s.extra_views]
 
 
 def facing_yaw_deg(scene: Scene, spec: GridSpec) -> float:
@@ -68,10 +114,12 @@ class SensedScene:
     grid: np.ndarray            # float32 (32, 32, 32) in [-1, 1]
     spec: GridSpec
     octree: bytes               # OctoMap binary (.bt)
-    sensor_origin: np.ndarray   # (3,) base frame
+    sensor_origin: np.ndarray   # (3,) base frame, the primary camera's
     self_filter: dict[str, dict[str, float]] = field(default_factory=dict)  # method -> precision/recall
     timings: dict[str, float] = field(default_factory=dict)
-    n_raw: int = 0              # points in the raw frame
+    n_raw: int = 0              # points in the raw frames (all cameras)
+    sensor_origins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (V, 3) every camera, primary first
+    n_points_per_view: tuple[int, ...] = ()  # each camera's self-filtered points before fusion
 
 
 def sense_scene(
@@ -86,42 +134,79 @@ def sense_scene(
 ) -> SensedScene:
     """Capture ``scene`` with ``robot`` at joint configuration ``q`` and build the environment descriptors.
 
-    Both self-identification methods run and are scored against the ray cast's ground-truth labels; the one
-    named by ``pre.self_filter`` decides which points are removed.
+    Every camera of the rig (:func:`camera_configs`) captures a frame; both self-identification methods run on
+    each and are scored (pooled) against the ray cast's ground-truth labels; the one named by ``pre.self_filter``
+    decides which points are removed. The clouds are fused for ``points`` and ``octree``; ``grid`` follows
+    ``sensor.grid_views`` (see the module notes).
     """
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    cam = RGBDCamera(camera_config(sensor))
-    links = robot.link_meshes(q)
-    frame = cam.capture(scene_meshes(scene), links, rng)
-    timings["capture_s"] = time.perf_counter() - t0
-    if len(frame) == 0:
-        raise BrrtInputError(f"scene {scene.name!r}: the camera sees nothing (empty depth image)")
-
+    timings: dict[str, float] = {k: 0.0 for k in ("capture_s", "preprocess_s", "colour_filter_s",
+                                                   "kinematic_filter_s")}  # fmt: skip
     spec = grid_spec(grid)
-    t0 = time.perf_counter()
-    cloud = preprocess(frame, spec.lo, spec.hi, pre.voxel_size)
-    timings["preprocess_s"] = time.perf_counter() - t0
+    links = robot.link_meshes(q)
+    meshes = scene_meshes(scene)
+    views: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per camera: points, colours, origin
+    counts = {m: {"n_robot_true": 0, "n_removed": 0, "n_true_removed": 0} for m in ("colour", "kinematic")}
+    n_raw = 0
+    for i, config in enumerate(camera_configs(sensor)):
+        what = "the camera" if i == 0 else f"camera {i} (sensor.extra_views[{i - 1}])"
+        t0 = time.perf_counter()
+        frame = _camera(config).capture(meshes, links, rng)
+        timings["capture_s"] += time.perf_counter() - t0
+        if len(frame) == 0:
+            if i == 0:
+                raise BrrtInputError(f"scene {scene.name!r}: the camera sees nothing (empty depth image)")
+            views.append((np.zeros((0, 3)), np.zeros((0, 3)), frame.sensor_origin))
+            continue
+        n_raw += len(frame)
+        t0 = time.perf_counter()
+        try:
+            cloud = preprocess(frame, spec.lo, spec.hi, pre.voxel_size)
+        except BrrtInputError:
+            if i == 0:
+                raise
+            # an extra camera that sees nothing of the workspace adds nothing
+            views.append((np.zeros((0, 3)), np.zeros((0, 3)), frame.sensor_origin))
+            continue
+        timings["preprocess_s"] += time.perf_counter() - t0
 
-    truth = cloud.labels == 1
-    t0 = time.perf_counter()
-    by_colour = colour_self_filter(cloud.points, cloud.colors)
-    timings["colour_filter_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    by_kinematics = kinematic_self_filter(cloud.points, links, padding=pre.kinematic_padding)
-    timings["kinematic_filter_s"] = time.perf_counter() - t0
-    metrics = {
-        "colour": removal_metrics(by_colour, truth),
-        "kinematic": removal_metrics(by_kinematics, truth),
-    }
-    robot_mask = by_kinematics if pre.self_filter == "kinematic" else by_colour
-    keep = ~robot_mask
-    points, colors = cloud.points[keep], cloud.colors[keep]
-    if len(points) == 0:
+        truth = cloud.labels == 1
+        t0 = time.perf_counter()
+        by_colour = colour_self_filter(cloud.points, cloud.colors)
+        timings["colour_filter_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        by_kinematics = kinematic_self_filter(cloud.points, links, padding=pre.kinematic_padding)
+        timings["kinematic_filter_s"] += time.perf_counter() - t0
+        for method, mask in (("colour", by_colour), ("kinematic", by_kinematics)):
+            m = removal_metrics(mask, truth)
+            for k in counts[method]:
+                counts[method][k] += int(m[k])
+        keep = ~(by_kinematics if pre.self_filter == "kinematic" else by_colour)
+        views.append((cloud.points[keep], cloud.colors[keep], np.asarray(cloud.sensor_origin, dtype=float)))
+
+    # scored over every camera's points pooled (with one camera: exactly that camera's scores)
+    metrics: dict[str, dict[str, float]] = {}
+    for method, c in counts.items():
+        metrics[method] = {
+            "precision": c["n_true_removed"] / c["n_removed"] if c["n_removed"] else 1.0,
+            "recall": c["n_true_removed"] / c["n_robot_true"] if c["n_robot_true"] else 1.0,
+            **c,
+        }
+    if len(views[0][0]) == 0:
         raise BrrtInputError(f"scene {scene.name!r}: no scene points left after removing the robot")
 
     t0 = time.perf_counter()
-    values = occupancy_grid(points, cloud.sensor_origin, spec)
+    if len(views) == 1:
+        points, colors = views[0][0], views[0][1]
+    else:  # fuse in the base frame, then one more down-sampling so overlapping views do not pile up points
+        points, colors, _ = voxel_downsample(
+            np.concatenate([v[0] for v in views]), np.concatenate([v[1] for v in views]), None, pre.voxel_size
+        )
+    timings["fuse_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    values = occupancy_grid(views[0][0], views[0][2], spec)
+    if sensor.grid_views == "all":
+        values = _fuse_grids([values] + [occupancy_grid(p, o, spec) for p, _, o in views[1:] if len(p)])
     timings["grid_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     tree = octree_bytes(points, octree.resolution)
@@ -132,11 +217,28 @@ def sense_scene(
         grid=values,
         spec=spec,
         octree=tree,
-        sensor_origin=np.asarray(cloud.sensor_origin, dtype=float),
+        sensor_origin=np.asarray(views[0][2], dtype=float),
         self_filter=metrics,
         timings=timings,
-        n_raw=len(frame),
+        n_raw=n_raw,
+        sensor_origins=np.array([v[2] for v in views], dtype=float),
+        n_points_per_view=tuple(int(len(v[0])) for v in views),
     )
+
+
+def _fuse_grids(grids: list[np.ndarray], clamp: tuple[float, float] = (0.12, 0.97)) -> np.ndarray:
+    """Integrate per-view occupancy grids (values ``tanh(L / 2)``, 0 unknown) as successive scans: log-odds
+    summed, clamped after each (OctoMap's clamping update); a voxel no view touched stays exactly 0."""
+    lo, hi = (float(np.log(c / (1.0 - c))) for c in clamp)
+    L = np.zeros(grids[0].shape, dtype=np.float64)
+    known = np.zeros(grids[0].shape, dtype=bool)
+    for g in grids:
+        v = np.clip(np.asarray(g, dtype=np.float64), -0.999999, 0.999999)
+        L = np.clip(L + 2.0 * np.arctanh(v), lo, hi)
+        known |= g != 0
+    out = np.tanh(0.5 * L)
+    out[~known] = 0.0
+    return out.astype(np.float32)
 
 
 def write_sensed(sensed: SensedScene, out_dir: Path) -> dict[str, Path]:
