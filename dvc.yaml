@@ -42,6 +42,8 @@ stages:
       - sensor.tilt_deg
       - sensor.yaw_deg
       - sensor.noise
+      - sensor.extra_views
+      - sensor.grid_views
       - preprocess.voxel_size
       - preprocess.self_filter
       - preprocess.kinematic_padding
@@ -118,6 +120,8 @@ stages:
       - label_expert.p_goal
       - label_expert.seed
       - label_expert.domain
+      - label_expert.consensus
+      - label_expert.consensus_radius
       - paths.data
       - paths.reports
     outs:
@@ -198,6 +202,9 @@ stages:
       - finetune.ablations
       - finetune.ablation_epochs
       - finetune.ablation_patience
+      - finetune.output_offset
+      - finetune.feature_norm
+      - finetune.mirror_augment
       - finetune.small_n
       - paths.data
       - paths.reports
@@ -252,6 +259,7 @@ stages:
       - evaluate.arm_check
       - evaluate.ompl_motion
       - evaluate.dense_spacing
+      - evaluate.sensed_margin
       - evaluate.n_bootstrap
       - evaluate.seed
       - evaluate.output_suffix

@@ -21,6 +21,8 @@ sensor:
   tilt_deg: 45.0
   yaw_deg: 0.0
   noise: true
+  extra_views: []
+  grid_views: primary
 preprocess:
   voxel_size: 0.01
   self_filter: kinematic
@@ -85,6 +87,8 @@ label_expert:
   seed: 0
   workers: 2
   domain: reach_map
+  consensus: medoid
+  consensus_radius: 0.05
 pretrain:
   n_per_class_train: 120
   n_per_class_test: 30
@@ -118,6 +122,9 @@ finetune:
   ablation_epochs: 40
   ablation_patience: 10
   small_n: 200
+  output_offset: none
+  feature_norm: false
+  mirror_augment: false
 evaluate:
   families:
   - elongated_human
@@ -147,6 +154,7 @@ evaluate:
   arm_check: true
   ompl_motion: exact
   dense_spacing: 0.005
+  sensed_margin: 0.0
   n_bootstrap: 2000
   seed: 0
   workers: 2

@@ -67,8 +67,14 @@ class LabelExpertSettings:
     seed: int = 0
     workers: int = 2
     domain: Literal["reach_map", "workspace_box"] = "reach_map"
+    consensus: Literal["medoid", "cluster"] = "medoid"
+    consensus_radius: float = 0.05
 
     def __post_init__(self) -> None:
+        if self.consensus not in ("medoid", "cluster"):
+            raise ConfigError(f"config key 'label_expert.consensus' must be 'medoid' or 'cluster', got {self.consensus!r}")
+        if not self.consensus_radius > 0:
+            raise ConfigError(f"config key 'label_expert.consensus_radius' must be positive, got {self.consensus_radius}")
         if self.runs_per_problem < 1:
             raise ConfigError(f"config key 'label_expert.runs_per_problem' must be >= 1, got {self.runs_per_problem}")
         if self.workers < 1:
@@ -235,7 +241,8 @@ def label_expert(
                 {
                     "problem": rec, "split": split, "scene_path": str(spath), "domain": domain,
                     "tool_radius": float(tool_radius), "settings": s.expert().to_dict(),
-                    "runs": s.runs_per_problem, "seed": s.seed,
+                    "runs": s.runs_per_problem, "seed": s.seed, "consensus": s.consensus,
+                    "consensus_radius": s.consensus_radius,
                 }
             )  # fmt: skip
     n_cached = len(results)

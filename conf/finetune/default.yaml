@@ -19,3 +19,7 @@ ablations: true            # also scratch / frozen / tune_all, on the full pool 
 ablation_epochs: 40        # epoch cap of the scratch and tune_all ablations (they train every conv: slow on a CPU)
 ablation_patience: 10
 small_n: 200               # the paper's dataset size
+output_offset: none        # none | segment: the 9 outputs are offsets from the 1/4, 1/2, 3/4 points of the start-goal
+                           # segment (a fixed skip connection; same function class, an easier start)
+feature_norm: false        # standardize the flattened conv features with training-set statistics (stored buffers)
+mirror_augment: false      # also train on every problem mirrored in the x-z plane (grid flipped along y)

@@ -152,3 +152,54 @@ def test_unreachable_goal_is_a_recorded_failure():
     res = label_problem({"start": START, "goal": goal}, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(0))
     assert not res.success and res.labels.shape == (0, 3) and res.n_solved == 0
     assert "no path" in res.message and "iteration budget" in res.message
+
+
+def test_consensus_takes_the_point_every_run_shares_and_orders_by_path_fraction():
+    rng = np.random.default_rng(0)
+    hole = np.array([0.5, 0.0, 0.3])
+    cands, fracs, clears = [], [], []
+    for r in range(6):  # every run passes the hole (fraction 0.5); its other two minima are anywhere
+        cands.append(np.stack([rng.uniform(0, 1, 3), hole + 0.005 * rng.standard_normal(3), rng.uniform(0, 1, 3)]))
+        fracs.append(np.array([0.2, 0.5, 0.8]))
+        clears.append(np.array([0.02, 0.001, 0.03]))
+    idx, order = bn.consensus_labels(cands, fracs, clears, k=3, radius=0.05, min_separation=0.1)
+    pts = np.stack([cands[a][b] for a, b in idx])
+    assert idx.shape == (3, 2) and np.all(np.diff(order) >= 0)  # ordered start -> goal by path fraction
+    hole_pick = np.flatnonzero(np.linalg.norm(pts - hole, axis=1) < 0.02)
+    assert len(hole_pick) == 1  # the shared point once, not three samples of it
+    assert order[hole_pick[0]] == pytest.approx(0.5)
+    assert np.min(np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(3)) >= 0.1  # kept distinct
+    # the hole's label is the most central of the runs' hole points (the medoid of its cluster)
+    hole_pts = np.stack([c[1] for c in cands])
+    spread = np.linalg.norm(hole_pts[:, None] - hole_pts[None], axis=-1).sum(axis=1)
+    assert np.allclose(pts[hole_pick[0]], hole_pts[np.argmin(spread)])
+    # a second cluster shared by 4 of the 6 runs beats the single-run points
+    for r in range(4):
+        cands[r][2] = np.array([0.8, 0.2, 0.2]) + 0.005 * rng.standard_normal(3)
+    idx, _ = bn.consensus_labels(cands, fracs, clears, k=3, radius=0.05, min_separation=0.1)
+    pts = np.stack([cands[a][b] for a, b in idx])
+    assert np.linalg.norm(pts - [0.8, 0.2, 0.2], axis=1).min() < 0.02
+    with pytest.raises(BrrtInputError):
+        bn.consensus_labels([np.zeros((2, 3))], [np.zeros(2)], [np.zeros(2)], k=3)
+
+
+def test_several_runs_with_cluster_consensus_label_the_hole_with_path_points():
+    scene = wall_with_hole()
+    settings = ExpertSettings(max_iterations=20000, time_limit_s=30.0)
+    prob = {"start": START, "goal": GOAL}
+    res = label_problem(prob, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(1), runs=4, consensus="cluster")
+    assert res.success and res.n_solved == 4 and res.labels.shape == (3, 3)
+    assert np.linalg.norm(res.labels - np.asarray(HOLE_CENTRE), axis=1).min() <= 2 * TOOL_R
+    assert np.all(res.label_clearance >= -1e-9) and np.all(np.diff(res.label_s) >= 0)
+    checker = SceneChecker(scene, TOOL_R)
+    assert np.allclose(checker.clearances(res.labels), res.label_clearance, atol=1e-9)  # actual path samples
+    again = label_problem(prob, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(1), runs=4, consensus="cluster")
+    assert np.array_equal(again.labels, res.labels)
+    # every solved run's bottlenecks are kept (and survive the cache's JSON): the medoid is recomputable from them
+    back = bn.LabelResult.from_dict(res.to_dict())
+    assert len(back.runs) == 4 and all(np.asarray(r["labels"]).shape == (3, 3) for r in back.runs)
+    med = label_problem(prob, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(1), runs=4)
+    m = medoid_run([np.asarray(r["labels"]) for r in back.runs], [r["path_length"] for r in back.runs])
+    assert np.allclose(np.asarray(back.runs[m]["labels"]), med.labels)
+    with pytest.raises(BrrtInputError, match="consensus"):
+        label_problem(prob, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(1), runs=2, consensus="mean")

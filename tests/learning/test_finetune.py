@@ -241,3 +241,65 @@ def test_stage_fails_clearly_without_inputs_or_with_a_wrong_pretrained_checkpoin
         run(stage_cfg(tmp_path, ablations=False), tmp_path)
     with pytest.raises(ConfigError, match="finetune"):
         run({"paths": {"data": "d", "reports": "r"}}, tmp_path)
+
+
+def test_mirror_augmentation_flips_the_grid_along_y_and_negates_y(ds):
+    td = tensor_dataset(ds, [0, 5, 9], mirror=True)
+    g, c, t = td.tensors
+    assert g.shape == (6, 1, 32, 32, 32) and c.shape == (6, 6) and t.shape == (6, 9)
+    assert torch.equal(g[3, 0], torch.from_numpy(ds.grids[ds.grid_index[0]][:, ::-1, :].copy()))
+    assert not torch.equal(g[3], g[0])  # the holes are off the mid-plane in most scenes
+    assert torch.allclose(c[4, 1::3], -c[1, 1::3]) and torch.equal(c[4, 0::3], c[1, 0::3])
+    assert torch.allclose(t[5, 1::3], -t[2, 1::3]) and torch.equal(t[5, 2::3], t[2, 2::3])
+    # the mirror of a hole scene is a hole scene whose labels sit at the mirrored hole
+    wall_i = int((0.4 - SPEC.origin[0]) / SPEC.voxel_size)
+    hole = np.argwhere(g[3, 0, wall_i].numpy() < 0).mean(axis=0)  # (j, k) voxel centre of the open hole
+    y_hole = SPEC.origin[1] + (hole[0] + 0.5) * SPEC.voxel_size
+    assert ds.denormalize(t[3].double().numpy()).reshape(3, 3)[1, 1] == pytest.approx(y_hole, abs=1e-6)
+
+
+def test_segment_offset_and_feature_norm_are_part_of_the_network():
+    from brrt.learning.checkpoint import load_checkpoint
+    from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig
+
+    cfg = BottleneckNetConfig(backbone=SMALL_BACKBONE, fc_hidden=8, output_offset="segment", feature_norm=True)
+    net = BottleneckNet(cfg).eval()
+    with torch.no_grad():
+        net.out.weight.zero_()
+        net.out.bias.zero_()
+    cond = torch.tensor([[0.0, 0.0, 0.0, 1.0, -2.0, 4.0]])
+    out = net(torch.zeros(1, 1, 32, 32, 32), cond)
+    assert torch.allclose(out, torch.tensor([[0.25, -0.5, 1.0, 0.5, -1.0, 2.0, 0.75, -1.5, 3.0]]))
+    feat = torch.randn(5, SMALL_BACKBONE.feature_dim)
+    with torch.no_grad():
+        net.out.weight.normal_()
+        h0 = net.head(feat, cond.expand(5, 6)).clone()
+        net.set_feature_stats(feat.mean(0), feat.std(0))
+        h1 = net.head(feat, cond.expand(5, 6))
+        want = net.out(torch.cat([net.hidden((feat - feat.mean(0)) / feat.std(0).clamp(min=1e-3)), cond.expand(5, 6)], 1))
+    assert not torch.allclose(h1, h0) and torch.allclose(h1 - net.offset(cond.expand(5, 6)), want, atol=1e-5)
+    assert torch.allclose(net.feat_std, feat.std(0).clamp(min=1e-3))
+    with pytest.raises(ConfigError):
+        BottleneckNetConfig(output_offset="centre")
+    with pytest.raises(ConfigError):
+        BottleneckNet(BottleneckNetConfig(backbone=SMALL_BACKBONE)).set_feature_stats(feat.mean(0), feat.std(0))
+
+
+def test_segment_offset_mirror_and_feature_norm_train_and_round_trip(ds, tmp_path):
+    s = tiny_settings(output_offset="segment", feature_norm=True, mirror_augment=True, epochs=30)
+    model, res = finetune(ds, tiny_voxnet(), s)
+    assert model.config.output_offset == "segment" and model.config.feature_norm
+    assert not torch.allclose(model.feat_mean, torch.zeros_like(model.feat_mean))  # stats were set
+    sp = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    assert res["split"]["train"] == len(sp.train)  # the reported split counts problems, not mirror copies
+    mid = float(matched_error(midpoint_baseline(ds.starts_goals_m()[sp.test]), ds.labels_m()[sp.test]).mean())
+    assert res["test_error_m"] < mid
+    path = tmp_path / "m.pt"
+    save_checkpoint(path, model, model.config, {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3})
+    p = load_predictor(path)
+    i = int(sp.test[0])
+    got = p.predict(ds.grid(i), ds.starts_goals_m()[i, 0], ds.starts_goals_m()[i, 1])
+    want = ds.denormalize(predict_normalized(model, ds, [i])).reshape(3, 3)
+    assert np.allclose(got, want, atol=1e-5)
+    with pytest.raises(ConfigError):
+        FinetuneSettings(output_offset="middle")

@@ -28,6 +28,13 @@ triple, the solved run whose ordered bottleneck triple has the least summed dist
 point distances, matched by their start-to-goal order) to the other solved runs' triples (ties: the shorter path,
 then the earlier run). A medoid is an actual run's labels, so every point lies on a feasible path (an average of
 matched points could fall inside an obstacle), and it ignores an outlier run that went round another way.
+With ``consensus="cluster"`` (:func:`consensus_labels`) the labels are instead the ``k`` points that the most
+runs agree on: every solved run's ``k`` bottlenecks are pooled, a point's support is the number of runs with a
+bottleneck within ``consensus_radius`` of it, and the best-supported points (each the most central of its
+cluster, an actual path sample) are taken greedily, distinct, ordered start to goal by their median path
+fraction. A scene's real bottleneck is on every run's path; a minimum one random path happened to graze is not,
+so the cluster labels keep the former and drop the latter. ``LabelResult.runs`` keeps every solved run's
+bottlenecks (``runs > 1``), so the other consensus can be recomputed from the stage's cache.
 """
 
 from __future__ import annotations
@@ -54,11 +61,13 @@ __all__ = [
     "clearance_profile",
     "label_problem",
     "local_minima",
+    "consensus_labels",
     "medoid_run",
     "select_bottleneck_indices",
     "select_bottlenecks",
 ]
 
+CONSENSUS = ("medoid", "cluster")
 _PLATEAU_TOL = 1e-12
 _SEP_TOL = 1e-9  # arc lengths are sums of float steps: 0.1 m apart may come out as 0.0999999999
 
@@ -232,6 +241,7 @@ class LabelResult:
     n_solved: int
     chosen_run: int
     message: str
+    runs: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types; non-finite floats as ``None``."""
@@ -255,6 +265,7 @@ class LabelResult:
             "n_solved": int(self.n_solved),
             "chosen_run": int(self.chosen_run),
             "message": str(self.message),
+            "runs": [_run_record(r) for r in self.runs],
         }
 
     @classmethod
@@ -278,7 +289,14 @@ class LabelResult:
             n_solved=int(d["n_solved"]),
             chosen_run=int(d["chosen_run"]),
             message=str(d["message"]),
+            runs=[dict(r) for r in d.get("runs", [])],
         )
+
+
+def _run_record(r: Mapping[str, Any]) -> dict[str, Any]:
+    return {"run": int(r["run"]), "labels": np.asarray(r["labels"], dtype=float).tolist(),
+            "clearance": np.asarray(r["clearance"], dtype=float).tolist(),
+            "s": np.asarray(r["s"], dtype=float).tolist(), "path_length": float(r["path_length"])}  # fmt: skip
 
 
 def medoid_run(triples: list[np.ndarray], lengths: list[float]) -> int:
@@ -293,6 +311,72 @@ def medoid_run(triples: list[np.ndarray], lengths: list[float]) -> int:
     return keys[0]
 
 
+def consensus_labels(
+    candidates: list[np.ndarray],
+    fractions: list[np.ndarray],
+    clearances: list[np.ndarray],
+    k: int = 3,
+    radius: float = 0.05,
+    min_separation: float = 0.1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` best-supported bottlenecks of several runs: ``(indices (k, 2) [run, candidate], order)``.
+
+    ``candidates[r]`` (m_r, 3) are run ``r``'s bottleneck points (its :func:`select_bottleneck_indices` picks),
+    ``fractions[r]`` their arc length over the path length, ``clearances[r]`` their clearance. The *support* of a
+    candidate is the number of distinct runs with a candidate within ``radius`` of it. Greedily: take the
+    candidate of highest support (ties: the smallest summed distance to its supporting neighbours, i.e. the most
+    central one, then the lower clearance, then the earlier run), consume every candidate within ``radius`` of
+    it, recount, repeat; a candidate closer than ``min_separation`` (Euclidean) to a chosen one is never taken
+    while another remains. Every label is an actual path sample (feasible); they are returned ordered from start
+    to goal by the median path fraction of the candidates each one consumed.
+    """
+    k = int(k)
+    pts = [np.asarray(c, dtype=np.float64).reshape(-1, 3) for c in candidates]
+    if not pts or sum(len(c) for c in pts) < k:
+        raise BrrtInputError(f"consensus_labels: {sum(len(c) for c in pts)} candidate(s) for {k} labels")
+    X = np.concatenate(pts)
+    run = np.concatenate([np.full(len(c), r) for r, c in enumerate(pts)])
+    loc = np.concatenate([np.arange(len(c)) for c in pts])
+    f = np.concatenate([np.asarray(v, dtype=np.float64).reshape(-1) for v in fractions])
+    cl = np.concatenate([np.asarray(v, dtype=np.float64).reshape(-1) for v in clearances])
+    if not (len(f) == len(cl) == len(X)):
+        raise BrrtInputError("consensus_labels: candidates, fractions and clearances differ in length")
+    D = np.linalg.norm(X[:, None] - X[None, :], axis=-1)
+    near = D <= float(radius)
+    alive = np.ones(len(X), dtype=bool)
+    chosen: list[int] = []
+    order_key: list[float] = []
+    for strict in (True, False):
+        while len(chosen) < k:
+            ok = alive.copy()
+            if strict and chosen:
+                ok &= np.min(D[:, chosen], axis=1) >= float(min_separation) - _SEP_TOL
+            if chosen:
+                ok[chosen] = False
+            cand = np.flatnonzero(ok)
+            if len(cand) == 0:
+                break
+            nb = near[np.ix_(cand, np.flatnonzero(alive))]
+            alive_runs = run[alive]
+            support = np.array([len(np.unique(alive_runs[row])) for row in nb])
+            spread = np.array([D[i, np.flatnonzero(alive)][row].sum() for i, row in zip(cand, nb)])
+            best = sorted(range(len(cand)), key=lambda j: (-support[j], round(float(spread[j]), 12), cl[cand[j]], cand[j]))[0]
+            i = int(cand[best])
+            members = np.flatnonzero(alive & near[i])
+            chosen.append(i)
+            order_key.append(float(np.median(f[members])) if len(members) else float(f[i]))
+            alive[members] = False
+            alive[i] = False
+    if len(chosen) < k:  # only when the candidates hold fewer than k distinct points
+        rest = [i for i in range(len(X)) if i not in chosen]
+        for i in rest[: k - len(chosen)]:
+            chosen.append(i)
+            order_key.append(float(f[i]))
+    srt = np.argsort(np.asarray(order_key), kind="stable")
+    sel = np.asarray(chosen)[srt]
+    return np.stack([run[sel], loc[sel]], axis=1), np.asarray(order_key)[srt]
+
+
 def label_problem(
     problem: Any,
     scene: Scene,
@@ -301,6 +385,8 @@ def label_problem(
     settings: ExpertSettings,
     rng: np.random.Generator,
     runs: int = 1,
+    consensus: str = "medoid",
+    consensus_radius: float = 0.05,
 ) -> LabelResult:
     """Label one problem: run the expert RRT* ``runs`` times and label its first path's bottlenecks.
 
@@ -316,6 +402,8 @@ def label_problem(
     runs = int(runs)
     if runs < 1:
         raise BrrtInputError(f"label_problem runs: must be >= 1, got {runs}")
+    if consensus not in CONSENSUS:
+        raise BrrtInputError(f"label_problem consensus: one of {', '.join(CONSENSUS)}, got {consensus!r}")
     pp = PlanningProblem(start, goal, domain)
     checker = SceneChecker(scene, tool_radius)
     planner = settings.planner()
@@ -330,7 +418,8 @@ def label_problem(
         pts, s, c = clearance_profile(res.waypoints, checker, settings.clearance_spacing)
         sel = select_bottleneck_indices(s, c, settings.n_labels, settings.min_separation)
         solved.append(
-            {"run": r, "res": res, "labels": pts[sel], "clearance": c[sel], "s": s[sel], "min_clearance": float(c.min())}
+            {"run": r, "res": res, "labels": pts[sel], "clearance": c[sel], "s": s[sel], "s_end": float(s[-1]),
+             "min_clearance": float(c.min())}
         )
     total = time.perf_counter() - t0
     if not solved:
@@ -345,11 +434,21 @@ def label_problem(
     m = medoid_run([d["labels"] for d in solved], [d["res"].path_length for d in solved])
     best = solved[m]
     res = best["res"]
+    labels, clear, lab_s = best["labels"], best["clearance"], best["s"]
+    if consensus == "cluster" and len(solved) > 1:
+        idx, frac = consensus_labels(
+            [d["labels"] for d in solved], [d["s"] / max(d["s_end"], 1e-12) for d in solved],
+            [d["clearance"] for d in solved], settings.n_labels, radius=consensus_radius,
+            min_separation=settings.min_separation,
+        )  # fmt: skip
+        labels = np.stack([solved[a]["labels"][b] for a, b in idx])
+        clear = np.array([solved[a]["clearance"][b] for a, b in idx])
+        lab_s = frac * float(np.median([d["s_end"] for d in solved]))
     return LabelResult(
         success=True,
-        labels=np.asarray(best["labels"], dtype=float),
-        label_clearance=np.asarray(best["clearance"], dtype=float),
-        label_s=np.asarray(best["s"], dtype=float),
+        labels=np.asarray(labels, dtype=float),
+        label_clearance=np.asarray(clear, dtype=float),
+        label_s=np.asarray(lab_s, dtype=float),
         path=np.asarray(res.waypoints, dtype=float),
         path_length=float(res.path_length),
         tree_size=int(res.tree_size),
@@ -361,6 +460,8 @@ def label_problem(
         n_solved=len(solved),
         chosen_run=int(best["run"]),
         message="solved",
+        runs=[{"run": d["run"], "labels": d["labels"], "clearance": d["clearance"], "s": d["s"],
+               "path_length": d["s_end"]} for d in solved] if runs > 1 else [],
     )
 
 
@@ -426,7 +527,9 @@ def label_job(job: Mapping[str, Any]) -> dict[str, Any]:
     settings = ExpertSettings(**job["settings"])
     rng = problem_rng(int(job["seed"]), str(prob["id"]))
     try:
-        res = label_problem(prob, scene, domain, float(job["tool_radius"]), settings, rng, runs=int(job["runs"]))
+        res = label_problem(prob, scene, domain, float(job["tool_radius"]), settings, rng, runs=int(job["runs"]),
+                            consensus=str(job.get("consensus", "medoid")),
+                            consensus_radius=float(job.get("consensus_radius", 0.05)))  # fmt: skip
     except BrrtInputError as exc:  # e.g. start or goal outside the domain: a recorded failure, not a crash
         res = LabelResult(
             success=False, labels=np.zeros((0, 3)), label_clearance=np.zeros(0), label_s=np.zeros(0),

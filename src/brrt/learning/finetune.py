@@ -96,8 +96,13 @@ class FinetuneSettings:
     ablation_epochs: int = 40
     ablation_patience: int = 10
     small_n: int = 200
+    output_offset: str = "none"
+    feature_norm: bool = False
+    mirror_augment: bool = False
 
     def __post_init__(self) -> None:
+        if self.output_offset not in ("none", "segment"):
+            raise ConfigError(f"config key 'finetune.output_offset': 'none' or 'segment', got {self.output_offset!r}")
         for name in ("epochs", "patience", "batch_size", "fc_hidden", "threads", "ablation_epochs",
                      "ablation_patience", "small_n"):  # fmt: skip
             v = getattr(self, name)
@@ -176,13 +181,26 @@ def subset_by_scene(ds: LabelDataset, pool: np.ndarray, n: int, seed: int = 0) -
     return np.sort(np.concatenate(chosen))
 
 
-def tensor_dataset(ds: LabelDataset, idx: Sequence[int] | np.ndarray) -> TensorDataset:
-    """``TensorDataset(grid (M, 1, 32, 32, 32), inputs (M, 6), targets (M, 9))``, float32, normalized."""
+def tensor_dataset(ds: LabelDataset, idx: Sequence[int] | np.ndarray, mirror: bool = False) -> TensorDataset:
+    """``TensorDataset(grid (M, 1, 32, 32, 32), inputs (M, 6), targets (M, 9))``, float32, normalized.
+
+    ``mirror``: append the mirror image of every problem in the x-z plane of the base frame (grid flipped along
+    y; start, goal and labels with y negated): the robot, gravity and the scene families are symmetric in it.
+    Needs a frame centred at y = 0 (the grid box symmetric about the x-z plane).
+    """
     idx = np.asarray(idx, dtype=np.int64)
-    grids = torch.from_numpy(np.ascontiguousarray(ds.grids[ds.grid_index[idx]], dtype=np.float32)).unsqueeze(1)
-    inputs = torch.from_numpy(np.ascontiguousarray(ds.inputs[idx], dtype=np.float32))
-    targets = torch.from_numpy(np.ascontiguousarray(ds.targets[idx], dtype=np.float32))
-    return TensorDataset(grids, inputs, targets)
+    g = np.ascontiguousarray(ds.grids[ds.grid_index[idx]], dtype=np.float32)
+    x = np.ascontiguousarray(ds.inputs[idx], dtype=np.float32)
+    y = np.ascontiguousarray(ds.targets[idx], dtype=np.float32)
+    if mirror:
+        if abs(ds.frame.centre[1]) > 1e-9:
+            raise BrrtInputError(f"mirror augmentation: the label frame's centre {ds.frame.centre} is not at y = 0")
+        g = np.concatenate([g, g[:, :, ::-1, :]])
+        flip_x = np.tile(np.array([1.0, -1.0, 1.0], dtype=np.float32), x.shape[1] // 3)
+        flip_y = np.tile(np.array([1.0, -1.0, 1.0], dtype=np.float32), y.shape[1] // 3)
+        x, y = np.concatenate([x, x * flip_x]), np.concatenate([y, y * flip_y])
+    grids = torch.from_numpy(np.ascontiguousarray(g)).unsqueeze(1)
+    return TensorDataset(grids, torch.from_numpy(x), torch.from_numpy(y))
 
 
 # ------------------------------------------------------------------------------------------------ model
@@ -198,7 +216,7 @@ def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_o
     cfg = BottleneckNetConfig(
         backbone=voxnet.config if voxnet is not None else (backbone or VoxNetConfig()),
         fc_hidden=s.fc_hidden, cond_dim=6, n_outputs=int(n_outputs), dropout=float(s.dropout),
-        freeze_features=(mode == "frozen"),
+        freeze_features=(mode == "frozen"), output_offset=s.output_offset, feature_norm=bool(s.feature_norm),
     )  # fmt: skip
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
@@ -228,10 +246,7 @@ class _Head(nn.Module):
         self.net = net
 
     def forward(self, feat: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        h = self.net.hidden(feat)
-        if self.net.config.cond_dim:
-            h = torch.cat([h, cond.to(h.dtype)], dim=1)
-        return self.net.out(h)
+        return self.net.head(feat, cond)
 
 
 @torch.no_grad()
@@ -286,6 +301,10 @@ def fit(
     t_start = time.perf_counter()
     with deterministic(seed, threads, dev):
         model.to(dev)
+        if model.config.feature_norm:  # fixed standardization from the training grids' features (eval mode)
+            f = _features_of(model, train.tensors[0], dev)
+            model.set_feature_stats(f.mean(dim=0), f.std(dim=0))
+            model.features.train()
         if cached:
             # features once per distinct grid row would be leaner; per problem is simple and small (27 kB each)
             sets = [(_features_of(model, d.tensors[0], dev), *(t.to(dev) for t in d.tensors[1:]))
@@ -383,7 +402,8 @@ def _train_one(mode: str, ds: LabelDataset, voxnet: Optional[VoxNet], s: Finetun
                progress: Optional[bool] = None) -> tuple[BottleneckNet, dict[str, Any]]:  # fmt: skip
     model = build_model(mode, voxnet, s, n_outputs=int(ds.targets.shape[1]), backbone=backbone, seed=s.seed)
     hist = fit(
-        model, tensor_dataset(ds, split.train), tensor_dataset(ds, split.val), tensor_dataset(ds, split.test),
+        model, tensor_dataset(ds, split.train, mirror=s.mirror_augment), tensor_dataset(ds, split.val),
+        tensor_dataset(ds, split.test),
         epochs=epochs, patience=patience, min_delta=s.min_delta, lr=s.lr, batch_size=s.batch_size,
         weight_decay=s.weight_decay, cache_features=s.cache_features, seed=s.seed, threads=s.threads,
         device=s.device, progress=progress,

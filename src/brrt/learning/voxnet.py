@@ -39,6 +39,7 @@ __all__ = [
 ]
 
 Activation = Literal["relu", "leaky_relu"]
+OutputOffset = Literal["none", "segment"]
 
 
 def param_count(module: nn.Module, trainable_only: bool = False) -> int:
@@ -152,8 +153,14 @@ class BottleneckNetConfig:
     dropout: float = 0.4
     hidden_activation: Activation = "relu"
     freeze_features: bool = True
+    output_offset: OutputOffset = "none"
+    feature_norm: bool = False
 
     def __post_init__(self) -> None:
+        if self.output_offset not in ("none", "segment"):
+            raise ConfigError(f"BottleneckNetConfig.output_offset: 'none' or 'segment', got {self.output_offset!r}")
+        if self.output_offset == "segment" and (self.cond_dim != 6 or self.n_outputs % 3):
+            raise ConfigError("BottleneckNetConfig.output_offset 'segment' needs cond_dim 6 (start, goal) and xyz outputs")
         if not isinstance(self.backbone, VoxNetConfig):
             raise ConfigError(f"BottleneckNetConfig.backbone: expected a VoxNetConfig, got {self.backbone!r}")
         for name in ("fc_hidden", "n_outputs"):
@@ -189,7 +196,39 @@ class BottleneckNet(nn.Module):
             nn.Dropout(c.dropout),
         )
         self.out = nn.Linear(c.fc_hidden + c.cond_dim, c.n_outputs)
+        if c.feature_norm:  # fixed standardization of the flattened features (training-set statistics)
+            self.register_buffer("feat_mean", torch.zeros(c.backbone.feature_dim))
+            self.register_buffer("feat_std", torch.ones(c.backbone.feature_dim))
+        if c.output_offset == "segment":
+            k = c.n_outputs // 3
+            self.register_buffer("seg_frac", torch.arange(1, k + 1, dtype=torch.float32) / (k + 1), persistent=False)
         self.set_features_frozen(c.freeze_features)
+
+    def set_feature_stats(self, mean: torch.Tensor, std: torch.Tensor, eps: float = 1e-3) -> None:
+        """Set the fixed feature standardization (``feature_norm``): ``(f - mean) / max(std, eps)``."""
+        if not self.config.feature_norm:
+            raise ConfigError("BottleneckNet.set_feature_stats: the config has feature_norm False")
+        self.feat_mean.copy_(mean.reshape(-1).to(self.feat_mean))
+        self.feat_std.copy_(torch.clamp(std.reshape(-1).to(self.feat_std), min=eps))
+
+    def offset(self, cond: torch.Tensor) -> torch.Tensor | None:
+        """The fixed output offset for ``output_offset`` "segment": k evenly spaced start-goal points (B, 3k)."""
+        if self.config.output_offset != "segment":
+            return None
+        s, g = cond[:, None, :3], cond[:, None, 3:6]
+        f = self.seg_frac.to(cond.dtype)[None, :, None]
+        return (s + f * (g - s)).reshape(len(cond), -1)
+
+    def head(self, feat: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """The dense layers on flattened convolutional features ``feat`` (B, feature_dim)."""
+        if self.config.feature_norm:
+            feat = (feat - self.feat_mean) / self.feat_std
+        h = self.hidden(feat)
+        if self.config.cond_dim:
+            h = torch.cat([h, cond.to(h.dtype)], dim=1)
+        out = self.out(h)
+        off = self.offset(cond.to(out.dtype))
+        return out if off is None else out + off
 
     def set_features_frozen(self, frozen: bool) -> None:
         """Switch ``requires_grad`` of the convolutional features (the optimizer must be built after this)."""
@@ -208,16 +247,15 @@ class BottleneckNet(nn.Module):
             dropout=base.dropout,
             hidden_activation=base.hidden_activation,
             freeze_features=base.freeze_features,
+            output_offset=base.output_offset,
+            feature_norm=base.feature_norm,
         )
         net = cls(cfg)
         net.features.load_state_dict(voxnet.features.state_dict())
         return net
 
     def forward(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        h = self.hidden(self.features(grid))
-        if self.config.cond_dim:
-            h = torch.cat([h, cond.to(h.dtype)], dim=1)
-        return self.out(h)
+        return self.head(self.features(grid).flatten(1), cond)
 
     def param_count(self, trainable_only: bool = False) -> int:
         return param_count(self, trainable_only)
