@@ -9,24 +9,14 @@ import pytest
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.evaluation.benchmark import EvaluateSettings, _checker, invalid_reason, resolved_margin
 from brrt.evaluation.metrics import invalid_reasons, summarize
-from brrt.geometry.scene import Box, Cylinder, Obstacle, Pose, Scene
 from brrt.planning.pipeline import default_sensed_margin, geometry_world, plan_scene, sensed_world
 from brrt.planning.smoothing import dense_path_check
 from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
+from tests.person_scene import person_scene
 
 R = 0.05
 # start and goal behind the person (on the robot's side), the straight line between them through its back half
 START, GOAL = (0.42, -0.27, 0.5), (0.42, 0.27, 0.5)
-
-
-def person_scene() -> Scene:
-    return Scene(
-        (
-            Obstacle("person", Cylinder(radius=0.2, height=1.6), Pose((0.6, 0.0, 0.8))),
-            Obstacle("floor", Box(size=(1.6, 1.6, 0.04)), Pose((0.4, 0.0, -0.02))),
-        ),
-        name="person",
-    )
 
 
 @pytest.fixture(scope="module")

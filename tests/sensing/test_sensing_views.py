@@ -10,7 +10,6 @@ import pytest
 from brrt.config import from_mapping
 from brrt.errors import ConfigError
 from brrt.geometry.octree import octree_leaves
-from brrt.geometry.scene import Box, Cylinder, Obstacle, Pose, Scene
 from brrt.settings import (
     CameraView,
     GridSettings,
@@ -19,20 +18,7 @@ from brrt.settings import (
     SensorSettings,
 )
 from brrt.sensing.sense import _fuse_grids, camera_config, camera_configs, sense_scene, view_config
-
-PERSON_C, PERSON_R = np.array([0.6, 0.0]), 0.2
-
-
-def person_scene() -> Scene:
-    """A person-sized cylinder in front of the robot (between it and the primary camera) on a floor."""
-    return Scene(
-        (
-            Obstacle("person", Cylinder(radius=PERSON_R, height=1.6), Pose((0.6, 0.0, 0.8))),
-            Obstacle("floor", Box(size=(1.6, 1.6, 0.04)), Pose((0.4, 0.0, -0.02))),
-        ),
-        name="person",
-    )
-
+from tests.person_scene import PERSON_C, PERSON_R, person_scene
 
 @pytest.fixture(scope="module")
 def ur5():
