@@ -18,3 +18,15 @@ def person_scene() -> Scene:
         ),
         name="person",
     )
+
+
+def sense_person(robot, seed: int):
+    """The person scene sensed by the paper's single camera and by the default rig (same seed): ``(one, rig)``."""
+    from brrt.sensing.sense import sense_scene
+    from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
+
+    args = (PreprocessSettings(), GridSettings(), OctreeSettings())
+    one = sense_scene(person_scene(), robot, robot.q_home, SensorSettings(extra_views=()), *args,
+                      np.random.default_rng(seed))  # fmt: skip
+    rig = sense_scene(person_scene(), robot, robot.q_home, SensorSettings(), *args, np.random.default_rng(seed))
+    return one, rig

@@ -11,8 +11,7 @@ from brrt.evaluation.benchmark import EvaluateSettings, _checker, invalid_reason
 from brrt.evaluation.metrics import invalid_reasons, summarize
 from brrt.planning.pipeline import default_sensed_margin, geometry_world, plan_scene, sensed_world
 from brrt.planning.smoothing import dense_path_check
-from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
-from tests.person_scene import person_scene
+from tests.person_scene import person_scene, sense_person
 
 R = 0.05
 # start and goal behind the person (on the robot's side), the straight line between them through its back half
@@ -28,12 +27,7 @@ def ur5():
 
 @pytest.fixture(scope="module")
 def sensed(ur5):
-    args = (PreprocessSettings(), GridSettings(), OctreeSettings())
-    from brrt.sensing.sense import sense_scene
-
-    one = sense_scene(person_scene(), ur5, ur5.q_home, SensorSettings(extra_views=()), *args, np.random.default_rng(0))
-    rig = sense_scene(person_scene(), ur5, ur5.q_home, SensorSettings(), *args, np.random.default_rng(0))
-    return one, rig
+    return sense_person(ur5, 0)
 
 
 def _plan(world, ur5):

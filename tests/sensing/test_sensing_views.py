@@ -18,7 +18,8 @@ from brrt.settings import (
     SensorSettings,
 )
 from brrt.sensing.sense import _fuse_grids, camera_config, camera_configs, sense_scene, view_config
-from tests.person_scene import PERSON_C, PERSON_R, person_scene
+from tests.person_scene import PERSON_C, PERSON_R, person_scene, sense_person
+
 
 @pytest.fixture(scope="module")
 def ur5():
@@ -29,11 +30,7 @@ def ur5():
 
 @pytest.fixture(scope="module")
 def sensed(ur5):
-    """The person scene sensed by the paper's single camera and by the default rig (same seed)."""
-    args = (PreprocessSettings(), GridSettings(), OctreeSettings())
-    one = sense_scene(person_scene(), ur5, ur5.q_home, SensorSettings(extra_views=()), *args, np.random.default_rng(3))
-    rig = sense_scene(person_scene(), ur5, ur5.q_home, SensorSettings(), *args, np.random.default_rng(3))
-    return one, rig
+    return sense_person(ur5, 3)
 
 
 def test_an_extra_view_swings_the_primary_round_its_look_at_point():
