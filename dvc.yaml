@@ -12,7 +12,11 @@ stages:
       - src/brrt/robots
       - src/brrt/scenes
       - src/brrt/sensing
-      - src/brrt/planning/collision.py
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/config.py
+      - src/brrt/errors.py
+      - src/brrt/planning
     params:
       - seed
       - robot.name
@@ -67,6 +71,11 @@ stages:
       - src/brrt/robots
       - src/brrt/config.py
       - src/brrt/atomic.py
+      - src/brrt/__init__.py
+      - src/brrt/errors.py
+      - src/brrt/geometry/__init__.py
+      - src/brrt/geometry/meshing.py
+      - src/brrt/geometry/scene.py
     params:
       - robot.name
       - reachability.resolution
@@ -104,10 +113,16 @@ stages:
       - src/brrt/geometry/scene.py
       - src/brrt/geometry/scene_io.py
       - src/brrt/geometry/voxel_grid.py
-      - src/brrt/reachability/reach_map.py
       - src/brrt/config.py
       - data/synth_scenes
       - data/reachability/reach_map.npz
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/errors.py
+      - src/brrt/geometry/__init__.py
+      - src/brrt/geometry/meshing.py
+      - src/brrt/reachability
+      - src/brrt/robots
     params:
       - robot.tool_radius
       - label_expert.runs_per_problem
@@ -142,6 +157,14 @@ stages:
       - src/brrt/geometry/voxel_grid.py
       - src/brrt/geometry/meshing.py
       - src/brrt/sensing/camera.py
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/config.py
+      - src/brrt/errors.py
+      - src/brrt/geometry/__init__.py
+      - src/brrt/geometry/scene.py
+      - src/brrt/learning/__init__.py
+      - src/brrt/sensing/__init__.py
     params:
       - pretrain.n_per_class_train
       - pretrain.n_per_class_test
@@ -181,9 +204,30 @@ stages:
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/train.py
       - src/brrt/learning/checkpoint.py
-      - src/brrt/labelling/dataset.py
       - data/labels
       - data/pretrain
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/config.py
+      - src/brrt/errors.py
+      - src/brrt/geometry/__init__.py
+      - src/brrt/geometry/meshing.py
+      - src/brrt/geometry/scene.py
+      - src/brrt/geometry/scene_io.py
+      - src/brrt/geometry/voxel_grid.py
+      - src/brrt/labelling
+      - src/brrt/learning/__init__.py
+      - src/brrt/planning/__init__.py
+      - src/brrt/planning/collision.py
+      - src/brrt/planning/distance.py
+      - src/brrt/planning/nearest.py
+      - src/brrt/planning/problem.py
+      - src/brrt/planning/rrt_star.py
+      - src/brrt/planning/samplers.py
+      - src/brrt/planning/settings.py
+      - src/brrt/planning/smoothing.py
+      - src/brrt/reachability
+      - src/brrt/robots
     params:
       - finetune.epochs
       - finetune.patience
@@ -226,17 +270,30 @@ stages:
     deps:
       - pipeline/evaluate.py
       - pipeline/_stage.py
-      - src/brrt/evaluation/benchmark.py
-      - src/brrt/evaluation/metrics.py
-      - src/brrt/evaluation/report.py
-      - src/brrt/evaluation/ompl_baseline.py
       - src/brrt/planning
       - src/brrt/learning/predict.py
-      - src/brrt/labelling/dataset.py
       - data/synth_scenes
       - data/reachability/reach_map.npz
       - data/labels
       - data/finetune/model.pt
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/config.py
+      - src/brrt/errors.py
+      - src/brrt/evaluation
+      - src/brrt/geometry
+      - src/brrt/labelling
+      - src/brrt/learning/__init__.py
+      - src/brrt/learning/checkpoint.py
+      - src/brrt/learning/voxnet.py
+      - src/brrt/reachability
+      - src/brrt/robots
+      - src/brrt/sensing/__init__.py
+      - src/brrt/sensing/camera.py
+      - src/brrt/sensing/preprocess.py
+      - src/brrt/sensing/self_filter.py
+      - src/brrt/sensing/sense.py
+      - src/brrt/settings.py
     params:
       - robot.name
       - robot.tool_radius
@@ -296,14 +353,28 @@ stages:
       - src/brrt/robots
       - src/brrt/geometry
       - src/brrt/evaluation/benchmark.py
-      - src/brrt/labelling/dataset.py
-      - src/brrt/labelling/bottlenecks.py
       - src/brrt/learning/predict.py
-      - src/brrt/reachability/reach_map.py
       - data/synth_scenes
       - data/reachability
       - data/labels
       - data/finetune
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/config.py
+      - src/brrt/errors.py
+      - src/brrt/evaluation/__init__.py
+      - src/brrt/evaluation/ompl_baseline.py
+      - src/brrt/labelling
+      - src/brrt/learning/__init__.py
+      - src/brrt/learning/checkpoint.py
+      - src/brrt/learning/voxnet.py
+      - src/brrt/reachability
+      - src/brrt/sensing/__init__.py
+      - src/brrt/sensing/camera.py
+      - src/brrt/sensing/preprocess.py
+      - src/brrt/sensing/self_filter.py
+      - src/brrt/sensing/sense.py
+      - src/brrt/settings.py
     params:
       - robot.name
       - robot.tool_radius
