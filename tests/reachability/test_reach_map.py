@@ -250,3 +250,54 @@ def test_figures_are_pngs_and_deterministic(coarse):
     for name in a:
         assert a[name][:8] == b"\x89PNG\r\n\x1a\n" and len(a[name]) > 10_000
         assert a[name] == b[name]
+
+
+def test_contains_point_agrees_with_contains():
+    m = _tiny_map()
+    rng = np.random.default_rng(0)
+    P = np.vstack([
+        rng.uniform(m.origin - 0.15, m.hi + 0.15, size=(4000, 3)),  # inside, outside, around the map
+        m.origin + rng.integers(0, 5, size=(200, 3)) * m.resolution,  # exactly on voxel faces
+        [[np.nan, 0.05, 0.25], [np.inf, 0.05, 0.25], [-0.1, 0.0, 0.2]],
+    ])  # fmt: skip
+    fast = np.array([m.contains_point(*map(float, p)) for p in P])
+    assert np.array_equal(fast, m.contains(P))
+    assert 0 < fast.sum() < len(P)  # the sample exercises both answers
+
+
+def test_planner_uses_the_fast_path_with_identical_results(coarse):
+    """RRT* over the reach map: with contains_point and with only contains(), the same tree and path."""
+    from brrt.planning import GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve
+    from brrt.planning.collision import SceneChecker
+    from brrt.geometry.scene import Box, Obstacle, Pose, Scene
+
+    class ArraysOnly:  # the reach map without its scalar fast path
+        def __init__(self, m):
+            self.sample, self.contains = m.sample, m.contains
+
+    P = coarse.points()
+    start, goal = P[0], P[len(P) - 1]
+    mid = 0.5 * (start + goal)
+    scene = Scene((Obstacle("block", Box((0.12, 0.12, 0.12)), Pose(tuple(mid))),), name="block")
+    calls = []
+    orig = coarse.contains_point
+
+    def counted(x, y, z):
+        calls.append(1)
+        return orig(x, y, z)
+
+    out = []
+    for dom in (coarse, ArraysOnly(coarse)):
+        if dom is coarse:
+            object.__setattr__(dom, "contains_point", counted)
+        try:
+            r = solve(PlanningProblem(start, goal, dom), SceneChecker(scene, 0.03), GoalBiasedSampler(dom, goal),
+                      RRTStarSettings(step=0.05, max_iterations=400, time_limit_s=30), np.random.default_rng(4))
+        finally:
+            if dom is coarse:
+                object.__delattr__(dom, "contains_point")
+        out.append(r)
+    assert len(calls) > 100  # the fast path was taken
+    a, b = out
+    assert a.iterations == b.iterations and a.tree_size == b.tree_size
+    assert np.array_equal(a.tree_positions, b.tree_positions) and np.array_equal(a.waypoints, b.waypoints)

@@ -2,8 +2,10 @@
 
 A *domain* is any object with ``sample(rng, n) -> (n, 3)`` points; it may also have ``contains(P) -> bool (N,)``,
 in which case the planner rejects new vertices outside it (unless it declares ``convex = True``: a point steered
-between two points of a convex domain cannot leave it). :class:`BoxDomain` is the axis-aligned box; the
-reachability stage provides a voxel reach-map domain with the same methods.
+between two points of a convex domain cannot leave it). A non-convex domain may add ``contains_point(x, y, z) ->
+bool``, the same test for one point as plain floats, which the planner then uses for its steered points (it must
+agree with ``contains``). :class:`BoxDomain` is the axis-aligned box; the reachability stage provides a voxel
+reach-map domain with all three methods.
 """
 
 from __future__ import annotations

@@ -156,6 +156,11 @@ def _solve(
     contains = getattr(problem.domain, "contains", None)
     if getattr(problem.domain, "convex", False):
         contains = None  # steering between two points of a convex domain cannot leave it
+    inside: Any = None  # inside(x, y, z) -> bool for a steered point; None: every point is inside
+    if callable(getattr(problem.domain, "contains_point", None)) and contains is not None:
+        inside = problem.domain.contains_point  # a domain's scalar fast path (the reach map has one)
+    elif contains is not None:
+        inside = lambda x, y, z: bool(contains(np.array([[x, y, z]]))[0])  # noqa: E731
 
     index = NearestIndex(max_it + 2)
     PT: list[tuple[float, float, float]] = []  # the same positions as plain floats (no small numpy arrays)
@@ -274,12 +279,12 @@ def _solve(
         if d > step:
             f = step / d
             x_new = (px + dx * f, py + dy * f, pz + dz * f)
-            if contains is not None and not bool(contains(np.array([x_new]))[0]):
+            if inside is not None and not inside(*x_new):
                 continue
             nb = k_nearest(np.array((x_new[0], x_new[1], x_new[2], 1.0)), k)
         else:  # the sample itself: its neighbours come from the scores nearest() just computed
             x_new = (rx, ry, rz)
-            if contains is not None and not bool(contains(np.array([x_new]))[0]):
+            if inside is not None and not inside(rx, ry, rz):
                 continue
             nb = k_nearest_last(k)
         if i_near not in nb:

@@ -231,6 +231,21 @@ class ReachMap:
         out[inside] = self.reachable[idx[inside, 0], idx[inside, 1], idx[inside, 2]]
         return out
 
+    @functools.cached_property
+    def _lookup(self) -> tuple[float, float, float, float, int, int, int, bytes]:
+        ox, oy, oz = (float(v) for v in self.origin)
+        nx, ny, nz = (int(v) for v in self.shape)
+        return ox, oy, oz, float(self.resolution), nx, ny, nz, np.ascontiguousarray(self.reachable).tobytes()
+
+    def contains_point(self, x: float, y: float, z: float) -> bool:
+        """:meth:`contains` for one point as three floats, without arrays: the planner's test of every steered
+        point (a NumPy call costs tens of microseconds per point; this about one)."""
+        ox, oy, oz, r, nx, ny, nz, flat = self._lookup
+        fx, fy, fz = (x - ox) / r, (y - oy) / r, (z - oz) / r
+        if not (0.0 <= fx < nx and 0.0 <= fy < ny and 0.0 <= fz < nz):  # NaN fails every comparison
+            return False
+        return flat[(int(fx) * ny + int(fy)) * nz + int(fz)] != 0
+
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """(n, 3) points uniform over the reachable volume: a reachable voxel uniformly, then a point in it."""
         n = int(n)
