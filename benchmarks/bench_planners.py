@@ -73,7 +73,11 @@ OMPL_CONFIGS = {  # name -> OmplSettings keyword arguments
     "ompl_RRTConnect": {"planner": "RRTConnect", "motion": "discrete"},
 }
 HEADLINE = "ompl_RRTstar_exact"
-OURS = ("brrt_RRTstar", "brrt_bRRTstar")
+OURS = ("brrt_RRTstar", "brrt_bRRTstar", "brrt_bRRTstar_code")
+# b-RRT*'s sampler settings: the paper's Algorithm 2 (p_goal 0.2, p_bottleneck 0.4; the library's default) and the
+# paper's published code (0.3 / 0.5). Same oracle points for both.
+BRRT_SETTINGS = {"brrt_bRRTstar": {"p_goal": 0.2, "p_bottleneck": 0.4},
+                 "brrt_bRRTstar_code": {"p_goal": 0.3, "p_bottleneck": 0.5}}
 N_BOOT = 2000
 
 
@@ -157,7 +161,8 @@ def run_ours(case: dict[str, Any], planner: str, seed: int, time_limit: float) -
     settings = RRTStarSettings(step=STEP, k_nearest=3, max_iterations=200000, time_limit_s=time_limit)
     samplers = {
         "brrt_RRTstar": lambda: GoalBiasedSampler(problem.domain, problem.goal, GOAL_BIAS),
-        "brrt_bRRTstar": lambda: BottleneckSampler(problem.domain, problem.goal, np.asarray(case["bottlenecks"])),
+        **{name: (lambda kw=kw: BottleneckSampler(problem.domain, problem.goal, np.asarray(case["bottlenecks"]), **kw))
+           for name, kw in BRRT_SETTINGS.items()},
     }
     r = solve(problem, checker, samplers[planner](), settings, np.random.default_rng(seed))
     return {
@@ -211,12 +216,13 @@ def _pooled_tree_ratio(per_problem: list[tuple[np.ndarray, np.ndarray]]) -> floa
     return float(np.median(a) / np.median(r))
 
 
-def tree_ratio_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[str]) -> dict[str, Any]:
-    """b-RRT* (oracle) / RRT* tree size at the first path: the ratio of the medians pooled over the problems'
-    runs, the median of the per-problem ratios, and a two-level bootstrap 95 % interval of the pooled ratio
+def tree_ratio_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[str],
+                     brrt: str = "brrt_bRRTstar") -> dict[str, Any]:
+    """b-RRT* (oracle; the planner ``brrt``) / RRT* tree size at the first path: the ratio of the medians pooled
+    over the problems' runs, the median of the per-problem ratios, and a two-level bootstrap 95 % interval of the pooled ratio
     (problems resampled, then each chosen problem's seeds, independently per planner; ``N_BOOT`` draws,
     ``default_rng(0)``). A failed run counts at the tree it had grown when it stopped (a lower bound)."""
-    per = [(np.array([r["tree_size"] for r in runs[n]["brrt_bRRTstar"]], dtype=float),
+    per = [(np.array([r["tree_size"] for r in runs[n][brrt]], dtype=float),
             np.array([r["tree_size"] for r in runs[n]["brrt_RRTstar"]], dtype=float)) for n in names]
     rng = np.random.default_rng(0)
     boot = []
@@ -255,6 +261,7 @@ def group_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[st
             out[f"{ours}_vs_{ref_name}_per_problem_median"] = _median(per)
             out[f"{ours}_vs_{ref_name}_per_problem_max"] = float(np.max(per))
     out["tree_ratio_oracle"] = tree_ratio_stats(runs, names)
+    out["tree_ratio_oracle_code"] = tree_ratio_stats(runs, names, "brrt_bRRTstar_code")
     return out
 
 
@@ -273,7 +280,9 @@ def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], 
         "",
         f"{S} seeds per planner and problem, step {STEP} m, goal bias {GOAL_BIAS}, time limit "
         f"{meta['time_limit_s']} s, a fresh `SceneChecker` of the scene behind every run. Planners: ours "
-        "(`brrt_RRTstar`: goal-biased RRT*, k = 3; `brrt_bRRTstar`: b-RRT* with oracle bottlenecks), OMPL's "
+        "(`brrt_RRTstar`: goal-biased RRT*, k = 3; `brrt_bRRTstar`: b-RRT* with oracle bottlenecks, the "
+        "paper's Algorithm 2 settings p_goal 0.2 / p_bottleneck 0.4; `brrt_bRRTstar_code`: the same with its "
+        "code's 0.3 / 0.5), OMPL's "
         "RRTstar (its C++ core) with **our exact swept-sphere edge test as its motion validator** "
         "(`ompl_RRTstar_exact`, a Python `MotionValidator` calling `segment_free`: the same collision model as "
         "ours; the headline comparison), OMPL's RRTstar with its own **discrete** motion validator "
@@ -306,24 +315,26 @@ def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], 
             f"{pp['ompl_RRTstar']['median_time_s']:.4f} | {pp['brrt_RRTstar']['success']:.0%} / "
             f"{pp['ompl_RRTstar_exact']['success']:.0%} / {pp['ompl_RRTstar']['success']:.0%} |"
         )
-    lines += [
-        "",
-        "## Tree size: b-RRT* (oracle bottlenecks) / goal-biased RRT* (ours, same seeds)",
-        "",
-        f"Ratio of the median tree sizes pooled over the problems' runs (< 0.5: at most half the tree); bootstrap "
-        f"95 % interval over problems and seeds ({N_BOOT} draws).",
-        "",
-        "| family | problems x seeds | tree ratio (pooled medians) | bootstrap 95 % | per-problem ratio: median | "
-        "median tree: RRT* | median tree: b-RRT* |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for g, st in groups.items():
-        t = st["tree_ratio_oracle"]
-        lines.append(
-            f"| {g} | {t['problems']} x {t['runs_per_problem']} | **{t['pooled_ratio']:.3f}** | "
-            f"{t['bootstrap_95'][0]:.3f}-{t['bootstrap_95'][1]:.3f} | {t['per_problem_median_ratio']:.3f} | "
-            f"{t['median_tree_brrt_RRTstar']:.0f} | {t['median_tree_brrt_bRRTstar']:.0f} |"
-        )
+    for key, title in (("tree_ratio_oracle", "the paper's Algorithm 2: p_goal 0.2, p_bottleneck 0.4"),
+                       ("tree_ratio_oracle_code", "the paper's code: p_goal 0.3, p_bottleneck 0.5")):
+        lines += [
+            "",
+            f"## Tree size: b-RRT* (oracle bottlenecks; {title}) / goal-biased RRT* (ours, same seeds)",
+            "",
+            f"Ratio of the median tree sizes pooled over the problems' runs (< 0.5: at most half the tree); bootstrap "
+            f"95 % interval over problems and seeds ({N_BOOT} draws).",
+            "",
+            "| family | problems x seeds | tree ratio (pooled medians) | bootstrap 95 % | per-problem ratio: median | "
+            "median tree: RRT* | median tree: b-RRT* |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for g, st in groups.items():
+            t = st[key]
+            lines.append(
+                f"| {g} | {t['problems']} x {t['runs_per_problem']} | **{t['pooled_ratio']:.3f}** | "
+                f"{t['bootstrap_95'][0]:.3f}-{t['bootstrap_95'][1]:.3f} | {t['per_problem_median_ratio']:.3f} | "
+                f"{t['median_tree_brrt_RRTstar']:.0f} | {t['median_tree_brrt_bRRTstar']:.0f} |"
+            )
     lines += [
         "",
         "## Per problem",
