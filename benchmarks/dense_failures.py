@@ -112,7 +112,8 @@ def summarise(rows: list[dict[str, Any]], failures: list[dict[str, Any]]) -> dic
         groups[(f["family"], f["planner"])].append(f)
         groups[("overall", f["planner"])].append(f)
     out: dict[str, Any] = {}
-    for (fam, pl), n in sorted(checked.items()):
+    fams = sorted({f for f, _ in checked if f != "overall"}) + ["overall"]
+    for (fam, pl), n in sorted(checked.items(), key=lambda kv: (fams.index(kv[0][0]), kv[0][1])):
         g = groups.get((fam, pl), [])
         depths = {c: [f["depth_m"] for f in g if f["cause"] == c] for c in ("unseen_surface", "seen_surface")}
         out.setdefault(fam, {})[pl] = {
@@ -130,10 +131,12 @@ def _md(summary: dict[str, Any], meta: dict[str, Any]) -> str:
         "",
         f"Runs: `{meta['runs']}`; scenes: `{meta['synth']}`. A failing path's penetrated true surface counts as "
         f"seen when a cloud point lies within {meta['seen_radius']:g} m of it; the run is `unseen_surface` when less "
-        "than half of it was seen. Depth: how far the tool sphere reaches inside the true obstacle (m). Command: "
+        "than half of it was seen. Depth: how far the tool sphere reaches inside the true obstacle (m; the tool radius "
+        "minus the signed distance of its centre, unsigned for mesh obstacles, so at most the radius there). Command: "
         f"`{meta['command']}`.",
         "",
-        "| family | planner | paths | failed | unseen surface | seen surface | median depth unseen / seen (m) | max depth (m) |",
+        "| family | planner | paths | failed | unseen surface | seen surface | median depth unseen / seen (m) "
+        "| max depth (m) |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
@@ -198,11 +201,10 @@ def main(argv: list[str] | None = None) -> int:
         tqdm = lambda x, **_: x  # noqa: E731
     failures = [classify(r, cache, a.spacing) for r in tqdm(failing, desc="failing paths", unit="path")]
     summary = summarise(checked, failures)
-    meta = {"runs": str(a.runs.relative_to(ROOT) if a.runs.is_relative_to(ROOT) else a.runs),
-            "synth": str(a.synth.relative_to(ROOT) if a.synth.is_relative_to(ROOT) else a.synth),
-            "seen_radius": seen_radius, "spacing": a.spacing, "sample": a.sample,
-            "command": "python benchmarks/dense_failures.py" + ("" if argv is None and len(sys.argv) == 1
-                                                                else " " + " ".join(sys.argv[1:] if argv is None else argv))}  # fmt: skip
+    args_s = " ".join(sys.argv[1:] if argv is None else argv)
+    rel = lambda p: str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p)  # noqa: E731
+    meta = {"runs": rel(a.runs), "synth": rel(a.synth), "seen_radius": seen_radius, "spacing": a.spacing,
+            "sample": a.sample, "command": f".venv/bin/python benchmarks/dense_failures.py {args_s}".strip()}
     reports = ROOT / "reports"
     (reports / f"{a.out_name}.json").write_text(json.dumps({"meta": meta, "summary": summary, "failures": failures},
                                                            indent=1, sort_keys=True) + "\n")  # fmt: skip
