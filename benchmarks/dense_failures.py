@@ -195,10 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     box = None if not g else (np.asarray(g["origin"], float),
                               np.asarray(g["origin"], float) + np.asarray(g["shape"], float) * float(g["voxel_size"]))
     cache = SceneCache(a.synth, a.sample, seen_radius, box)
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        tqdm = lambda x, **_: x  # noqa: E731
+    from tqdm import tqdm
+
     failures = [classify(r, cache, a.spacing) for r in tqdm(failing, desc="failing paths", unit="path")]
     summary = summarise(checked, failures)
     args_s = " ".join(sys.argv[1:] if argv is None else argv)

@@ -31,6 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from brrt.evaluation.benchmark import load_eval_problems  # noqa: E402
 from brrt.geometry.octree import fcl_octree, octree_bytes  # noqa: E402
 from brrt.geometry.scene_io import load_scene, read_point_cloud  # noqa: E402
 from brrt.planning import GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve  # noqa: E402
@@ -67,14 +68,14 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("shadow_world.py handles the default single camera at yaw 0 only")
     res, origin = float(man["octree_resolution"]), np.asarray(man["sensor"]["position"], dtype=float)
     reach = load_reach_map(a.reach_map)
-    probs = json.loads((a.synth / "problems.json").read_text())["eval"]
+    probs = load_eval_problems(a.synth, FAMILIES, a.problems)
     t0 = time.time()
     table: dict[str, dict[str, Any]] = {}
     for depth in a.depths:
         for fam in FAMILIES:
             st = {"problems": 0, "invalid": 0, "runs": 0, "solved": 0, "dense_ok": 0, "tree": [], "time_s": []}
             trees: dict[str, Any] = {}
-            for p in [q for q in probs if q["family"] == fam][: a.problems]:
+            for p in (q for q in probs if q["family"] == fam):
                 d = a.synth / "scenes" / p["scene"]
                 if p["scene"] not in trees:
                     cloud, _ = read_point_cloud(d / "cloud.ply")

@@ -13,6 +13,14 @@ if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sib
     sys.path.insert(0, str(REPO / "pipeline"))
 
 
+@pytest.fixture(scope="session")
+def ur5():
+    """The UR5 model, loaded once for the whole session (every test module shares it)."""
+    from brrt.robots.catalog import load_robot
+
+    return load_robot("ur5")
+
+
 def compose(*overrides: str, tmp_path: Path) -> dict:
     """Compose conf/ exactly as DVC does (its own composer) and return a plain dict."""
     from dvc.utils.hydra import compose_and_dump

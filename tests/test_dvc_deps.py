@@ -25,9 +25,7 @@ def _module_file(name: str) -> Path | None:
 
 
 def _imports(path: Path) -> set[str]:
-    pkg = path.relative_to(SRC).parent.parts if path.is_relative_to(SRC) else ()
-    if path.name != "__init__.py" and path.is_relative_to(SRC):
-        pkg = path.relative_to(SRC).parent.parts
+    pkg = path.relative_to(SRC).parent.parts if path.is_relative_to(SRC) else ()  # a.b for a/b/c.py and a/b/__init__
     out: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
@@ -71,9 +69,10 @@ def test_stage_depends_on_its_code(stage):
     script = ROOT / st["cmd"].split()[1]
     deps = [ROOT / d for d in st["deps"]]
     assert script in deps
-    missing = sorted(str(f.relative_to(ROOT)) for f in import_closure(script)
+    closure = import_closure(script)
+    missing = sorted(str(f.relative_to(ROOT)) for f in closure
                      if not any(f == d or f.is_relative_to(d) for d in deps))  # fmt: skip
     assert not missing, f"stage {stage}: add to its deps in dvc.yaml: {missing}"
     # the robot models are data files beside the code: a stage that loads robots depends on the whole package
-    if any(f.is_relative_to(SRC / "brrt" / "robots") for f in import_closure(script)):
+    if any(f.is_relative_to(SRC / "brrt" / "robots") for f in closure):
         assert SRC / "brrt" / "robots" in deps, f"stage {stage}: depend on src/brrt/robots (its URDFs)"

@@ -19,13 +19,6 @@ START, GOAL = (0.42, -0.27, 0.5), (0.42, 0.27, 0.5)
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    from brrt.robots.catalog import load_robot
-
-    return load_robot("ur5")
-
-
-@pytest.fixture(scope="module")
 def sensed(ur5):
     return sense_person(ur5, 0)
 

@@ -19,13 +19,6 @@ N_CLOUD = 500
 N_TREE = 30
 
 
-@pytest.fixture(scope="session")
-def ur5():
-    from brrt.robots.catalog import load_robot
-
-    return load_robot("ur5")
-
-
 def make_run(robot, name: str = "demo/run 1") -> RunLog:
     rng = np.random.default_rng(7)
     q0 = np.asarray(robot.q_home)

@@ -10,12 +10,6 @@ from brrt.errors import BrrtInputError, ConfigError
 from brrt.planning.problem import Domain, PlanningProblem
 from brrt.reachability import ReachMap, ReachSettings, compute_reach_map, load_reach_map, parse_orientation
 from brrt.reachability.reach_map import candidate_mask, reach_figure_bytes, reach_grid
-from brrt.robots.catalog import load_robot
-
-
-@pytest.fixture(scope="module")
-def ur5():
-    return load_robot("ur5")
 
 
 @pytest.fixture(scope="module")

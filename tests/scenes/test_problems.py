@@ -186,13 +186,6 @@ def test_ik_reachable_prefers_batch_and_falls_back_to_single():
     assert ik_reachable(b)(np.zeros((0, 3))).shape == (0,)
 
 
-@pytest.fixture(scope="module")
-def ur5():
-    from brrt.robots.catalog import load_robot
-
-    return load_robot("ur5")
-
-
 def test_real_ur5_ik_problems(ur5):
     from brrt.scenes.families import FamilyParams
 

@@ -22,13 +22,6 @@ from tests.person_scene import PERSON_C, PERSON_R, person_scene, sense_person
 
 
 @pytest.fixture(scope="module")
-def ur5():
-    from brrt.robots.catalog import load_robot
-
-    return load_robot("ur5")
-
-
-@pytest.fixture(scope="module")
 def sensed(ur5):
     return sense_person(ur5, 3)
 
