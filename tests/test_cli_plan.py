@@ -245,3 +245,11 @@ def test_an_empty_point_cloud_is_bad_input(tmp_path, capsys):
     assert code == 2
     assert "empty.ply" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_unknown_occupied_needs_a_sensed_scene_file(files, tmp_path, capsys):
+    out = tmp_path / "u.json"
+    for scene, extra in ((files["cloud"], []), (files["hole"], ["--world", "geometry"])):
+        rc, _, err = run(capsys, str(scene), "--start", START, "--goal", GOAL, "--unknown", "occupied", *extra,
+                         "--out", str(out))  # fmt: skip
+        assert rc == 2 and "--unknown occupied" in err and not out.exists(), err

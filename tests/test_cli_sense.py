@@ -122,7 +122,7 @@ def test_sense_fuses_the_camera_rig_and_keeps_the_primary_grid(scene_file, tmp_p
     rig, one = tmp_path / "rig", tmp_path / "one"
     res = _run("sense", str(scene_file), "--out", str(rig), "--seed", "3")
     assert res.returncode == 0, res.stderr
-    assert "from 4 cameras" in res.stdout
+    assert "from 5 cameras" in res.stdout
     res = _run("sense", str(scene_file), "--out", str(one), "--seed", "3", "--single-camera")
     assert res.returncode == 0, res.stderr
     assert "from 1 camera " in res.stdout
@@ -131,3 +131,17 @@ def test_sense_fuses_the_camera_rig_and_keeps_the_primary_grid(scene_file, tmp_p
     assert len(p_rig) > 1.2 * len(p_one)  # the other cameras add what the paper's one does not see
     assert (rig / "grid.npy").read_bytes() == (one / "grid.npy").read_bytes()  # the network grid: primary camera
     assert (rig / "octree.bt").read_bytes() != (one / "octree.bt").read_bytes()
+
+
+def test_sense_unknown_occupied_adds_the_unseen_space_to_the_octree(scene_file, tmp_path):
+    free, occ = tmp_path / "free", tmp_path / "occ"
+    for out, extra in ((free, ["--unknown", "free"]), (occ, [])):  # occupied: the default
+        res = _run("sense", str(scene_file), "--out", str(out), "--seed", "3", "--single-camera", *extra)
+        assert res.returncode == 0, res.stderr
+    from brrt.geometry.octree import octree_leaves
+
+    c_free, s_free, _ = octree_leaves((free / "octree.bt").read_bytes())
+    c_occ, s_occ, _ = octree_leaves((occ / "octree.bt").read_bytes())
+    assert (s_occ ** 3).sum() > 5 * (s_free ** 3).sum()  # the occluded space behind the crate and the wall
+    assert (free / "cloud.ply").read_bytes() == (occ / "cloud.ply").read_bytes()
+    assert np.array_equal(np.load(free / "grid.npy"), np.load(occ / "grid.npy"))

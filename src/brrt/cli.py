@@ -94,7 +94,10 @@ def cmd_sense(args: argparse.Namespace) -> int:
     sensor = dataclasses.replace(sensor, yaw_deg=yaw)
     if args.single_camera:
         sensor = dataclasses.replace(sensor, extra_views=())
-    sensed = sense_scene(scene, robot, robot.q_home, sensor, pre, grid, octree, np.random.default_rng(args.seed))
+    if args.unknown is not None:
+        octree = dataclasses.replace(octree, unknown=args.unknown)
+    q_sense = robot.q_home if rs.home is None else np.asarray(rs.home, dtype=float)
+    sensed = sense_scene(scene, robot, q_sense, sensor, pre, grid, octree, np.random.default_rng(args.seed))
     out = Path(args.out)
     with atomic_directory(out) as tmp:
         write_sensed(sensed, tmp)
@@ -174,6 +177,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise BrrtInputError("--sensed-margin: the safety margin applies to a sensed world only (the geometry is exact)")
     if kind == "geometry" and args.single_camera:
         raise BrrtInputError("--single-camera: only a sensed world is sensed with cameras")
+    if args.unknown == "occupied" and (cloud or kind == "geometry"):
+        raise BrrtInputError("--unknown occupied: needs a scene file sensed by the cameras (--world sensed); a point "
+                             "cloud has no depth images to tell seen-empty space from unseen space")  # fmt: skip
     if not scene_path.is_file():
         raise BrrtInputError(f"{scene_path}: file does not exist")
     out = Path(args.out)
@@ -221,11 +227,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
             from brrt.sensing.sense import facing_yaw_deg, grid_spec, sense_scene
 
-            _, _, sensor, pre, grid, octree = _robot_sections(args.robot)
+            _, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
             sensor = dataclasses.replace(sensor, yaw_deg=facing_yaw_deg(scene, grid_spec(grid)))
             if args.single_camera:
                 sensor = dataclasses.replace(sensor, extra_views=())
-            sensed = sense_scene(scene, robot, robot.q_home, sensor, pre, grid, octree, np.random.default_rng(args.seed))
+            if args.unknown is not None:
+                octree = dataclasses.replace(octree, unknown=args.unknown)
+            q_sense = robot.q_home if rs.home is None else np.asarray(rs.home, dtype=float)
+            sensed = sense_scene(scene, robot, q_sense, sensor, pre, grid, octree, np.random.default_rng(args.seed))
             world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
                                  octree=sensed.octree,
                                  margin=default_sensed_margin(octree.resolution) if margin is None else margin)  # fmt: skip
@@ -337,6 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="camera rig heading about the base z axis; auto (default) faces the scene's obstacles")
     p.add_argument("--single-camera", action="store_true",
                    help="sense with the paper's one camera only, not the fused rig of sensor.extra_views")
+    p.add_argument("--unknown", default=None, choices=("free", "occupied"),
+                   help="space no camera saw to be empty: occupied (the default, octree.unknown: added to octree.bt) "
+                        "or free (the octree holds the cloud only, as in the paper)")  # fmt: skip
     p.set_defaults(func=cmd_sense)
 
     p = sub.add_parser("plan", help="plan a tool-sphere path (RRT* or b-RRT*), its joint trajectory and arm check")
@@ -359,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "max(half an octree leaf, 1.5 depth-noise sigma), 1 cm for the UR5)")  # fmt: skip
     p.add_argument("--single-camera", action="store_true",
                    help="--world sensed on a scene file: sense with the paper's one camera only, not the fused rig")
+    p.add_argument("--unknown", default=None, choices=("free", "occupied"),
+                   help="--world sensed on a scene file: space no camera saw to be empty is occupied (the default: "
+                        "the planner keeps to space the cameras have seen) or free (the paper's map)")  # fmt: skip
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
     p.add_argument("--reach-map", default=None, metavar="PATH", help="sample the reach map (.npz) instead of "
                                                                       "the workspace box")  # fmt: skip

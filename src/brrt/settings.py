@@ -41,10 +41,16 @@ class GridSettings:
 @dataclass(frozen=True)
 class OctreeSettings:
     resolution: float = 0.02
+    # Space inside the crop box that no camera saw to be empty (brrt.sensing.freespace): "free" (the default, what
+    # the paper's planner checks against) keeps the octree to the cloud's occupied leaves; "occupied" adds the
+    # unknown leaves, so the planner keeps to space the cameras have seen (benchmarks/unknown_world.py measures it).
+    unknown: Literal["free", "occupied"] = "free"
 
     def __post_init__(self) -> None:
         if self.resolution <= 0:
             raise ConfigError(f"config key 'octree.resolution' must be positive, got {self.resolution}")
+        if self.unknown not in ("free", "occupied"):
+            raise ConfigError(f"config key 'octree.unknown' must be free or occupied, got {self.unknown!r}")
 
 
 @dataclass(frozen=True)
@@ -72,8 +78,12 @@ class CameraView:
 # sensed point within 3 cm (the backs of people, the far faces of walls and shelf panels); with two more cameras
 # at +-120 degrees 15 % of the people's surface is still missed (a person's back hidden by its neighbours); with
 # this rig 2 %, and what is left is mostly the undersides of shelf boards (no camera looks up).
+# A fifth camera on the ceiling, 2.6 m above the robot base and looking down, sees the space between the obstacles
+# and the robot that the wall cameras cannot (people on three sides, the robot on the fourth): with unknown space
+# occupied (OctoMap's safe reading) that space is otherwise blocked (benchmarks/unknown_world.py).
+CEILING_VIEW = CameraView(position=(0.0, 0.0, 2.6), look_at=(0.45, 0.0, 0.3), tilt_deg=88.0)
 DEFAULT_EXTRA_VIEWS: tuple[CameraView, ...] = (
-    CameraView(azimuth_deg=90.0), CameraView(azimuth_deg=-90.0), CameraView(azimuth_deg=180.0)
+    CameraView(azimuth_deg=90.0), CameraView(azimuth_deg=-90.0), CameraView(azimuth_deg=180.0), CEILING_VIEW
 )
 
 
@@ -143,17 +153,21 @@ class SceneSettings:
 
 # Per-robot defaults of the robot-dependent sections, for the CLI (which runs without params.yaml).
 # conf/robot/<name>.yaml holds the same values for the pipeline; tests/test_config.py keeps the two equal.
+# The UR5 folded upright (upper arm, forearm and wrist vertical): the sensing configuration. At the catalog's home the
+# forearm hides the space under it from every camera, which unknown-as-occupied then blocks.
+UR5_FOLDED: tuple[float, ...] = (0.0, -1.5707963267948966, 0.0, -1.5707963267948966, 0.0, 0.0)
+
 ROBOT_DEFAULTS: dict[str, dict[str, dict]] = {
     "ur5": {
-        "robot": {"name": "ur5", "tool_radius": 0.05, "home": None},
+        "robot": {"name": "ur5", "tool_radius": 0.05, "home": list(UR5_FOLDED)},
         "grid": {"voxel_size": 0.06, "center": [0.0, 0.0, 0.40], "shape": [32, 32, 32]},
-        "octree": {"resolution": 0.02},
+        "octree": {"resolution": 0.02, "unknown": "occupied"},
         "sensor": {},
     },
     "abb_irb1410": {
         "robot": {"name": "abb_irb1410", "tool_radius": 0.06, "home": None},
         "grid": {"voxel_size": 0.10, "center": [0.0, 0.0, 0.70], "shape": [32, 32, 32]},
-        "octree": {"resolution": 0.03},
+        "octree": {"resolution": 0.03, "unknown": "occupied"},
         "sensor": {"position": [3.0, 0.0, 2.4]},
     },
 }
@@ -171,7 +185,7 @@ def robot_defaults(name: str, reach: float | None = None) -> dict[str, dict]:
         "robot": {"name": name, "tool_radius": round(0.05 * k, 3), "home": None},
         "grid": {"voxel_size": round(2.25 * reach / 32, 3), "center": [0.0, 0.0, round(0.47 * reach, 2)],
                  "shape": [32, 32, 32]},
-        "octree": {"resolution": round(0.02 * k, 3)},
+        "octree": {"resolution": round(0.02 * k, 3), "unknown": "occupied"},
         "sensor": {"position": [round(1.9 * k, 2), 0.0, round(1.6 * k, 2)],
                    "look_at": [round(0.4 * k, 2), 0.0, round(0.3 * k, 2)]},
     }

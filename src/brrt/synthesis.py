@@ -125,7 +125,9 @@ def _context(settings: SynthSettings) -> dict[str, Any]:
             # tool-sphere problems as in the paper: IK at the fixed orientation, self-collision free; the whole
             # arm against the scene is checked (and reported) on the planned trajectory, not here: an arm
             # posture through a wall's opening is what the narrow_circular family asks for
-            reachable=ik_reachable(robot, rotation, q0=q_home),
+            # warm-started from the catalog's home, not robot.home (the sensing configuration, which may be a pose
+            # folded out of the cameras' way, far from the planning orientation)
+            reachable=ik_reachable(robot, rotation, q0=robot.q_home),
         )
     return _WORKER
 

@@ -35,6 +35,9 @@ def stage_cfg(tmp_path_factory) -> dict:
     cfg["scene"].update(n_train=1, train_families=FAMILIES[:1], families=FAMILIES, n_eval_per_family=2,
                         problems_per_scene=2)  # fmt: skip
     cfg["sensor"].update(width=256, height=212)
+    # the cloud's octree only: with unknown space occupied these paths leave the scene's workspace box (the stand-in
+    # domain here), and what is under test is the logging, not the map
+    cfg["octree"]["unknown"] = "free"
     cfg["paths"] = {"data": str(tmp / "data"), "reports": str(tmp / "reports")}
     cfg["workers"] = 1
     synth_scenes.run(cfg, REPO)  # the synth_scenes stage itself, into tmp

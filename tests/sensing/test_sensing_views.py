@@ -70,7 +70,7 @@ def _back_fraction(points: np.ndarray) -> float:
 
 def test_the_rig_sees_the_back_of_a_person_the_primary_camera_cannot(sensed):
     one, rig = sensed
-    assert len(one.sensor_origins) == 1 and len(rig.sensor_origins) == 1 + len(SensorSettings().extra_views) == 4
+    assert len(one.sensor_origins) == 1 and len(rig.sensor_origins) == 1 + len(SensorSettings().extra_views) == 5
     assert np.allclose(rig.sensor_origins[0], one.sensor_origin)
     assert _back_fraction(one.points) < 0.1  # a single camera sees the front half only
     assert _back_fraction(rig.points) > 0.9

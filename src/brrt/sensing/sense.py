@@ -14,6 +14,11 @@ the paper's environment descriptor, in which space occluded from the one camera 
 model is trained on exactly that. ``grid_views: all`` integrates every view's rays from its own origin instead
 (per-view clamped log-odds summed and clamped again, as OctoMap integrates successive scans).
 
+Unknown space (``octree.unknown``): with ``"free"`` (the default) the octree holds the cloud's occupied leaves
+only, and a planner treats everything the cameras did not see as free. With ``"occupied"`` every leaf inside the
+crop box that no camera saw to be empty (:mod:`brrt.sensing.freespace`, from each camera's depth image) is added
+to the octree, so the planner keeps to space the rig has seen. The cloud and the grid are the same either way.
+
 Random numbers: the views draw their noise from the one generator in order (primary first), so the primary's
 frame, and with ``extra_views: []`` every output, is exactly what the single-camera chain produced.
 """
@@ -35,6 +40,7 @@ from brrt.geometry.scene import Scene
 from brrt.geometry.voxel_grid import GridSpec, occupancy_grid
 from brrt.settings import CameraView, GridSettings, OctreeSettings, PreprocessSettings, SensorSettings
 from brrt.sensing.camera import CameraConfig, RGBDCamera
+from brrt.sensing.freespace import DepthView, unknown_voxels
 from brrt.sensing.preprocess import preprocess, voxel_downsample
 from brrt.sensing.self_filter import colour_self_filter, kinematic_self_filter, removal_metrics
 
@@ -120,6 +126,7 @@ class SensedScene:
     n_raw: int = 0              # points in the raw frames (all cameras)
     sensor_origins: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (V, 3) every camera, primary first
     n_points_per_view: tuple[int, ...] = ()  # each camera's self-filtered points before fusion
+    n_unknown: int = 0          # octree leaves added as unknown (octree.unknown: occupied; 0 with "free")
 
 
 def sense_scene(
@@ -147,11 +154,12 @@ def sense_scene(
     views: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # per camera: points, colours, origin
     counts = {m: {"n_robot_true": 0, "n_removed": 0, "n_true_removed": 0} for m in ("colour", "kinematic")}
     n_raw = 0
+    depth_views: list[DepthView] = []
     for i, config in enumerate(camera_configs(sensor)):
-        what = "the camera" if i == 0 else f"camera {i} (sensor.extra_views[{i - 1}])"
         t0 = time.perf_counter()
         frame = _camera(config).capture(meshes, links, rng)
         timings["capture_s"] += time.perf_counter() - t0
+        depth_views.append(DepthView.from_frame(frame, config))
         if len(frame) == 0:
             if i == 0:
                 raise BrrtInputError(f"scene {scene.name!r}: the camera sees nothing (empty depth image)")
@@ -209,7 +217,12 @@ def sense_scene(
         values = _fuse_grids([values] + [occupancy_grid(p, o, spec) for p, _, o in views[1:] if len(p)])
     timings["grid_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tree = octree_bytes(points, octree.resolution)
+    unknown = np.zeros((0, 3))
+    if octree.unknown == "occupied":
+        unknown = unknown_voxels(spec.lo, spec.hi, octree.resolution, depth_views, links, pre.kinematic_padding)
+        timings["unknown_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tree = octree_bytes(np.concatenate([points, unknown]) if len(unknown) else points, octree.resolution)
     timings["octree_s"] = time.perf_counter() - t0
     return SensedScene(
         points=points,
@@ -223,6 +236,7 @@ def sense_scene(
         n_raw=n_raw,
         sensor_origins=np.array([v[2] for v in views], dtype=float),
         n_points_per_view=tuple(int(len(v[0])) for v in views),
+        n_unknown=int(len(unknown)),
     )
 
 
