@@ -1,0 +1,180 @@
+"""Unknown space as occupied: does it make sensed-world paths safe, and what does it cost? RRT* in conservative maps.
+
+    .venv/bin/python benchmarks/unknown_world.py                     # every variant, 20 problems per family
+    .venv/bin/python benchmarks/unknown_world.py --variants paper rig_unknown --problems 5
+
+The ``evaluate`` stage plans in the paper's map: the octree of the sensed cloud, everything else free. Most of its
+paths cut surfaces no camera saw (``benchmarks/dense_failures.py``). This script re-senses each eval scene
+(``data/synth_scenes``: scene, eval problems) under several sensing set-ups and maps, and for each plans
+goal-biased RRT* (10 %, step 0.05 m, k 3, the reach map as its domain, ``--seeds`` seeds, ``--time-limit`` s) with
+the tool sphere in that map, then checks each solved raw path against the true geometry
+(:func:`brrt.planning.smoothing.dense_path_check`, 5 mm). Variants:
+
+* ``paper``: the paper's single camera, the robot at the catalog's home configuration, unknown space free;
+* ``walls``: four wall cameras (the paper's and three more at 90, -90 and 180 degrees round the workspace), unknown
+  free;
+* ``walls_unknown``: the same, unknown space occupied (``octree.unknown: occupied``, :mod:`brrt.sensing.freespace`);
+* ``walls_ceiling_unknown``: plus the ceiling camera above the robot base (``brrt.settings.CEILING_VIEW``);
+* ``pipeline``: as above with the arm folded upright while sensing (``brrt.settings.UR5_FOLDED``): the default
+  profile's set-up (``sensor.extra_views``, ``robot.home``, ``octree.unknown``).
+
+Per variant and family it reports problems whose start or goal is not free in that map (``invalid``; the stage
+draws problems valid in its own map, so they count only for the other variants), solved runs, solved runs that
+pass the dense check, median tree size, unknown leaves per scene, and ``coverage``: the share of points sampled on
+the true obstacle surfaces inside the grid box that lie in an occupied leaf of the map (1 is what a planner needs
+to be safe whatever it does). Writes ``reports/unknown_world.{json,md}``. Nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from brrt.config import from_mapping  # noqa: E402
+from brrt.evaluation.benchmark import load_eval_problems  # noqa: E402
+from brrt.geometry.meshing import scene_meshes  # noqa: E402
+from brrt.geometry.octree import fcl_octree  # noqa: E402
+from brrt.geometry.scene_io import load_scene  # noqa: E402
+from brrt.planning import GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve  # noqa: E402
+from brrt.planning.collision import OctreeChecker  # noqa: E402
+from brrt.planning.smoothing import dense_path_check  # noqa: E402
+from brrt.reachability.reach_map import load_reach_map  # noqa: E402
+from brrt.robots.catalog import load_robot  # noqa: E402
+from brrt.sensing.sense import sense_scene  # noqa: E402
+from brrt.settings import (CEILING_VIEW, UR5_FOLDED, CameraView, GridSettings, OctreeSettings,  # noqa: E402
+                           PreprocessSettings, SensorSettings)  # fmt: skip
+
+FAMILIES = ("elongated_human", "narrow_circular", "short_cluttered")
+WALLS = (CameraView(azimuth_deg=90.0), CameraView(azimuth_deg=-90.0), CameraView(azimuth_deg=180.0))
+VARIANTS: dict[str, dict[str, Any]] = {
+    "paper": {"views": (), "unknown": "free", "folded": False},
+    "walls": {"views": WALLS, "unknown": "free", "folded": False},
+    "walls_unknown": {"views": WALLS, "unknown": "occupied", "folded": False},
+    "walls_ceiling_unknown": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "folded": False},
+    "pipeline": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "folded": True},
+}
+
+
+def surface_samples(scene: Any, lo: np.ndarray, hi: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points uniform by area on the scene's obstacle meshes, kept if inside [lo, hi]."""
+    tris = []
+    for _, v, f in scene_meshes(scene):
+        v = np.asarray(v, float)
+        tris.append(v[np.asarray(f)])
+    T = np.concatenate(tris)
+    area = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
+    idx = rng.choice(len(T), size=n, p=area / area.sum())
+    a, b = rng.random(n), rng.random(n)
+    flip = a + b > 1
+    a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
+    t = T[idx]
+    p = t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
+    return p[np.all((p >= lo) & (p <= hi), axis=1)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--problems", type=int, default=20, help="eval problems per family")
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--time-limit", type=float, default=2.0)
+    ap.add_argument("--resolution", type=float, default=None, help="octree leaf, m (default: the stage's)")
+    ap.add_argument("--synth", type=Path, default=ROOT / "data/synth_scenes")
+    ap.add_argument("--reach-map", type=Path, default=ROOT / "data/reachability/reach_map.npz")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    a = ap.parse_args(argv)
+    man = json.loads((a.synth / "manifest.json").read_text())
+    robot = load_robot(man["robot"]["name"])
+    if robot.name != "ur5" and any(VARIANTS[v]["folded"] for v in a.variants):
+        raise SystemExit("the folded sensing pose is the UR5's")
+    sensor_d = {k: v for k, v in man["sensor"].items() if k != "extra_views"}
+    base_sensor = from_mapping(SensorSettings, {**sensor_d, "extra_views": []}, "sensor")
+    pre = from_mapping(PreprocessSettings, man.get("preprocess", {}), "preprocess")
+    g = man["grid"]  # the spec: origin (lower corner), voxel size, shape
+    vs, shape = float(g["voxel_size"]), tuple(int(n) for n in g["shape"])
+    centre = tuple(float(o) + 0.5 * vs * n for o, n in zip(g["origin"], shape))
+    grid = GridSettings(voxel_size=vs, center=centre, shape=shape)
+    res = float(man["octree_resolution"]) if a.resolution is None else a.resolution
+    reach = load_reach_map(a.reach_map)
+    probs = load_eval_problems(a.synth, FAMILIES, a.problems)
+    t0 = time.time()
+    table: dict[str, dict[str, Any]] = {}
+    for name in a.variants:
+        var = VARIANTS[name]
+        sensor = SensorSettings(**{**base_sensor.__dict__, "extra_views": tuple(var["views"])})
+        octree = OctreeSettings(resolution=res, unknown=var["unknown"])
+        q = np.asarray(UR5_FOLDED) if var["folded"] else robot.q_home
+        maps: dict[str, Any] = {}
+        for fam in FAMILIES:
+            st = {"problems": 0, "invalid": 0, "runs": 0, "solved": 0, "dense_ok": 0, "tree": [], "unknown": [],
+                  "coverage": []}  # fmt: skip
+            for p in (x for x in probs if x["family"] == fam):
+                d = a.synth / "scenes" / p["scene"]
+                if p["scene"] not in maps:
+                    scene = load_scene(d / "scene.json")
+                    rng = np.random.default_rng([0, len(maps)])
+                    sensed = sense_scene(scene, robot, q, sensor, pre, grid, octree, rng)
+                    tree = fcl_octree(sensed.octree)
+                    surf = surface_samples(scene, sensed.spec.lo, sensed.spec.hi, 20000, np.random.default_rng(1))
+                    cov = float(np.mean(~OctreeChecker(tree, 1e-4).points_free(surf)))
+                    maps = {p["scene"]: (scene, tree)}
+                    st["unknown"].append(sensed.n_unknown)
+                    st["coverage"].append(cov)
+                scene, tree = maps[p["scene"]]
+                r = float(scene.metadata["tool_radius"])
+                ch = OctreeChecker(tree, r)
+                s, g = np.asarray(p["start"], float), np.asarray(p["goal"], float)
+                st["problems"] += 1
+                if not (ch.point_free(s) and ch.point_free(g)):
+                    st["invalid"] += 1
+                    continue
+                for seed in range(a.seeds):
+                    out = solve(PlanningProblem(s, g, reach), ch, GoalBiasedSampler(reach, g, 0.1),
+                                RRTStarSettings(step=0.05, k_nearest=3, max_iterations=100000,
+                                                time_limit_s=a.time_limit), np.random.default_rng(seed))  # fmt: skip
+                    st["runs"] += 1
+                    if out.solved:
+                        st["solved"] += 1
+                        st["tree"].append(out.tree_size)
+                        st["dense_ok"] += bool(dense_path_check(np.asarray(out.waypoints), scene, r, 0.005).free)
+            tr, un, cv = st.pop("tree"), st.pop("unknown"), st.pop("coverage")
+            st["median_tree"] = float(np.median(tr)) if tr else None
+            st["unknown_leaves_per_scene"] = float(np.mean(un)) if un else 0.0
+            st["coverage"] = float(np.mean(cv)) if cv else None
+            table.setdefault(name, {})[fam] = st
+            print(f"{name}, {fam}: {st}", file=sys.stderr, flush=True)
+    meta = {"command": " ".join([".venv/bin/python benchmarks/unknown_world.py",
+                                 *(sys.argv[1:] if argv is None else argv)]),
+            "seconds": time.time() - t0, "seeds": a.seeds, "time_limit_s": a.time_limit, "octree_resolution": res,
+            "problems_per_family": a.problems, "ceiling_camera": CEILING_VIEW.__dict__, "folded_q": list(UR5_FOLDED)}  # fmt: skip
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "unknown_world.json").write_text(json.dumps({"meta": meta, "variants": table}, indent=1) + "\n")
+    lines = ["# RRT* in conservative sensed maps", "",
+             f"Command: `{meta['command']}` ({meta['seconds']:.0f} s). Each eval scene re-sensed per variant, octree at "
+             f"{res:g} m; goal-biased RRT*, {a.seeds} seed(s), {a.time_limit:g} s limit; a solved raw path is "
+             "`dense ok` when it clears the true geometry; `coverage`: share of true-surface samples in an occupied "
+             "leaf.", "",
+             "| variant | family | problems | invalid (start or goal not free) | solved / runs | dense ok / solved | "
+             "median tree | unknown leaves / scene | coverage |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for name, per in table.items():
+        for fam, st in per.items():
+            tree = "–" if st["median_tree"] is None else f"{st['median_tree']:.0f}"
+            cov = "–" if st["coverage"] is None else f"{st['coverage']:.3f}"
+            lines.append(f"| {name} | {fam} | {st['problems']} | {st['invalid']} | {st['solved']} / {st['runs']} | "
+                         f"{st['dense_ok']} / {st['solved']} | {tree} | {st['unknown_leaves_per_scene']:.0f} | {cov} |")
+    (a.out / "unknown_world.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
