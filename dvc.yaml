@@ -26,6 +26,7 @@ stages:
       - grid.center
       - grid.shape
       - octree.resolution
+      - octree.unknown
       - scene.families
       - scene.train_families
       - scene.n_train
@@ -293,6 +294,7 @@ stages:
       - src/brrt/sensing/preprocess.py
       - src/brrt/sensing/self_filter.py
       - src/brrt/sensing/sense.py
+      - src/brrt/sensing/freespace.py
       - src/brrt/settings.py
     params:
       - robot.name
@@ -374,6 +376,7 @@ stages:
       - src/brrt/sensing/preprocess.py
       - src/brrt/sensing/self_filter.py
       - src/brrt/sensing/sense.py
+      - src/brrt/sensing/freespace.py
       - src/brrt/settings.py
     params:
       - robot.name

@@ -21,7 +21,19 @@ sensor:
   tilt_deg: 45.0
   yaw_deg: 0.0
   noise: true
-  extra_views: []
+  extra_views:
+  - azimuth_deg: 90.0
+  - azimuth_deg: -90.0
+  - azimuth_deg: 180.0
+  - position:
+    - 0.0
+    - 0.0
+    - 2.6
+    look_at:
+    - 0.45
+    - 0.0
+    - 0.3
+    tilt_deg: 88.0
   grid_views: primary
 preprocess:
   voxel_size: 0.01
@@ -45,7 +57,13 @@ reachability:
 robot:
   name: ur5
   tool_radius: 0.05
-  home: null
+  home:
+  - 0.0
+  - -1.5707963267948966
+  - 0.0
+  - -1.5707963267948966
+  - 0.0
+  - 0.0
 grid:
   voxel_size: 0.06
   center:
@@ -58,6 +76,7 @@ grid:
   - 32
 octree:
   resolution: 0.02
+  unknown: occupied
 scene:
   families:
   - elongated_human

@@ -21,8 +21,8 @@ dense_spacing: 0.005       # independent dense check of every path against the t
 sensed_margin: 0.0         # m added to the tool sphere against the sensed octree (all planners; not the dense check);
                            # null: max(octree.resolution / 2, 1.5 x the depth-noise sigma at 1.9 m) = 1 cm for the UR5
                            # (brrt.planning.pipeline.default_sensed_margin, where the choice is measured and explained).
-                           # 0 keeps the paper's set-up: with one camera a margin cannot cover the unseen backs of
-                           # obstacles, and with 1 cm the tool-sized narrow_circular openings close (README, evaluate).
+                           # 0: the octree already holds unseen space as occupied (octree.unknown), and with 1 cm
+                           # the tool-sized narrow_circular openings close (README, evaluate).
 n_bootstrap: 2000          # bootstrap resamples for the intervals (fixed seed)
 seed: 0                    # run seeds come from (seed, problem id, seed index)
 workers: 2                 # worker processes (results do not depend on it; timings do)

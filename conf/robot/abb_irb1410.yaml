@@ -10,6 +10,7 @@ grid:
   shape: [32, 32, 32]
 octree:
   resolution: 0.03
+  unknown: occupied    # free | occupied: space no camera saw to be empty is added to the octree (brrt.sensing.freespace)
 sensor:
   position: [3.0, 0.0, 2.4]   # farther back for the 1.44 m reach
 reachability:

@@ -13,15 +13,17 @@ sensor:
   yaw_deg: 0.0                   # camera heading about the base z axis (the families stand at +x)
   noise: true                    # range-dependent depth noise
   # More fixed cameras (same Kinect) whose self-filtered clouds are fused into cloud.ply / octree.bt, the map the
-  # planner checks collisions against. A field left out takes the primary's value; azimuth_deg swings the camera
-  # round the vertical axis through look_at. One camera on each side and one behind the robot: a single camera
-  # misses the backs of people and the far faces of walls (see brrt.settings.DEFAULT_EXTRA_VIEWS).
-  # The pipeline keeps the paper's single camera (extra_views: []): with the 4-camera rig below and a 1 cm margin the
-  # sensed-world dense check fails far less, but most narrow_circular problems become unsolvable (README, evaluate).
-  # The CLI (brrt sense / plan / predict) senses with the rig (brrt.settings.DEFAULT_EXTRA_VIEWS) unless
-  # --single-camera. To run the pipeline with it:
-  #   -S 'sensor.extra_views=[{azimuth_deg: 90.0}, {azimuth_deg: -90.0}, {azimuth_deg: 180.0}]'
-  extra_views: []
+  # planner checks collisions against, and whose depth images say which space is empty (octree.unknown). A field
+  # left out takes the primary's value; azimuth_deg swings the camera round the vertical axis through look_at. One
+  # camera on each side, one behind the robot and one on the ceiling above its base (brrt.settings.DEFAULT_EXTRA_VIEWS):
+  # the paper's single camera misses the backs of people and the far faces of walls, the four wall cameras the space
+  # between the people and the robot (benchmarks/unknown_world.py, reports/unknown_world.md).
+  # The paper's single camera: -S 'sensor.extra_views=[]'
+  extra_views:
+    - {azimuth_deg: 90.0}
+    - {azimuth_deg: -90.0}
+    - {azimuth_deg: 180.0}
+    - {position: [0.0, 0.0, 2.6], look_at: [0.45, 0.0, 0.3], tilt_deg: 88.0}
   grid_views: primary            # the 32^3 network grid: primary (the paper's one camera) | all (every view's rays)
 preprocess:
   voxel_size: 0.01               # down-sampling leaf, m
