@@ -18,7 +18,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from brrt.errors import BrrtInputError
 
@@ -74,16 +74,29 @@ def _robot_sections(robot_name: str):
     )
 
 
-def cmd_sense(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from brrt.atomic import atomic_directory
-    from brrt.geometry.scene_io import load_scene
-    from brrt.sensing.sense import sense_scene, write_sensed
-
+def _sense(args: argparse.Namespace, scene: Any, robot: Any, rs: Any, sensor: Any, pre: Any, grid: Any, octree: Any,
+           yaw: float) -> tuple[Any, Any]:  # fmt: skip
+    """Sense ``scene`` as the options ask (the rig turned to ``yaw``, ``--single-camera``, ``--unknown``) with the
+    robot in its sensing configuration (``robot.home``, else the catalog's home). Returns ``(sensed, octree)``."""
     import dataclasses
 
-    from brrt.sensing.sense import facing_yaw_deg, grid_spec
+    import numpy as np
+
+    from brrt.sensing.sense import sense_scene
+
+    sensor = dataclasses.replace(sensor, yaw_deg=yaw)
+    if args.single_camera:
+        sensor = dataclasses.replace(sensor, extra_views=())
+    if args.unknown is not None:
+        octree = dataclasses.replace(octree, unknown=args.unknown)
+    q_sense = robot.q_home if rs.home is None else np.asarray(rs.home, dtype=float)
+    return sense_scene(scene, robot, q_sense, sensor, pre, grid, octree, np.random.default_rng(args.seed)), octree
+
+
+def cmd_sense(args: argparse.Namespace) -> int:
+    from brrt.atomic import atomic_directory
+    from brrt.geometry.scene_io import load_scene
+    from brrt.sensing.sense import facing_yaw_deg, grid_spec, write_sensed
 
     scene = load_scene(args.scene)
     robot, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
@@ -91,13 +104,7 @@ def cmd_sense(args: argparse.Namespace) -> int:
         yaw = facing_yaw_deg(scene, grid_spec(grid))
     else:
         yaw = float(parse_number(args.camera_yaw, "--camera-yaw"))
-    sensor = dataclasses.replace(sensor, yaw_deg=yaw)
-    if args.single_camera:
-        sensor = dataclasses.replace(sensor, extra_views=())
-    if args.unknown is not None:
-        octree = dataclasses.replace(octree, unknown=args.unknown)
-    q_sense = robot.q_home if rs.home is None else np.asarray(rs.home, dtype=float)
-    sensed = sense_scene(scene, robot, q_sense, sensor, pre, grid, octree, np.random.default_rng(args.seed))
+    sensed, _ = _sense(args, scene, robot, rs, sensor, pre, grid, octree, yaw)
     out = Path(args.out)
     with atomic_directory(out) as tmp:
         write_sensed(sensed, tmp)
@@ -223,18 +230,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if kind == "geometry":
             world = geometry_world(scene, source=str(scene_path))
         else:
-            import dataclasses
-
-            from brrt.sensing.sense import facing_yaw_deg, grid_spec, sense_scene
+            from brrt.sensing.sense import facing_yaw_deg, grid_spec
 
             _, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
-            sensor = dataclasses.replace(sensor, yaw_deg=facing_yaw_deg(scene, grid_spec(grid)))
-            if args.single_camera:
-                sensor = dataclasses.replace(sensor, extra_views=())
-            if args.unknown is not None:
-                octree = dataclasses.replace(octree, unknown=args.unknown)
-            q_sense = robot.q_home if rs.home is None else np.asarray(rs.home, dtype=float)
-            sensed = sense_scene(scene, robot, q_sense, sensor, pre, grid, octree, np.random.default_rng(args.seed))
+            sensed, octree = _sense(args, scene, robot, rs, sensor, pre, grid, octree,
+                                    facing_yaw_deg(scene, grid_spec(grid)))  # fmt: skip
             world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
                                  octree=sensed.octree,
                                  margin=default_sensed_margin(octree.resolution) if margin is None else margin)  # fmt: skip

@@ -133,12 +133,14 @@ def unknown_voxels(
 
 def robot_volume(points: np.ndarray, link_meshes: Sequence[tuple[str, np.ndarray, np.ndarray]],
                  padding: float) -> np.ndarray:  # fmt: skip
-    """Boolean mask: ``points`` inside one of the link meshes or within ``padding`` of one (open3d's occupancy
-    and unsigned distance; only the points inside the links' padded bounding box are queried)."""
+    """Boolean mask: ``points`` within ``padding`` of a link mesh (the kinematic self-filter's test) or inside one
+    (open3d's occupancy, asked only of the points inside the links' padded bounding box)."""
     import open3d as o3d
 
+    from brrt.sensing.self_filter import kinematic_self_filter
+
     p = np.asarray(points, dtype=np.float64)
-    mask = np.zeros(len(p), dtype=bool)
+    mask = kinematic_self_filter(p, link_meshes, padding=padding)
     meshes = [(np.asarray(v, np.float32).reshape(-1, 3), np.asarray(f, np.uint32).reshape(-1, 3))
               for _, v, f in link_meshes]  # fmt: skip
     meshes = [(v, f) for v, f in meshes if len(v) and len(f)]
@@ -146,19 +148,13 @@ def robot_volume(points: np.ndarray, link_meshes: Sequence[tuple[str, np.ndarray
         return mask
     allv = np.concatenate([v for v, _ in meshes])
     lo, hi = allv.min(axis=0) - padding - 1e-6, allv.max(axis=0) + padding + 1e-6
-    near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
+    near = np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1) & ~mask)
     if len(near) == 0:
         return mask
     q = o3d.core.Tensor(np.ascontiguousarray(p[near], dtype=np.float32))
-    everything = o3d.t.geometry.RaycastingScene()
-    inside = np.zeros(len(near), dtype=bool)
     for v, f in meshes:
-        tv, tf = o3d.core.Tensor(np.ascontiguousarray(v)), o3d.core.Tensor(np.ascontiguousarray(f))
-        everything.add_triangles(tv, tf)
         # occupancy counts crossings, so it is asked per link (neighbouring links overlap at the joints)
         one = o3d.t.geometry.RaycastingScene()
-        one.add_triangles(tv, tf)
-        inside |= one.compute_occupancy(q).numpy() > 0
-    close = everything.compute_distance(q).numpy() <= float(padding)
-    mask[near] = inside | close
+        one.add_triangles(o3d.core.Tensor(np.ascontiguousarray(v)), o3d.core.Tensor(np.ascontiguousarray(f)))
+        mask[near] |= one.compute_occupancy(q).numpy() > 0
     return mask
