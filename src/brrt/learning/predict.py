@@ -132,8 +132,8 @@ def load_predictor(path: str | os.PathLike) -> Predictor:
 
 def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Optional[float] = None
                ) -> tuple[np.ndarray, GridSpec]:  # fmt: skip
-    """Sense ``scene`` as ``brrt sense`` does (robot at home, the robot's default camera, kinematic
-    self-filter) and return its 32³ grid and spec. ``camera_yaw`` in degrees; None faces the obstacles."""
+    """Sense ``scene`` as ``brrt sense`` does (the robot in its sensing configuration, the robot's default camera,
+    kinematic self-filter) and return its 32³ grid and spec. ``camera_yaw`` in degrees; None faces the obstacles."""
     import dataclasses
 
     from brrt.config import from_mapping
@@ -145,14 +145,17 @@ def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Option
     sections = robot_defaults(robot, reach=model.reach_radius())
     sensor = from_mapping(SensorSettings, sections["sensor"], "sensor")
     grid = from_mapping(GridSettings, sections["grid"], "grid")
-    octree = from_mapping(OctreeSettings, sections["octree"], "octree")
+    # only the grid is returned: the octree's unknown leaves would be work thrown away
+    octree = dataclasses.replace(from_mapping(OctreeSettings, sections["octree"], "octree"), unknown="free")
+    home = sections["robot"].get("home")
+    q_sense = model.q_home if home is None else np.asarray(home, dtype=float)  # as synth_scenes sensed the training set
     yaw = facing_yaw_deg(scene, grid_spec(grid)) if camera_yaw is None else float(camera_yaw)
     if not math.isfinite(yaw):
         raise BrrtInputError(f"camera yaw: non-finite value {camera_yaw!r}")
     sensor = dataclasses.replace(sensor, yaw_deg=yaw)
     if sensor.grid_views == "primary":
         sensor = dataclasses.replace(sensor, extra_views=())  # the grid is the primary camera's: skip the rig
-    sensed = sense_scene(scene, model, model.q_home, sensor, PreprocessSettings(), grid, octree,
+    sensed = sense_scene(scene, model, q_sense, sensor, PreprocessSettings(), grid, octree,
                          np.random.default_rng(seed))  # fmt: skip
     return sensed.grid, sensed.spec
 
