@@ -21,8 +21,8 @@ the tool sphere in that map, then checks each solved raw path against the true g
 Per variant and family it reports problems whose start or goal is not free in that map (``invalid``; the stage
 draws problems valid in its own map, so they count only for the other variants), solved runs, solved runs that
 pass the dense check, median tree size, unknown leaves per scene, and ``coverage``: the share of points sampled on
-the true obstacle surfaces inside the grid box that lie in an occupied leaf of the map (1 is what a planner needs
-to be safe whatever it does). Writes ``reports/unknown_world.{json,md}``. Nothing is asserted.
+the true obstacle surfaces (one per 2 cm squared, ``dense_failures.surface_samples``) inside the grid box that lie
+in an occupied leaf of the map (1 is what a planner needs to be safe whatever it does). Writes ``reports/unknown_world.{json,md}``. Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -41,7 +41,6 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from brrt.config import from_mapping  # noqa: E402
 from brrt.evaluation.benchmark import load_eval_problems  # noqa: E402
-from brrt.geometry.meshing import scene_meshes  # noqa: E402
 from brrt.geometry.octree import fcl_octree  # noqa: E402
 from brrt.geometry.scene_io import load_scene  # noqa: E402
 from brrt.planning import GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve  # noqa: E402
@@ -50,6 +49,7 @@ from brrt.planning.smoothing import dense_path_check  # noqa: E402
 from brrt.reachability.reach_map import load_reach_map  # noqa: E402
 from brrt.robots.catalog import load_robot  # noqa: E402
 from brrt.sensing.sense import sense_scene  # noqa: E402
+from dense_failures import surface_samples  # noqa: E402  (benchmarks/, the script's own directory)
 from brrt.settings import (CEILING_VIEW, UR5_FOLDED, CameraView, GridSettings, OctreeSettings,  # noqa: E402
                            PreprocessSettings, SensorSettings)  # fmt: skip
 
@@ -62,23 +62,6 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "walls_ceiling_unknown": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "folded": False},
     "pipeline": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "folded": True},
 }
-
-
-def surface_samples(scene: Any, lo: np.ndarray, hi: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` points uniform by area on the scene's obstacle meshes, kept if inside [lo, hi]."""
-    tris = []
-    for _, v, f in scene_meshes(scene):
-        v = np.asarray(v, float)
-        tris.append(v[np.asarray(f)])
-    T = np.concatenate(tris)
-    area = 0.5 * np.linalg.norm(np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), axis=1)
-    idx = rng.choice(len(T), size=n, p=area / area.sum())
-    a, b = rng.random(n), rng.random(n)
-    flip = a + b > 1
-    a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
-    t = T[idx]
-    p = t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
-    return p[np.all((p >= lo) & (p <= hi), axis=1)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
                     rng = np.random.default_rng([0, len(maps)])
                     sensed = sense_scene(scene, robot, q, sensor, pre, grid, octree, rng)
                     tree = fcl_octree(sensed.octree)
-                    surf = surface_samples(scene, sensed.spec.lo, sensed.spec.hi, 20000, np.random.default_rng(1))
+                    surf = surface_samples(scene, 0.02, np.random.default_rng(1))
+                    surf = surf[np.all((surf >= sensed.spec.lo) & (surf <= sensed.spec.hi), axis=1)]
                     cov = float(np.mean(~OctreeChecker(tree, 1e-4).points_free(surf)))
                     maps = {p["scene"]: (scene, tree)}
                     st["unknown"].append(sensed.n_unknown)
