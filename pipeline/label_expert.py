@@ -113,6 +113,7 @@ def code_hash() -> str:
 
     files = [Path(labeller.__file__), Path(scene_io.__file__), Path(scene_io.__file__).with_name("scene.py")]
     files += sorted(Path(planning.__file__).parent.glob("*.py"))
+    files += sorted(Path(planning.__file__).parent.glob("*.c"))  # the compiled loop and collision tests
     h = hashlib.sha256()
     for f in files:
         h.update(f.name.encode() + b"\0" + f.read_bytes())

@@ -19,7 +19,8 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
   fi
 fi
 
-want=$(cat requirements/lock.txt pyproject.toml | sha256sum | cut -d' ' -f1)
+# The stamp covers the pins and the compiled core's sources: a change to either reinstalls (and recompiles).
+want=$(cat requirements/lock.txt pyproject.toml setup.py src/brrt/planning/*.c | sha256sum | cut -d' ' -f1)
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ] && [ -x "$VENV/bin/brrt" ]; then
   exit 0
 fi
@@ -27,8 +28,12 @@ fi
 "$VENV/bin/python" -m pip install -q --upgrade pip wheel
 # torch==2.13.0 (CPU build) is pinned in the lock; a looser spec would pull a multi-GB CUDA build.
 "$VENV/bin/python" -m pip install -q -r requirements/lock.txt
+command -v "${CC:-gcc}" >/dev/null 2>&1 || command -v cc >/dev/null 2>&1 || {
+  echo "install: no C compiler found: brrt's planner core (src/brrt/planning/_rrtcore.c) needs one (Debian: apt-get install gcc)" >&2
+  exit 1
+}
 "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e .
-"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra" \
+"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra, brrt.planning._rrtcore" \
   || { echo "install: an installed package fails to import (see above)" >&2; exit 1; }
 echo "$want" > "$STAMP"
 echo "install: .venv ready" >&2

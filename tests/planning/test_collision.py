@@ -229,3 +229,63 @@ def test_exact_primitive_tests_and_cell_memo_agree_with_fcl_and_skip_it():
     assert c.point_free([-0.15 + 0.08 + TOOL_R + 1e-6, 0.1, 0.3])
     assert not c.segment_free([-0.45, -0.45, TOOL_R - 1e-6], [0.45, -0.45, TOOL_R - 1e-6])
     assert c.segment_free([-0.45, -0.45, TOOL_R + 1e-6], [0.45, -0.45, TOOL_R + 1e-6])
+
+
+# ------------------------------------------------------------------ the native narrow phase (_rrtcore.prims)
+def _python_segment_free(checker, a, b):
+    """The Python broad phase + _prim_decides + fcl: the reference for SceneChecker's native segment_free."""
+    from brrt.planning.collision import _BroadPhaseChecker
+
+    return _BroadPhaseChecker.segment_free(checker, a, b)
+
+
+@pytest.mark.parametrize("family", ["elongated_human", "narrow_circular", "short_cluttered"])
+def test_native_segment_free_agrees_with_python_and_fcl_near_surfaces(family):
+    from brrt.scenes.families import generate_scene
+
+    scene = generate_scene(family, np.random.default_rng(7))
+    r = float(scene.metadata["tool_radius"])
+    c = SceneChecker(scene, r)
+    lo, hi = (np.asarray(v) for v in scene.metadata["workspace"])
+    rng = np.random.default_rng(0)
+    P = lo + rng.random((6000, 3)) * (hi - lo)
+    P = P[np.abs(c.clearances(P)) < 0.01][:600]  # near a surface: where a wrong answer would show
+    D = rng.normal(size=P.shape)
+    D /= np.linalg.norm(D, axis=1, keepdims=True)
+    B = P + D * rng.choice([0.0, 0.003, 0.02, 0.06], size=len(P))[:, None]
+    native = np.array([c.segment_free(a, b) for a, b in zip(P, B)])
+    python = np.array([_python_segment_free(c, a, b) for a, b in zip(P, B)])
+    assert len(P) > 300 and 0.2 < (~python).mean() < 0.98  # a real mix of hits and misses
+    assert np.array_equal(native, python)
+
+
+def test_native_box_corner_and_mesh_tests_decide_exactly_away_from_touching():
+    """Box edges/corners and mesh triangles are the cases the Python narrow phase hands to fcl; the native one
+    decides them by exact distance. A segment passing a corner (or a tetrahedron's vertex) at r - 0.1 mm hits,
+    at r + 0.1 mm misses, and the native checker answers as fcl does, without asking fcl."""
+    from planning_scenes import tetra
+
+    r = 0.02
+    rot = (float(np.sin(np.pi / 10)), 0.0, float(np.sin(np.pi / 10)), float(np.cos(np.pi / 10)))
+    box = Scene((Obstacle("b", Box((0.2, 0.1, 0.3)), Pose((0.1, -0.05, 0.2), rot)),))
+    tet = Scene((Obstacle("t", tetra(0.3), Pose((0.0, 0.0, 0.0))),))
+    for scene in (box, tet):
+        c = SceneChecker(scene, r)
+        ob = scene.obstacles[0]
+        R = np.asarray(ob.pose.rotation)
+        if isinstance(ob.shape, Box):
+            h = 0.5 * np.asarray(ob.shape.size)
+            corner_local, out_local = h, h / np.linalg.norm(h)
+        else:
+            corner_local, out_local = np.array([0.3, 0.0, 0.0]), np.array([1.0, -1.0, -1.0]) / np.sqrt(3)
+        corner = R @ corner_local + ob.pose.position
+        out = R @ out_local  # pointing away from the solid at the corner
+        side = np.cross(out, [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        for gap, want_free in ((r - 1e-4, False), (r + 1e-4, True)):
+            mid = corner + gap * out  # the segment's nearest point to the corner, the corner its nearest solid point
+            a, b = mid - 0.05 * side, mid + 0.05 * side
+            fcl0 = c.n_fcl
+            assert c.segment_free(a, b) is want_free
+            assert c.n_fcl == fcl0  # decided natively
+            assert _python_segment_free(c, a, b) is want_free  # fcl's answer

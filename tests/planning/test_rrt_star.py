@@ -131,7 +131,7 @@ def test_straight_line_when_in_reach():
 
 
 def test_extra_time_keeps_optimising(hole_scene, hole_problem):
-    s = RRTStarSettings(extra_time_s=0.3)
+    s = RRTStarSettings(extra_time_s=0.3, max_iterations=10**6)  # the clock, not the budget, ends it
     r, _ = _rrt(hole_problem, hole_scene, seed=2, settings=s)
     first, _ = _rrt(hole_problem, hole_scene, seed=2)
     assert r.solved and r.final_tree_size > first.final_tree_size

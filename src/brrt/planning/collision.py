@@ -32,6 +32,14 @@ obstacles: segment-to-segment distance against the sum of radii; cylinders: free
 a hit when the nearest axis point is inside the axis; boxes: the exact gap where the segment lies within the
 box's extent on two of its axes) and calls fcl only for the obstacles those leave undecided (meshes, cylinder
 caps, box edges and corners).
+
+:class:`SceneChecker`'s ``segment_free`` runs all of that compiled (``_rrtcore.prims``, from
+``_rrtcore.c``): the same broad phase and primitive tests in the same order, plus exact distances for box edges and
+corners (the box swept by the ball is the union of three face-inflated boxes and twelve edge capsules) and for
+mesh triangles (segment-triangle distance), which decide only where the distance is more than 10 micrometres from
+the tool radius. What is left (cylinder caps, near-touching cases) goes to fcl, so its answers are the Python
+path's (the tests compare them near every family's surfaces). The planner's compiled loop calls it without Python
+(:meth:`SceneChecker.native_narrow_phase`); OMPL's motion validator reaches it through ``segment_free``.
 """
 
 from __future__ import annotations
@@ -43,6 +51,14 @@ import numpy as np
 
 from brrt.errors import BrrtInputError
 from brrt.geometry.scene import Box, Capsule, Cylinder, Mesh, Scene, Sphere
+
+try:  # the compiled part of the planner (the RRT* loop and SceneChecker's native narrow phase)
+    from brrt.planning import _rrtcore
+except ImportError as exc:  # a source checkout whose extension was not built (or was built for another Python)
+    raise ImportError(
+        "brrt.planning._rrtcore (the compiled RRT* loop and collision tests) is not built for this Python: run "
+        "`make install` (or `pip install -e .`), which compiles it with the system C compiler and Python's headers"
+    ) from exc
 
 try:  # python-fcl is a hard dependency of the planning core: fail loudly, never fall back silently
     import fcl
@@ -526,6 +542,15 @@ class SceneChecker(_BroadPhaseChecker):
         self._cres = fcl.CollisionResult()
         self._dreq = fcl.DistanceRequest(enable_signed_distance=True)
         self._dcallback = fcl.defaultDistanceCallback
+        meshes = []
+        for ob in scene.obstacles:
+            if isinstance(ob.shape, Mesh):
+                rot = np.asarray(ob.pose.rotation, dtype=np.float64)
+                v = np.asarray(ob.shape.vertices, dtype=np.float64) @ rot.T + np.asarray(ob.pose.position)
+                meshes.append(np.ascontiguousarray(v[np.asarray(ob.shape.faces)].reshape(-1, 9)))
+            else:
+                meshes.append(None)
+        self._native = _rrtcore.prims(self._r_fcl, self._boxes, self._prims, meshes)
 
     @staticmethod
     def _prim(shape: Any, rot: np.ndarray, pos: np.ndarray) -> tuple[Any, ...] | None:
@@ -583,14 +608,7 @@ class SceneChecker(_BroadPhaseChecker):
             return True
         if not obstacles:
             return False
-        self.n_fcl += 1
-        self._sphere.setTranslation(p)
-        sph, req, res, objs, collide = self._sphere, self._creq, self._cres, self._objects, fcl.collide
-        for j in obstacles:
-            if collide(sph, objs[j], req, res):
-                res.contacts.clear()
-                return True
-        return False
+        return self._fcl_sphere_hits(x, y, z, obstacles)
 
     def _capsule_hits(self, a: np.ndarray, b: np.ndarray, length: float, obstacles: list[int]) -> bool:
         return self._capsule_hits_xyz(float(a[0]), float(a[1]), float(a[2]), float(b[0]), float(b[1]),
@@ -603,6 +621,58 @@ class SceneChecker(_BroadPhaseChecker):
             return True
         if not obstacles:
             return False
+        return self._fcl_capsule_hits(ax, ay, az, bx, by, bz, length, obstacles)
+
+    # -- the native narrow phase ----------------------------------------------------------------------------
+    def segment_free(self, a: Any, b: Any) -> bool:
+        """The sphere swept from ``a`` to ``b`` touches no obstacle: the compiled broad and narrow phase
+        (``_rrtcore.prims_segment``), and fcl for whatever that leaves undecided (see :meth:`native_narrow_phase`)."""
+        self.n_checks += 1
+        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+        bx, by, bz = float(b[0]), float(b[1]), float(b[2])
+        code, narrow, undecided = _rrtcore.prims_segment(self._native, ax, ay, az, bx, by, bz)
+        if narrow:
+            self.n_narrow += 1
+        if code == 0:
+            return True
+        if code == 1:
+            return False
+        return not self._fcl_segment_hits(ax, ay, az, bx, by, bz, undecided)
+
+    def native_narrow_phase(self) -> tuple[Any, Any] | None:
+        """``(prims, fallback)`` for the compiled planner loop, or ``None`` when ``segment_free`` is overridden (a
+        subclass or an instance attribute: the loop must then call it).
+
+        ``prims`` holds every obstacle for ``_rrtcore``: the broad phase (inflated AABBs, oriented-box
+        separation) and :func:`_prim_decides` as here, plus exact distances for what that leaves open (box edges
+        and corners; mesh triangles), which decide only farther than 10 micrometres from touching. The rest
+        (cylinder caps, near-touching cases) goes to ``fallback(ax, ay, az, bx, by, bz, obstacles) -> hit``,
+        which is fcl. The answers are this class's Python ones: ``tests/planning/test_collision.py`` compares
+        them on every scene family."""
+        if "segment_free" in self.__dict__ or type(self).segment_free is not SceneChecker.segment_free:
+            return None
+        return self._native, self._fcl_segment_hits
+
+    def _fcl_segment_hits(self, ax: float, ay: float, az: float, bx: float, by: float, bz: float,
+                          obstacles: list[int]) -> bool:
+        dx, dy, dz = bx - ax, by - ay, bz - az
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if L <= _EPS_LEN:
+            return self._fcl_sphere_hits(ax, ay, az, obstacles)
+        return self._fcl_capsule_hits(ax, ay, az, bx, by, bz, L, obstacles)
+
+    def _fcl_sphere_hits(self, x: float, y: float, z: float, obstacles: list[int]) -> bool:
+        self.n_fcl += 1
+        self._sphere.setTranslation(np.array((x, y, z)))
+        sph, req, res, objs, collide = self._sphere, self._creq, self._cres, self._objects, fcl.collide
+        for j in obstacles:
+            if collide(sph, objs[j], req, res):
+                res.contacts.clear()
+                return True
+        return False
+
+    def _fcl_capsule_hits(self, ax: float, ay: float, az: float, bx: float, by: float, bz: float, length: float,
+                          obstacles: list[int]) -> bool:
         self.n_fcl += 1
         self._capsule_geom.lz = length
         cap = self._capsule

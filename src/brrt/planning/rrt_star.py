@@ -11,6 +11,13 @@ reused: edges are symmetric). Every check is the checker's exact swept-sphere te
 descendants get the cost change through per-vertex children lists. A new vertex within ``goal_radius`` of the
 goal tries a direct free edge to the exact goal. The search stops at the first path (default), or keeps
 optimising for ``extra_time_s``, or runs to the iteration/time budget (``stop_at_first=False``).
+
+The loop runs compiled (:mod:`brrt.planning._rrtcore`, built by ``make install``): the tree, the nearest-neighbour
+scans (exact squared distances, ties to the lowest index) and the cost propagation are C, and it calls back into
+Python only for the sample blocks, the checker's ``segment_free`` (a :class:`SceneChecker` hands over its compiled
+narrow phase instead, so only fcl's leftovers come back to Python) and a non-convex domain's point test (a reach
+map's voxel table is read in C). :func:`_solve_python` is the same loop in
+plain Python, kept as the reference the tests compare the compiled one against (same seed: the same tree).
 """
 
 from __future__ import annotations
@@ -23,14 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from brrt.planning.collision import CollisionChecker
+from brrt.planning.collision import CollisionChecker, _rrtcore
 from brrt.planning.nearest import NearestIndex
 from brrt.planning.problem import PlanningProblem
 from brrt.planning.samplers import Sampler
 from brrt.planning.settings import RRTStarSettings
 
-_SAMPLE_BLOCK = 256
+_SAMPLE_BLOCK = 256  # also the C loop's block size
 _TINY = 1e-12
+_REASONS = ("iteration budget exhausted", "time limit reached", "solved")
 
 
 @dataclass
@@ -129,7 +137,7 @@ def solve(
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return _solve(problem, checker, sampler, settings, rng, clearance_spacing)
+        return _solve(problem, checker, sampler, settings, rng, clearance_spacing, compiled=True)
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -142,7 +150,10 @@ def _solve(
     settings: RRTStarSettings,
     rng: np.random.Generator,
     clearance_spacing: float | None,
+    *,
+    compiled: bool = True,
 ) -> PlanResult:
+    """The search; ``compiled=False`` runs :func:`_solve_python`'s plain-Python loop instead of the C one."""
     t0 = time.perf_counter()
     checks0 = checker.n_checks
     start = np.array(problem.start, dtype=np.float64)
@@ -190,16 +201,25 @@ def _solve(
             cost[q] += delta
             stack.extend(children[q])
 
-    def finish(goal_idx: int, it: int, message: str, first: tuple[float, int, int] | None) -> PlanResult:
+    def finish(goal_idx: int, it: int, message: str, first: tuple[float, int, int] | None,
+               tree: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> PlanResult:
+        """The result; ``tree`` = ``(points, parents, costs)`` from the compiled loop (else this loop's lists)."""
         t_end = time.perf_counter()
-        n = index.n
+        if tree is None:
+            n = index.n
+            pts = index.points[:n].copy()
+            par = np.array(parent, dtype=np.int64)
+            cst = np.array(cost, dtype=np.float64)
+        else:
+            pts, par, cst = tree
+            n = len(pts)
         if goal_idx >= 0:
             chain = [goal_idx]
-            while parent[chain[-1]] >= 0:
-                chain.append(parent[chain[-1]])
-            wp = index.points[np.array(chain[::-1])].copy()
+            while par[chain[-1]] >= 0:
+                chain.append(int(par[chain[-1]]))
+            wp = pts[np.array(chain[::-1])].copy()
             wp[-1] = goal
-            final_cost = float(cost[goal_idx])
+            final_cost = float(cst[goal_idx])
         else:
             wp = np.zeros((0, 3))
             final_cost = float("inf")
@@ -219,9 +239,9 @@ def _solve(
             time_to_first_s=t_first,
             iterations_to_first=int(it_first),
             final_tree_size=int(n),
-            tree_parents=np.array(parent, dtype=np.int64),
-            tree_positions=index.points[:n].copy(),
-            tree_costs=np.array(cost, dtype=np.float64),
+            tree_parents=par,
+            tree_positions=pts,
+            tree_costs=cst,
             goal_index=goal_idx,
             message=message,
         )
@@ -249,6 +269,43 @@ def _solve(
     deadline = t0 + float(settings.time_limit_s)
     if first is not None and settings.extra_time_s > 0.0:
         deadline = min(deadline, t0 + first[0] + settings.extra_time_s)
+    if compiled:
+        inside_fn = grid = None
+        if contains is not None:
+            lookup = getattr(problem.domain, "voxel_lookup", None)  # a reach map: the C loop reads its voxels
+            if isinstance(lookup, tuple) and len(lookup) == 8:
+                grid = lookup
+            else:
+                inside_fn = inside
+
+        def sample_block(m: int) -> np.ndarray:
+            block = np.ascontiguousarray(sampler.sample_n(rng, m), dtype=np.float64)
+            if block.shape != (m, 3):
+                raise ValueError(f"sampler.sample_n(rng, {m}) returned shape {block.shape}, expected ({m}, 3)")
+            return block
+
+        native = getattr(checker, "native_narrow_phase", None)
+        prims, fallback = (native() if callable(native) else None) or (None, None)
+        out = _rrtcore.search(
+            (float(start[0]), float(start[1]), float(start[2])), (gx, gy, gz), step, k, goal_radius, max_it,
+            do_rewire, bool(settings.stop_at_first), float(settings.extra_time_s), t0, deadline, first is not None,
+            first[0] if first is not None else float("nan"), sample_block, checker.segment_free, inside_fn, grid,
+            prims, fallback,
+        )
+        checker.n_checks += int(out["n_checks"])  # the checks the loop made natively, in the checker's counters
+        if prims is not None:
+            checker.n_narrow += int(out["n_narrow"])
+        n = int(out["n"])
+        tree = (np.frombuffer(out["points"], dtype=np.float64).reshape(n, 3).copy(),
+                np.frombuffer(out["parents"], dtype=np.int64).copy(),
+                np.frombuffer(out["costs"], dtype=np.float64).copy())
+        goal_idx = int(out["goal_index"])
+        if first is None and goal_idx >= 0:
+            first = (float(out["first_time"]), int(out["first_tree_size"]), int(out["first_iterations"]))
+        it = int(out["iterations"])
+        message = "solved" if goal_idx >= 0 else _REASONS[int(out["reason"])]
+        return finish(goal_idx, it, message, first, tree)
+
     samples_h = np.empty((0, 4))
     sample_list: list[list[float]] = []
     it = 0
@@ -344,3 +401,22 @@ def _solve(
             elif settings.stop_at_first:
                 break
     return finish(goal_idx, it, "solved" if goal_idx >= 0 else message, first)
+
+
+def _solve_python(
+    problem: PlanningProblem,
+    checker: CollisionChecker,
+    sampler: Sampler,
+    settings: RRTStarSettings,
+    rng: np.random.Generator,
+    *,
+    clearance_spacing: float | None = None,
+) -> PlanResult:
+    """:func:`solve` with the loop in plain Python: the reference for the compiled loop (tests only)."""
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _solve(problem, checker, sampler, settings, rng, clearance_spacing, compiled=False)
+    finally:
+        if gc_was_enabled:
+            gc.enable()

@@ -232,7 +232,10 @@ class ReachMap:
         return out
 
     @functools.cached_property
-    def _lookup(self) -> tuple[float, float, float, float, int, int, int, bytes]:
+    def voxel_lookup(self) -> tuple[float, float, float, float, int, int, int, bytes]:
+        """``(ox, oy, oz, resolution, nx, ny, nz, reachable)``: the origin, voxel size, shape and the C-order
+        reachable flags as bytes. :meth:`contains_point` reads it, and so does the planner's compiled loop
+        (``brrt.planning._rrtcore``), which tests every steered point without calling back into Python."""
         ox, oy, oz = (float(v) for v in self.origin)
         nx, ny, nz = (int(v) for v in self.shape)
         return ox, oy, oz, float(self.resolution), nx, ny, nz, np.ascontiguousarray(self.reachable).tobytes()
@@ -240,7 +243,7 @@ class ReachMap:
     def contains_point(self, x: float, y: float, z: float) -> bool:
         """:meth:`contains` for one point as three floats, without arrays: the planner's test of every steered
         point (a NumPy call costs tens of microseconds per point; this about one)."""
-        ox, oy, oz, r, nx, ny, nz, flat = self._lookup
+        ox, oy, oz, r, nx, ny, nz, flat = self.voxel_lookup
         fx, fy, fz = (x - ox) / r, (y - oy) / r, (z - oz) / r
         if not (0.0 <= fx < nx and 0.0 <= fy < ny and 0.0 <= fz < nz):  # NaN fails every comparison
             return False
