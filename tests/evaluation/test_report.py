@@ -31,10 +31,11 @@ def synthetic_rows(n_problems: int = 4, n_seeds: int = 3) -> list[dict]:
                 for p in PLANNERS:
                     solved = not (p == "rrt_star" and i == 0 and k == 0)
                     bad = fam == "short_cluttered" and p == "ompl_rrt_connect" and i == 1 and k == 0
+                    tree = int(base * factor(fam, p) * rng.uniform(0.9, 1.1))
                     rows.append({
                         "family": fam, "problem": f"{fam}-{i}", "scene": f"{fam}-s", "seed_index": k, "seed": k,
                         "planner": p, "world": "geometry", "valid": True, "error": "", "solved": solved,
-                        "tree_size": int(base * factor(fam, p) * rng.uniform(0.9, 1.1)),
+                        "tree_size": tree, "collision_checks": tree * (3 if p == "b_rrt_star_learned" else 2),
                         "planning_time_s": base * factor(fam, p) * 1e-3, "path_length": 1.0 if solved else None,
                         "dense_free": (not bad) if solved else None, "dense_min_clearance": -0.01 if bad else 0.01,
                         "dense_where": [0.1, 0.2, 0.3], "dense_smoothed_free": None,
@@ -80,7 +81,18 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert [f["planner"] for f in doc["dense_check_failures"]] == ["ompl_rrt_connect"]
     assert doc["invalid"][0]["problem"] == "narrow_circular-x"
 
+    lim = doc["limits"]["elongated_human"]
+    # learned 0.1x, oracle 0.05x, random 0.9x the RRT* tree: (0.9 - 0.1) / (0.95 - 0.1) of the oracle's gain
+    assert lim["learned_share_of_oracle_gain"] == pytest.approx(0.8 / 0.85, abs=0.03)
+    assert lim["planners"]["rrt_star"]["unsolved"] == pytest.approx(1 / 12)  # one failed RRT* run per family
+    assert lim["planners"]["b_rrt_star_learned"]["unsolved"] == 0.0
+    assert lim["planners"]["rrt_star"]["us_per_vertex"] == pytest.approx(1e3, rel=0.15)  # time = tree x 1 ms
+
     md = paths["md_path"].read_text()
+    assert "## What limits the result" in md
+    eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
+    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim
+    assert "learned b-RRT* spends 1.5x the collision checks per vertex of RRT*" in md
     for paper in ("-87 %", "-96 %", "-95 %", "-56 %", "-72 %", "-68 %"):
         assert paper in md
     eh = next(x for x in md.splitlines() if x.startswith("| elongated_human | 4 |"))

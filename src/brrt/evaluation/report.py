@@ -16,7 +16,7 @@ import numpy as np
 from brrt.atomic import atomic_write_bytes, atomic_write_json, atomic_write_text
 from brrt.evaluation.metrics import GUIDED, PAPER
 
-__all__ = ["PLOT_COLUMNS", "markdown", "plot_csv", "box_plot_png", "write_report", "verdict"]
+__all__ = ["PLOT_COLUMNS", "limits", "markdown", "plot_csv", "box_plot_png", "write_report", "verdict"]
 
 PLOT_COLUMNS = ("family", "planner", "group", "value", "ci_low", "ci_high", "n", "success")
 LABEL = {
@@ -58,6 +58,91 @@ def _red_cell(r: Mapping[str, Any]) -> str:
     if r.get("ci_low") is None:
         return _pct(r["value"])
     return f"{_pct(r['value'])} [{_pct(r['ci_high'])}, {_pct(r['ci_low'])}]"
+
+
+def _median_ratio(rows: Sequence[Mapping[str, Any]], num: str, den: str) -> Optional[float]:
+    v = [float(r[num]) / float(r[den]) for r in rows
+         if r.get(num) is not None and r.get(den) is not None and float(r[den]) > 0]  # fmt: skip
+    return float(np.median(v)) if v else None
+
+
+def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dict[str, Any]:
+    """What bounds each family's result, from the runs: per family, the tree reductions of the learned, oracle and
+    random bottleneck points and the share of the oracle's gain over random points the learned ones recover; per
+    planner the share of runs that end unsolved (at the time or iteration limit), and the median collision checks
+    and planning time per tree vertex (a guided planner whose points lie in or behind obstacles spends checks on
+    extensions that add nothing, so its time falls less than its tree)."""
+    out: dict[str, Any] = {}
+    for fam, g in summary["families"].items():
+        red = g.get("reductions") or {}
+
+        def tree_red(p: str) -> Optional[float]:
+            return (red.get(p) or {}).get("tree_size", {}).get("value")
+
+        learned, oracle, rand = (tree_red(p) for p in ("b_rrt_star_learned", "b_rrt_star_oracle", "b_rrt_star_random"))
+        recovered = None
+        if None not in (learned, oracle, rand) and oracle - rand > 0.05:  # type: ignore[operator]
+            recovered = (learned - rand) / (oracle - rand)  # type: ignore[operator]
+        per: dict[str, Any] = {}
+        for p in g["planners"]:
+            rs = [r for r in rows if r["family"] == fam and r["planner"] == p and r.get("valid", True)]
+            if not rs:
+                continue
+            per[p] = {
+                "unsolved": float(np.mean([not r.get("solved") for r in rs])),
+                "checks_per_vertex": _median_ratio(rs, "collision_checks", "tree_size"),
+                "us_per_vertex": (lambda v: None if v is None else 1e6 * v)(_median_ratio(rs, "planning_time_s",
+                                                                                          "tree_size")),
+            }
+        out[fam] = {"tree_reduction": {"learned": learned, "oracle": oracle, "random": rand},
+                    "learned_share_of_oracle_gain": recovered, "planners": per}  # fmt: skip
+    return out
+
+
+def _limits_markdown(lim: Mapping[str, Any], time_limit: float) -> list[str]:
+    L = ["## What limits the result", "",
+         "Computed from the runs: how much of the oracle's tree reduction over random points the learned points "
+         "recover, how many runs end unsolved (their time is the limit, so a time reduction there is zero by "
+         "construction), and what a tree vertex costs (collision checks and planning time per vertex: samples "
+         "aimed at points in or behind obstacles cost checks and add nothing).", "",
+         "| family | tree reduction: learned / oracle / random | learned share of the oracle's gain | unsolved: "
+         "RRT* / learned | checks per vertex: RRT* / learned / oracle | us per vertex: RRT* / learned |",
+         "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+
+    def f(v: Optional[float], fmt: str) -> str:
+        return "–" if v is None else fmt.format(v)
+
+    for fam, d in lim.items():
+        t, pl = d["tree_reduction"], d["planners"]
+        get = lambda p, k: (pl.get(p) or {}).get(k)  # noqa: E731
+        L.append(
+            f"| {fam} | {_pct(t['learned'])} / {_pct(t['oracle'])} / {_pct(t['random'])} | "
+            f"{f(d['learned_share_of_oracle_gain'], '{:.0%}')} | "
+            f"{f(get('rrt_star', 'unsolved'), '{:.0%}')} / {f(get('b_rrt_star_learned', 'unsolved'), '{:.0%}')} | "
+            f"{f(get('rrt_star', 'checks_per_vertex'), '{:.2f}')} / "
+            f"{f(get('b_rrt_star_learned', 'checks_per_vertex'), '{:.2f}')} / "
+            f"{f(get('b_rrt_star_oracle', 'checks_per_vertex'), '{:.2f}')} | "
+            f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / {f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} |"
+        )
+    L.append("")
+    for fam, d in lim.items():
+        words = []
+        share = d["learned_share_of_oracle_gain"]
+        if share is not None:
+            words.append(f"the learned points recover {share:.0%} of what the oracle gains over random points"
+                         + (" (the network's error, issue 4, is the limit)" if share < 0.5 else ""))  # fmt: skip
+        un = (d["planners"].get("rrt_star") or {}).get("unsolved")
+        if un is not None and un >= 0.5:
+            words.append(f"{un:.0%} of RRT* runs end unsolved at the {time_limit:g} s limit, so the median time is "
+                         "the limit for every planner and the time reduction is zero by construction")  # fmt: skip
+        cr = (d["planners"].get("rrt_star") or {}).get("checks_per_vertex")
+        cl = (d["planners"].get("b_rrt_star_learned") or {}).get("checks_per_vertex")
+        if cr and cl and cl > 1.15 * cr:
+            words.append(f"learned b-RRT* spends {cl / cr:.1f}x the collision checks per vertex of RRT*, so its time "
+                         "falls less than its tree")  # fmt: skip
+        if words:
+            L.append(f"* **{fam}**: " + "; ".join(words) + ".")
+    return L + [""]
 
 
 def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
@@ -120,6 +205,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
             )
     L += ["", "OMPL's planners are references: same checker (exact swept-sphere edges unless `ompl_motion=discrete`), "
           "their own random generator; RRTstar stops at its first solution; no arm check (`arm free` –).", ""]  # fmt: skip
+    if summary.get("limits"):
+        L += _limits_markdown(summary["limits"], float(s["time_limit_s"]))
 
     fails = summary["dense_check_failures"]
     L += ["## Independent dense check against the true geometry", ""]
@@ -232,6 +319,7 @@ def write_report(
 ) -> dict[str, Any]:
     """Write the report files; returns the evaluate.json document."""
     planners = list(meta["planners"])
+    summary = {**summary, "limits": limits(rows, summary)}
     doc = {**summary, "settings": meta["settings"], "meta": {k: v for k, v in meta.items() if k != "settings"},
            "paper": PAPER}  # fmt: skip
     atomic_write_json(json_path, doc)
