@@ -17,7 +17,9 @@ see the same random stream. OMPL's generator is process-global and can be seeded
 (:func:`~brrt.evaluation.ompl_baseline.set_seed_once`), so the OMPL runs of seed index ``k`` run in a fresh
 subprocess of their own, over the problems in a fixed order; they plan on the same checker with our exact
 swept-sphere edge test (``ompl_motion="exact"``; ``"discrete"`` is OMPL's own validator at the tool radius),
-inside the bounding box of the domain with points outside the domain invalid.
+inside the bounding box of the domain with points outside the domain invalid, except the start and goal
+themselves: those are checked as for our planners (collision-free, and reachable by IK when the problem was
+drawn), not by the reach map's voxels, which can miss a voxel an IK solution reaches.
 
 World (``world``): ``sensed`` (the paper's setting: the tool sphere against the scene's ``octree.bt``, the arm
 against that octree and the true scene) or ``geometry`` (the exact obstacles). In the sensed world every planner,
@@ -460,20 +462,23 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
 
 # -------------------------------------------------------------------------------------------------- OMPL
 class _InDomain:
-    """A checker whose points outside ``domain`` are invalid (OMPL samples the domain's bounding box)."""
+    """A checker whose points outside ``domain`` are invalid (OMPL samples the domain's bounding box), except the
+    ``endpoints`` (start and goal), which are valid wherever they are free, as for our planners."""
 
-    def __init__(self, checker: Any, domain: Any) -> None:
+    def __init__(self, checker: Any, domain: Any, endpoints: Sequence[Any] = ()) -> None:
         self.checker = checker
         self.domain = domain
         self.tool_radius = checker.tool_radius
         self._box = getattr(domain, "convex", False)
+        self._endpoints = [tuple(float(v) for v in p) for p in endpoints]
 
     @property
     def n_checks(self) -> int:
         return int(self.checker.n_checks)
 
     def point_free(self, p: Any) -> bool:
-        if not self._box and not bool(self.domain.contains(np.asarray(p, dtype=np.float64).reshape(1, 3))[0]):
+        if not self._box and (float(p[0]), float(p[1]), float(p[2])) not in self._endpoints and not bool(
+                self.domain.contains(np.asarray(p, dtype=np.float64).reshape(1, 3))[0]):
             return False
         return bool(self.checker.point_free(p))
 
@@ -506,10 +511,11 @@ def run_ompl_jobs(jobs: Sequence[Mapping[str, Any]], seed: int) -> Iterator[dict
             row["seed"] = int(seed)
             t0 = time.perf_counter()
             try:
-                checker = _InDomain(_checker(world, r), domain)
+                checker = _InDomain(_checker(world, r), domain, (job["start"], job["goal"]))
+                box = _bounding_box(domain)
                 for what, p in (("start", job["start"]), ("goal", job["goal"])):
-                    if not bool(domain.contains(np.asarray(p, dtype=np.float64).reshape(1, 3))[0]):
-                        raise BrrtInputError(f"{what} {list(p)} is outside the domain")
+                    if not bool(box.contains(np.asarray(p, dtype=np.float64).reshape(1, 3))[0]):
+                        raise BrrtInputError(f"{what} {list(p)} is outside the domain's bounding box (OMPL's bounds)")
                     if not checker.point_free(p):
                         if world.kind == "sensed" and world.margin > 0 and _checker(
                                 _world(job["scene_dir"], "sensed", float(job["octree_resolution"])), r).point_free(p):
@@ -517,7 +523,7 @@ def run_ompl_jobs(jobs: Sequence[Mapping[str, Any]], seed: int) -> Iterator[dict
                                                  f"{r:g} m) is clear of the sensed octree but not by the margin "
                                                  f"{world.margin:g} m")  # fmt: skip
                         raise BrrtInputError(f"{what} {list(p)} is in collision")
-                problem = PlanningProblem(job["start"], job["goal"], _bounding_box(domain))
+                problem = PlanningProblem(job["start"], job["goal"], box)
                 st = OmplSettings(planner=OMPL[planner], range=s["step"], goal_bias=s["rrt_p_goal"],
                                   time_limit_s=s["time_limit_s"], motion=s["ompl_motion"])  # fmt: skip
                 res = ompl_solve(problem, checker, st)
