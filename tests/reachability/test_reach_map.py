@@ -260,30 +260,38 @@ def test_contains_point_agrees_with_contains():
 
 
 def test_planner_uses_the_fast_path_with_identical_results(coarse):
-    """RRT* over the reach map: with contains_point and with only contains(), the same tree and path."""
+    """RRT* over the reach map: the compiled loop reading the voxel table, the contains_point callback and only
+    contains() grow the same tree and path."""
     from brrt.planning import GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve
     from brrt.planning.collision import SceneChecker
     from brrt.geometry.scene import Box, Obstacle, Pose, Scene
 
     class ArraysOnly:  # the reach map without its scalar fast path
+        convex = False
+
         def __init__(self, m):
             self.sample, self.contains = m.sample, m.contains
+
+    class PointCallback(ArraysOnly):  # contains_point, but no voxel table: the loop calls back into Python
+        def __init__(self, m, calls):
+            super().__init__(m)
+            self._m, self._calls = m, calls
+
+        def contains_point(self, x, y, z):
+            self._calls.append(1)
+            return self._m.contains_point(x, y, z)
 
     P = coarse.points()
     start, goal = P[0], P[len(P) - 1]
     mid = 0.5 * (start + goal)
     scene = Scene((Obstacle("block", Box((0.12, 0.12, 0.12)), Pose(tuple(mid))),), name="block")
-    calls = []
+    calls: list[int] = []
+    reach_map_calls: list[int] = []
     orig = coarse.contains_point
-
-    def counted(x, y, z):
-        calls.append(1)
-        return orig(x, y, z)
-
     out = []
-    for dom in (coarse, ArraysOnly(coarse)):
-        if dom is coarse:
-            object.__setattr__(dom, "contains_point", counted)
+    for dom in (coarse, PointCallback(coarse, calls), ArraysOnly(coarse)):
+        if dom is coarse:  # count any Python call the loop would make to the reach map's own point test
+            object.__setattr__(dom, "contains_point", lambda x, y, z: reach_map_calls.append(1) or orig(x, y, z))
         try:
             r = solve(PlanningProblem(start, goal, dom), SceneChecker(scene, 0.03), GoalBiasedSampler(dom, goal),
                       RRTStarSettings(step=0.05, max_iterations=400, time_limit_s=30), np.random.default_rng(4))
@@ -291,7 +299,9 @@ def test_planner_uses_the_fast_path_with_identical_results(coarse):
             if dom is coarse:
                 object.__delattr__(dom, "contains_point")
         out.append(r)
-    assert len(calls) > 100  # the fast path was taken
-    a, b = out
-    assert a.iterations == b.iterations and a.tree_size == b.tree_size
-    assert np.array_equal(a.tree_positions, b.tree_positions) and np.array_equal(a.waypoints, b.waypoints)
+    assert not reach_map_calls  # the compiled loop read the voxel table itself
+    assert len(calls) > 100  # the callback domain was asked about every steered point
+    for b in out[1:]:
+        a = out[0]
+        assert a.iterations == b.iterations and a.tree_size == b.tree_size
+        assert np.array_equal(a.tree_positions, b.tree_positions) and np.array_equal(a.waypoints, b.waypoints)
