@@ -99,12 +99,12 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
     return out
 
 
-def _limits_markdown(lim: Mapping[str, Any], time_limit: float) -> list[str]:
+def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: int) -> list[str]:
     L = ["## What limits the result", "",
          "Computed from the runs: how much of the oracle's tree reduction over random points the learned points "
-         "recover, how many runs end unsolved (their time is the limit, so a time reduction there is zero by "
-         "construction), and what a tree vertex costs (collision checks and planning time per vertex: samples "
-         "aimed at points in or behind obstacles cost checks and add nothing).", "",
+         "recover, how many runs end unsolved (at a budget: their time is how fast a planner spends it, not a time "
+         "to a path), and what a tree vertex costs (collision checks and planning time per vertex: samples aimed "
+         "at points in or behind obstacles cost checks and add nothing).", "",
          "| family | tree reduction: learned / oracle / random | learned share of the oracle's gain | unsolved: "
          "RRT* / learned | checks per vertex: RRT* / learned / oracle | us per vertex: RRT* / learned |",
          "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
@@ -133,8 +133,10 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float) -> list[str]:
                          + (" (the network's error, issue 4, is the limit)" if share < 0.5 else ""))  # fmt: skip
         un = (d["planners"].get("rrt_star") or {}).get("unsolved")
         if un is not None and un >= 0.5:
-            words.append(f"{un:.0%} of RRT* runs end unsolved at the {time_limit:g} s limit, so the median time is "
-                         "the limit for every planner and the time reduction is zero by construction")  # fmt: skip
+            words.append(f"{un:.0%} of RRT* runs end unsolved, at the {time_limit:g} s limit or the {max_iterations} "
+                         "iteration budget, whichever comes first, so the family's medians compare how fast each "
+                         "planner spends its budget (an iteration costs less in a smaller tree), not times to a "
+                         "path")  # fmt: skip
         cr = (d["planners"].get("rrt_star") or {}).get("checks_per_vertex")
         cl = (d["planners"].get("b_rrt_star_learned") or {}).get("checks_per_vertex")
         if cr and cl and cl > 1.15 * cr:
@@ -206,7 +208,7 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
     L += ["", "OMPL's planners are references: same checker (exact swept-sphere edges unless `ompl_motion=discrete`), "
           "their own random generator; RRTstar stops at its first solution; no arm check (`arm free` –).", ""]  # fmt: skip
     if summary.get("limits"):
-        L += _limits_markdown(summary["limits"], float(s["time_limit_s"]))
+        L += _limits_markdown(summary["limits"], float(s["time_limit_s"]), int(s["max_iterations"]))
 
     fails = summary["dense_check_failures"]
     L += ["## Independent dense check against the true geometry", ""]
