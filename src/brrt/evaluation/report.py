@@ -60,10 +60,10 @@ def _red_cell(r: Mapping[str, Any]) -> str:
     return f"{_pct(r['value'])} [{_pct(r['ci_high'])}, {_pct(r['ci_low'])}]"
 
 
-def _median_ratio(rows: Sequence[Mapping[str, Any]], num: str, den: str) -> Optional[float]:
+def _median_ratio(rows: Sequence[Mapping[str, Any]], num: str, den: str, scale: float = 1.0) -> Optional[float]:
     v = [float(r[num]) / float(r[den]) for r in rows
          if r.get(num) is not None and r.get(den) is not None and float(r[den]) > 0]  # fmt: skip
-    return float(np.median(v)) if v else None
+    return scale * float(np.median(v)) if v else None
 
 
 def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dict[str, Any]:
@@ -91,8 +91,7 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
             per[p] = {
                 "unsolved": float(np.mean([not r.get("solved") for r in rs])),
                 "checks_per_vertex": _median_ratio(rs, "collision_checks", "tree_size"),
-                "us_per_vertex": (lambda v: None if v is None else 1e6 * v)(_median_ratio(rs, "planning_time_s",
-                                                                                          "tree_size")),
+                "us_per_vertex": _median_ratio(rs, "planning_time_s", "tree_size", scale=1e6),
             }
         out[fam] = {"tree_reduction": {"learned": learned, "oracle": oracle, "random": rand},
                     "learned_share_of_oracle_gain": recovered, "planners": per}  # fmt: skip
