@@ -320,6 +320,19 @@ static int box_decides(const Obst *o, double r, double ax, double ay, double az,
     return -1;
 }
 
+/* The projection of x onto the plane of triangle (p0, p0 + e1, p0 + e2) lies in the triangle (barycentric). */
+static int in_triangle(const double *x, const double *p0, const double *e1, const double *e2) {
+    double w[3] = {x[0] - p0[0], x[1] - p0[1], x[2] - p0[2]};
+    double d00 = e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2];
+    double d01 = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2];
+    double d11 = e2[0] * e2[0] + e2[1] * e2[1] + e2[2] * e2[2];
+    double d20 = w[0] * e1[0] + w[1] * e1[1] + w[2] * e1[2];
+    double d21 = w[0] * e2[0] + w[1] * e2[1] + w[2] * e2[2];
+    double den2 = d00 * d11 - d01 * d01;
+    double bv = (d11 * d20 - d01 * d21) / den2, bw = (d00 * d21 - d01 * d20) / den2;
+    return bv >= 0.0 && bw >= 0.0 && bv + bw <= 1.0;
+}
+
 /* Squared distance from segment a->b to triangle T (9 numbers). */
 static double seg_tri_d2(const double *a, const double *b, const double *T) {
     const double *p0 = T, *p1 = T + 3, *p2 = T + 6;
@@ -338,31 +351,13 @@ static double seg_tri_d2(const double *a, const double *b, const double *T) {
             double den = sa - sb;
             double t = fabs(den) > 0.0 ? sa / den : 0.0;
             double x[3] = {a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2]};
-            /* barycentric test of x in the triangle */
-            double w[3] = {x[0] - p0[0], x[1] - p0[1], x[2] - p0[2]};
-            double d00 = e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2];
-            double d01 = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2];
-            double d11 = e2[0] * e2[0] + e2[1] * e2[1] + e2[2] * e2[2];
-            double d20 = w[0] * e1[0] + w[1] * e1[1] + w[2] * e1[2];
-            double d21 = w[0] * e2[0] + w[1] * e2[1] + w[2] * e2[2];
-            double den2 = d00 * d11 - d01 * d01;
-            double bv = (d11 * d20 - d01 * d21) / den2, bw = (d00 * d21 - d01 * d20) / den2;
-            if (bv >= 0.0 && bw >= 0.0 && bv + bw <= 1.0) return 0.0;
+            if (in_triangle(x, p0, e1, e2)) return 0.0;
         }
         /* an endpoint over the triangle's interior */
         const double *ends[2] = {a, b};
         double sgn[2] = {sa, sb};
         for (int q = 0; q < 2; q++) {
-            const double *x = ends[q];
-            double w[3] = {x[0] - p0[0], x[1] - p0[1], x[2] - p0[2]};
-            double d00 = e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2];
-            double d01 = e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2];
-            double d11 = e2[0] * e2[0] + e2[1] * e2[1] + e2[2] * e2[2];
-            double d20 = w[0] * e1[0] + w[1] * e1[1] + w[2] * e1[2];
-            double d21 = w[0] * e2[0] + w[1] * e2[1] + w[2] * e2[2];
-            double den2 = d00 * d11 - d01 * d01;
-            double bv = (d11 * d20 - d01 * d21) / den2, bw = (d00 * d21 - d01 * d20) / den2;
-            if (bv >= 0.0 && bw >= 0.0 && bv + bw <= 1.0) {
+            if (in_triangle(ends[q], p0, e1, e2)) {  /* its projection onto the plane lies in the triangle */
                 double d2 = sgn[q] * sgn[q] / nn;
                 if (d2 < best) best = d2;
             }

@@ -134,10 +134,14 @@ def solve(
     loop's small allocations, scan every object of the calling process (a benchmark's or a pipeline stage's
     whole heap) and cost a large share of a short search.
     """
+    return _gc_paused(problem, checker, sampler, settings, rng, clearance_spacing, compiled=True)
+
+
+def _gc_paused(*args: Any, compiled: bool) -> PlanResult:
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return _solve(problem, checker, sampler, settings, rng, clearance_spacing, compiled=True)
+        return _solve(*args, compiled=compiled)
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -413,10 +417,4 @@ def _solve_python(
     clearance_spacing: float | None = None,
 ) -> PlanResult:
     """:func:`solve` with the loop in plain Python: the reference for the compiled loop (tests only)."""
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        return _solve(problem, checker, sampler, settings, rng, clearance_spacing, compiled=False)
-    finally:
-        if gc_was_enabled:
-            gc.enable()
+    return _gc_paused(problem, checker, sampler, settings, rng, clearance_spacing, compiled=False)
