@@ -900,10 +900,6 @@ done:
                          (long long)ctx.n_narrow);
 }
 
-static PyObject *clock_now(PyObject *self, PyObject *unused) {
-    return PyFloat_FromDouble(now_s());
-}
-
 static PyMethodDef methods[] = {
     {"search", (PyCFunction)(void (*)(void))search, METH_VARARGS | METH_KEYWORDS,
      "search(start, goal, step, k, goal_radius, max_iterations, rewire, stop_at_first, extra_time_s, t0, deadline,\n"
@@ -916,7 +912,6 @@ static PyMethodDef methods[] = {
     {"prims_segment", prims_segment, METH_VARARGS,
      "prims_segment(prims, ax, ay, az, bx, by, bz) -> (code, narrow, undecided): 0 free, 1 hit, 2 ask fcl about\n"
      "the obstacles in undecided."},
-    {"clock", clock_now, METH_NOARGS, "CLOCK_MONOTONIC in seconds (time.perf_counter's clock on Linux)."},
     {NULL, NULL, 0, NULL},
 };
 
