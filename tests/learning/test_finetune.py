@@ -303,3 +303,27 @@ def test_segment_offset_mirror_and_feature_norm_train_and_round_trip(ds, tmp_pat
     assert np.allclose(got, want, atol=1e-5)
     with pytest.raises(ConfigError):
         FinetuneSettings(output_offset="middle")
+
+
+def test_problem_frame_trains_with_cached_features_and_the_checkpoint_predicts_the_same(ds, tmp_path):
+    s = tiny_settings(frame="problem", output_offset="segment", epochs=30)
+    model, res = finetune(ds, tiny_voxnet(), s)
+    assert model.config.frame == "problem" and res["feature_cache"]
+    sp = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    mid = float(matched_error(midpoint_baseline(ds.starts_goals_m()[sp.test]), ds.labels_m()[sp.test]).mean())
+    assert res["test_error_m"] < mid
+    # the cached-feature head and the whole network agree: features_of warps the grid along each problem
+    t = tensor_dataset(ds, sp.test[:4])
+    with torch.no_grad():
+        whole = model(t.tensors[0], t.tensors[1])
+        head = model.head(model.features_of(t.tensors[0], t.tensors[1]), t.tensors[1])
+        plain = model.head(model.features(t.tensors[0]).flatten(1), t.tensors[1])
+    assert torch.allclose(whole, head) and not torch.allclose(whole, plain)
+    path = tmp_path / "m.pt"
+    save_checkpoint(path, model, model.config, {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3})
+    p = load_predictor(path)
+    i = int(sp.test[0])
+    got = p.predict(ds.grid(i), ds.starts_goals_m()[i, 0], ds.starts_goals_m()[i, 1])
+    assert np.allclose(got, ds.denormalize(predict_normalized(model, ds, [i])).reshape(3, 3), atol=1e-5)
+    with pytest.raises(ConfigError, match="frame"):
+        FinetuneSettings(frame="scene")

@@ -75,3 +75,73 @@ def test_bottleneck_net_from_voxnet_copies_the_features_and_unfreezes_on_request
     for (ka, a), (kb, b) in zip(vox.features.state_dict().items(), net.features.state_dict().items()):
         assert ka == kb and torch.equal(a, b)
     assert all(p.requires_grad for p in net.features.parameters())
+
+
+# ------------------------------------------------------------------------------------------------ problem frame
+def test_problem_grid_is_the_grid_itself_along_x_and_a_quarter_turn_along_y():
+    from brrt.learning.voxnet import problem_frame, problem_grid
+
+    torch.manual_seed(4)
+    g = torch.randn(2, 1, 32, 32, 32)
+    cond = torch.tensor([[-0.5, 0.0, 0.0, 0.5, 0.0, 0.0], [0.0, -0.3, 0.0, 0.0, 0.3, 0.0]])
+    origin, rot = problem_frame(cond)
+    assert torch.allclose(origin, torch.zeros(2, 3)) and torch.allclose(rot[0], torch.eye(3))
+    assert torch.allclose(rot[1], torch.tensor([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
+    out = problem_grid(g, cond)
+    assert torch.equal(out[0], g[0])  # voxel centres land on voxel centres: exact
+    # start to goal along +y: problem x = base y, problem y = -base x, so out[i, j, k] = g[31 - j, i, k]
+    assert torch.equal(out[1, 0], g[1, 0].flip(0).permute(1, 0, 2))
+
+
+def test_problem_frame_is_orthonormal_z_up_and_handles_vertical_problems():
+    from brrt.learning.voxnet import problem_frame
+
+    torch.manual_seed(5)
+    cond = torch.rand(64, 6) * 2 - 1
+    cond[:4, 3:] = cond[:4, :3] + torch.tensor([0.0, 0.0, 0.7])  # vertical: z is then the base's x made orthogonal
+    origin, rot = problem_frame(cond)
+    assert torch.allclose(origin, 0.5 * (cond[:, :3] + cond[:, 3:]))
+    assert torch.allclose(rot.transpose(1, 2) @ rot, torch.eye(3).expand(64, 3, 3), atol=1e-5)
+    assert torch.allclose(torch.linalg.det(rot), torch.ones(64), atol=1e-5)
+    u = cond[:, 3:] - cond[:, :3]
+    assert torch.allclose(rot[:, :, 0], u / u.norm(dim=1, keepdim=True), atol=1e-6)
+    steep = (u / u.norm(dim=1, keepdim=True))[:, 2].abs() > 0.95
+    assert steep[:4].all() and (rot[~steep, 2, 2] > 0).all()  # z points up wherever start-goal is not near vertical
+    assert torch.allclose(rot[:4, :, 2], torch.tensor([1.0, 0.0, 0.0]).expand(4, 3), atol=1e-6)
+
+
+def test_problem_frame_network_turns_with_the_scene():
+    """A quarter turn of the scene about the base z axis (grid, start, goal) turns the predictions with it, as far
+    as they come from the grid (the start and goal also enter the last layer as base-frame numbers, which carry
+    where the problem lies relative to the robot; zeroed here); the world-frame network has no such symmetry."""
+    torch.manual_seed(6)
+    grid = torch.rand(3, 1, 32, 32, 32) * 2 - 1
+    cond = torch.rand(3, 6) * 1.2 - 0.6
+
+    def turn(p):  # (x, y, z) -> (-y, x, z), on every xyz triple
+        q = p.reshape(len(p), -1, 3)
+        return torch.stack([-q[..., 1], q[..., 0], q[..., 2]], dim=-1).reshape(p.shape)
+
+    grid_t = grid.flip(3).transpose(2, 3)  # g_t[i, j] = g[j, 31 - i]: the same turn of the voxels
+    outs = {}
+    for frame in ("world", "problem"):
+        torch.manual_seed(7)
+        net = BottleneckNet(BottleneckNetConfig(fc_hidden=16, frame=frame)).eval()
+        with torch.no_grad():
+            net.out.weight[:, 16:] = 0.0
+            outs[frame] = (net(grid, cond), net(grid_t, turn(cond)))
+    a, b = outs["problem"]
+    assert torch.allclose(b, turn(a), atol=1e-4)
+    a, b = outs["world"]
+    assert not torch.allclose(b, turn(a), atol=1e-2)
+
+
+def test_problem_frame_config_needs_start_goal_and_a_cube():
+    from brrt.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="frame"):
+        BottleneckNetConfig(frame="scene")
+    with pytest.raises(ConfigError, match="cond_dim 6"):
+        BottleneckNetConfig(frame="problem", cond_dim=3)
+    with pytest.raises(ConfigError, match="cubic"):
+        BottleneckNetConfig(backbone=VoxNetConfig(in_shape=(32, 32, 24)), frame="problem")

@@ -99,8 +99,11 @@ class FinetuneSettings:
     output_offset: str = "none"
     feature_norm: bool = False
     mirror_augment: bool = False
+    frame: str = "world"
 
     def __post_init__(self) -> None:
+        if self.frame not in ("world", "problem"):
+            raise ConfigError(f"config key 'finetune.frame': 'world' or 'problem', got {self.frame!r}")
         if self.output_offset not in ("none", "segment"):
             raise ConfigError(f"config key 'finetune.output_offset': 'none' or 'segment', got {self.output_offset!r}")
         for name in ("epochs", "patience", "batch_size", "fc_hidden", "threads", "ablation_epochs",
@@ -217,6 +220,7 @@ def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_o
         backbone=voxnet.config if voxnet is not None else (backbone or VoxNetConfig()),
         fc_hidden=s.fc_hidden, cond_dim=6, n_outputs=int(n_outputs), dropout=float(s.dropout),
         freeze_features=(mode == "frozen"), output_offset=s.output_offset, feature_norm=bool(s.feature_norm),
+        frame=s.frame,
     )  # fmt: skip
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
@@ -232,9 +236,11 @@ def _frozen(model: BottleneckNet) -> bool:
 
 
 @torch.no_grad()
-def _features_of(model: BottleneckNet, grids: torch.Tensor, device: torch.device, batch: int = 64) -> torch.Tensor:
+def _features_of(model: BottleneckNet, grids: torch.Tensor, cond: torch.Tensor, device: torch.device,
+                 batch: int = 64) -> torch.Tensor:  # fmt: skip
     model.features.eval()
-    out = [model.features(grids[i : i + batch].to(device)).flatten(1) for i in range(0, len(grids), batch)]
+    out = [model.features_of(grids[i : i + batch].to(device), cond[i : i + batch].to(device))
+           for i in range(0, len(grids), batch)]  # fmt: skip
     return torch.cat(out) if out else torch.zeros(0, model.config.backbone.feature_dim, device=device)
 
 
@@ -302,12 +308,12 @@ def fit(
     with deterministic(seed, threads, dev):
         model.to(dev)
         if model.config.feature_norm:  # fixed standardization from the training grids' features (eval mode)
-            f = _features_of(model, train.tensors[0], dev)
+            f = _features_of(model, train.tensors[0], train.tensors[1], dev)
             model.set_feature_stats(f.mean(dim=0), f.std(dim=0))
             model.features.train()
         if cached:
             # features once per distinct grid row would be leaner; per problem is simple and small (27 kB each)
-            sets = [(_features_of(model, d.tensors[0], dev), *(t.to(dev) for t in d.tensors[1:]))
+            sets = [(_features_of(model, d.tensors[0], d.tensors[1], dev), *(t.to(dev) for t in d.tensors[1:]))
                     if d is not None else None for d in (train, val, test)]  # fmt: skip
             runner: nn.Module = _Head(model)
         else:

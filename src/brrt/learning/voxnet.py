@@ -36,10 +36,13 @@ __all__ = [
     "BottleneckNet",
     "conv_output_shape",
     "param_count",
+    "problem_frame",
+    "problem_grid",
 ]
 
 Activation = Literal["relu", "leaky_relu"]
 OutputOffset = Literal["none", "segment"]
+Frame = Literal["world", "problem"]
 
 
 def param_count(module: nn.Module, trainable_only: bool = False) -> int:
@@ -137,6 +140,45 @@ class VoxNet(nn.Module):
         return param_count(self, trainable_only)
 
 
+def problem_frame(cond: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The frame of each problem, in the grid's normalized frame: ``(origin (B, 3), rotation (B, 3, 3))``.
+
+    ``cond`` (B, 6) holds the normalized start and goal. The origin is their midpoint; the rotation's columns are
+    the problem's axes: x from start to goal, z the base frame's z made orthogonal to x (its x where start to
+    goal is within about 18 degrees of vertical), y = z x x. No scaling: a problem-frame unit is a grid unit.
+    """
+    s, g = cond[:, :3], cond[:, 3:6]
+    origin = 0.5 * (s + g)
+    x = g - s
+    x = x / x.norm(dim=1, keepdim=True).clamp_min(1e-9)
+    ez = torch.zeros_like(x)
+    ez[:, 2] = 1.0
+    ex = torch.zeros_like(x)
+    ex[:, 0] = 1.0
+    up = torch.where((x[:, 2].abs() > 0.95)[:, None], ex, ez)
+    z = up - (up * x).sum(dim=1, keepdim=True) * x
+    z = z / z.norm(dim=1, keepdim=True).clamp_min(1e-9)
+    y = torch.cross(z, x, dim=1)
+    return origin, torch.stack([x, y, z], dim=2)
+
+
+_XYZ_TO_WHD = torch.tensor([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+def problem_grid(grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    """``grid`` (B, C, X, Y, Z) resampled (trilinear) on the same lattice laid along each problem's frame.
+
+    The normalized frame is the grid box's ``[-1, 1]^3`` (a cubic grid), which is also ``grid_sample``'s
+    coordinate box (``align_corners=False``), so a problem-frame point ``c`` samples the grid at
+    ``origin + R c``; outside the box the value is 0 (unknown).
+    """
+    origin, rot = problem_frame(cond.to(grid.dtype))
+    p = _XYZ_TO_WHD.to(grid)  # grid_sample orders coordinates (W, H, D) = (z, y, x) of our (X, Y, Z) arrays
+    theta = torch.cat([p @ rot @ p, (origin @ p)[:, :, None]], dim=2)
+    flow = nn.functional.affine_grid(theta, list(grid.shape), align_corners=False)
+    return nn.functional.grid_sample(grid, flow, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
 @dataclass(frozen=True)
 class BottleneckNetConfig:
     """Hyper-parameters of :class:`BottleneckNet`.
@@ -155,10 +197,17 @@ class BottleneckNetConfig:
     freeze_features: bool = True
     output_offset: OutputOffset = "none"
     feature_norm: bool = False
+    frame: Frame = "world"
 
     def __post_init__(self) -> None:
         if self.output_offset not in ("none", "segment"):
             raise ConfigError(f"BottleneckNetConfig.output_offset: 'none' or 'segment', got {self.output_offset!r}")
+        if self.frame not in ("world", "problem"):
+            raise ConfigError(f"BottleneckNetConfig.frame: 'world' or 'problem', got {self.frame!r}")
+        if self.frame == "problem" and (self.cond_dim != 6 or self.n_outputs % 3):
+            raise ConfigError("BottleneckNetConfig.frame 'problem' needs cond_dim 6 (start, goal) and xyz outputs")
+        if self.frame == "problem" and len(set(self.backbone.in_shape)) != 1:
+            raise ConfigError(f"BottleneckNetConfig.frame 'problem' needs a cubic grid, got {self.backbone.in_shape}")
         if self.output_offset == "segment" and (self.cond_dim != 6 or self.n_outputs % 3):
             raise ConfigError("BottleneckNetConfig.output_offset 'segment' needs cond_dim 6 (start, goal) and xyz outputs")
         if not isinstance(self.backbone, VoxNetConfig):
@@ -220,15 +269,36 @@ class BottleneckNet(nn.Module):
         return (s + f * (g - s)).reshape(len(cond), -1)
 
     def head(self, feat: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        """The dense layers on flattened convolutional features ``feat`` (B, feature_dim)."""
+        """The dense layers on flattened convolutional features ``feat`` (B, feature_dim).
+
+        With ``frame`` "problem" the last layer's outputs are point offsets along the problem's axes (from the
+        start-goal midpoint, or from the segment points with ``output_offset`` "segment"), rotated back into the
+        grid's normalized frame here, so the network's outputs are always in that frame.
+        """
         if self.config.feature_norm:
             feat = (feat - self.feat_mean) / self.feat_std
         h = self.hidden(feat)
         if self.config.cond_dim:
             h = torch.cat([h, cond.to(h.dtype)], dim=1)
         out = self.out(h)
-        off = self.offset(cond.to(out.dtype))
+        c = cond.to(out.dtype)
+        off = self.offset(c)
+        if self.config.frame == "problem":
+            origin, rot = problem_frame(c)
+            q = out.reshape(len(out), -1, 3)
+            base = off.reshape(q.shape) if off is not None else origin[:, None, :].expand_as(q)
+            return (base + torch.einsum("bij,bkj->bki", rot, q)).reshape(len(out), -1)
         return out if off is None else out + off
+
+    def warp(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """The grid the convolutions see: ``grid`` itself (``frame`` "world") or resampled in the problem frame."""
+        if self.config.frame != "problem":
+            return grid
+        return problem_grid(grid, cond)
+
+    def features_of(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """Flattened convolutional features (B, feature_dim) of a batch of problems."""
+        return self.features(self.warp(grid, cond)).flatten(1)
 
     def set_features_frozen(self, frozen: bool) -> None:
         """Switch ``requires_grad`` of the convolutional features (the optimizer must be built after this)."""
@@ -249,13 +319,14 @@ class BottleneckNet(nn.Module):
             freeze_features=base.freeze_features,
             output_offset=base.output_offset,
             feature_norm=base.feature_norm,
+            frame=base.frame,
         )
         net = cls(cfg)
         net.features.load_state_dict(voxnet.features.state_dict())
         return net
 
     def forward(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        return self.head(self.features(grid).flatten(1), cond)
+        return self.head(self.features_of(grid, cond), cond)
 
     def param_count(self, trainable_only: bool = False) -> int:
         return param_count(self, trainable_only)
