@@ -250,6 +250,7 @@ stages:
       - finetune.output_offset
       - finetune.feature_norm
       - finetune.mirror_augment
+      - finetune.frame
       - finetune.small_n
       - paths.data
       - paths.reports

@@ -95,7 +95,7 @@ scene:
   train_seed: 1
   eval_seed: 2
 label_expert:
-  runs_per_problem: 1
+  runs_per_problem: 16
   step: 0.05
   time_limit_s: 20.0
   max_iterations: 20000
@@ -128,7 +128,7 @@ finetune:
   min_delta: 0.0
   batch_size: 32
   lr: 0.001
-  weight_decay: 0.0
+  weight_decay: 0.001
   fc_hidden: 128
   dropout: 0.4
   test_fraction: 0.1
@@ -141,9 +141,10 @@ finetune:
   ablation_epochs: 40
   ablation_patience: 10
   small_n: 200
-  output_offset: none
-  feature_norm: false
+  output_offset: segment
+  feature_norm: true
   mirror_augment: false
+  frame: problem
 evaluate:
   families:
   - elongated_human

@@ -6,7 +6,7 @@ patience: 20               # epochs without a validation improvement before stop
 min_delta: 0.0
 batch_size: 32
 lr: 0.001                  # Adam
-weight_decay: 0.0
+weight_decay: 0.001        # Adam's L2 penalty (chosen on the validation loss with the problem frame, 2026-12-17)
 fc_hidden: 128             # the new hidden dense layer
 dropout: 0.4               # after the hidden dense layer
 test_fraction: 0.1         # of the training split's scenes
@@ -19,7 +19,9 @@ ablations: true            # also scratch / frozen / tune_all, on the full pool 
 ablation_epochs: 40        # epoch cap of the scratch and tune_all ablations (they train every conv: slow on a CPU)
 ablation_patience: 10
 small_n: 200               # the paper's dataset size
-output_offset: none        # none | segment: the 9 outputs are offsets from the 1/4, 1/2, 3/4 points of the start-goal
+output_offset: segment     # none | segment: the 9 outputs are offsets from the 1/4, 1/2, 3/4 points of the start-goal
                            # segment (a fixed skip connection; same function class, an easier start)
-feature_norm: false        # standardize the flattened conv features with training-set statistics (stored buffers)
+feature_norm: true         # standardize the flattened conv features with training-set statistics (stored buffers)
 mirror_augment: false      # also train on every problem mirrored in the x-z plane (grid flipped along y)
+frame: problem             # world | problem: the convolutions see the grid resampled along each problem's frame
+                           # (origin the start-goal midpoint, x toward the goal, z up), outputs rotated back

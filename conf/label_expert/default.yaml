@@ -1,6 +1,6 @@
 # Expert labels (stage label_expert): a 10 % goal-biased RRT* on the exact scene geometry, first feasible path,
 # its n_labels lowest-clearance points (brrt.labelling.bottlenecks).
-runs_per_problem: 1        # expert runs per problem (different seeds); > 1: combined by `consensus`
+runs_per_problem: 16       # expert runs per problem (different seeds); > 1: combined by `consensus`
 step: 0.05                 # RRT* extension step, m
 time_limit_s: 20.0         # wall-clock budget per run, s (a safety net: keep max_iterations the binding budget,
                            # a time cut makes the labels depend on the machine)

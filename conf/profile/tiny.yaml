@@ -12,6 +12,8 @@ pretrain:
   epochs: 2
 reachability:
   resolution: 0.05
+label_expert:
+  runs_per_problem: 2
 finetune:
   epochs: 20
   patience: 5
