@@ -124,6 +124,7 @@ def test_output_is_deterministic_and_independent_of_workers(tmp_path):
 
 def test_resume_skips_done_problems_and_gives_identical_output(synth, monkeypatch):
     cfg = _cfg(synth)
+    runs = int(cfg["label_expert"]["runs_per_problem"])  # the expert solves each problem this many times
     label_expert.run(cfg, synth)
     labels = synth / "data" / "labels"
     first = _digest(labels)
@@ -141,12 +142,12 @@ def test_resume_skips_done_problems_and_gives_identical_output(synth, monkeypatc
     for pid in ("train-narrow_circular-0000-001", "eval-narrow_circular-0000-000"):
         (work / f"{pid}.json").unlink()
     rep = label_expert.run(cfg, synth)
-    assert len(calls) == 2 and rep["timings"]["n_planned"] == 2 and rep["timings"]["n_cached"] == 4
+    assert len(calls) == 2 * runs and rep["timings"]["n_planned"] == 2 and rep["timings"]["n_cached"] == 4
     assert _digest(labels) == first
     # a changed setting is a different cache: everything is planned again
     calls.clear()
     rep = label_expert.run(_cfg(synth, min_separation=0.12), synth)
-    assert rep["timings"]["n_planned"] == 6 and len(calls) == 6
+    assert rep["timings"]["n_planned"] == 6 and len(calls) == 6 * runs
 
 
 def test_missing_reach_map_and_mismatched_tool_radius_are_clear_errors(synth):
