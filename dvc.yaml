@@ -312,6 +312,7 @@ stages:
       - evaluate.p_goal
       - evaluate.p_bottleneck
       - evaluate.sigma
+      - evaluate.project_radius
       - evaluate.n_random_bottlenecks
       - evaluate.world
       - evaluate.domain

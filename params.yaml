@@ -143,7 +143,7 @@ finetune:
   small_n: 200
   output_offset: segment
   feature_norm: true
-  mirror_augment: false
+  mirror_augment: true
   frame: problem
 evaluate:
   families:
@@ -167,6 +167,7 @@ evaluate:
   p_goal: 0.2
   p_bottleneck: 0.4
   sigma: 0.0
+  project_radius: 0.15
   n_random_bottlenecks: 3
   world: sensed
   domain: reach_map

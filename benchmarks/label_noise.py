@@ -32,21 +32,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from brrt.labelling.bottlenecks import consensus_labels, medoid_run  # noqa: E402
+from brrt.labelling.bottlenecks import combine_runs  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 
 
 def combine(runs: list[dict], method: str, k: int, radius: float, min_sep: float) -> np.ndarray | None:
+    """The labels ``label_expert`` gives from these runs (its own consensus step), None without runs."""
     if not runs:
         return None
-    if method == "medoid" or len(runs) == 1:
-        m = medoid_run([np.asarray(r["labels"]) for r in runs], [r["path_length"] for r in runs])
-        return np.asarray(runs[m]["labels"], dtype=float)
-    idx, _ = consensus_labels(
-        [np.asarray(r["labels"]) for r in runs], [np.asarray(r["s"]) / max(r["path_length"], 1e-12) for r in runs],
-        [np.asarray(r["clearance"]) for r in runs], k, radius=radius, min_separation=min_sep,
-    )  # fmt: skip
-    return np.stack([np.asarray(runs[a]["labels"], dtype=float)[b] for a, b in idx])
+    return combine_runs(runs, method, k, radius=radius, min_separation=min_sep)[1]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,6 +14,7 @@ import pytest
 from brrt.cli import main
 from brrt.geometry.scene import Box, Obstacle, Pose, Scene
 from brrt.geometry.scene_io import save_scene, write_point_cloud
+from brrt.planning.collision import SceneChecker
 from brrt.planning.pipeline import RESULT_KEYS
 from brrt.planning.smoothing import dense_path_check
 
@@ -119,7 +120,13 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
                      "--bottlenecks", "0.45,0,0.4; 0.40,0.1,0.35;0.5,0.1,0.45", "--out", str(out))  # fmt: skip
     assert rc == 0, err
     r = json.loads(out.read_text())
-    assert r["planner"] == "b_rrt_star" and r["bottlenecks"] == [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
+    given = [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
+    assert r["planner"] == "b_rrt_star" and r["bottlenecks_given"] == given
+    # points where the tool sphere touches the wall are moved to the nearest free point (project_radius 0.15 m)
+    moved = np.asarray(r["bottlenecks_moved_m"])
+    B = np.asarray(r["bottlenecks"])
+    assert np.allclose(np.linalg.norm(B - np.asarray(given), axis=1), moved, atol=1e-6)
+    assert moved[1] > 0 and SceneChecker(wall_with_hole(), 0.05).points_free(B).all()
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
 
 

@@ -22,6 +22,7 @@ small_n: 200               # the paper's dataset size
 output_offset: segment     # none | segment: the 9 outputs are offsets from the 1/4, 1/2, 3/4 points of the start-goal
                            # segment (a fixed skip connection; same function class, an easier start)
 feature_norm: true         # standardize the flattened conv features with training-set statistics (stored buffers)
-mirror_augment: false      # also train on every problem mirrored in the x-z plane (grid flipped along y)
+mirror_augment: true       # also train on every problem mirrored in the x-z plane (grid flipped along y);
+                           # chosen on the validation loss (benchmarks/finetune_heads.py, 2026-12-17)
 frame: problem             # world | problem: the convolutions see the grid resampled along each problem's frame
                            # (origin the start-goal midpoint, x toward the goal, z up), outputs rotated back

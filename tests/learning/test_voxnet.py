@@ -145,3 +145,26 @@ def test_problem_frame_config_needs_start_goal_and_a_cube():
         BottleneckNetConfig(frame="problem", cond_dim=3)
     with pytest.raises(ConfigError, match="cubic"):
         BottleneckNetConfig(backbone=VoxNetConfig(in_shape=(32, 32, 24)), frame="problem")
+
+
+def test_inference_convolutions_match_the_training_path_and_problem_grid_matches_affine_grid():
+    from torch import nn
+
+    from brrt.learning.voxnet import _run_features, problem_frame, problem_grid
+
+    torch.manual_seed(3)
+    net = BottleneckNet(BottleneckNetConfig(frame="problem")).eval()
+    g = torch.rand(3, 1, 32, 32, 32) * 2 - 1
+    cond = torch.rand(3, 6) * 1.6 - 0.8
+    with torch.no_grad():
+        fast = _run_features(net.features, g)  # oneDNN directly (no autograd, eval, CPU)
+    slow = net.features(g).detach()  # autograd on: torch's own Conv3d dispatch
+    assert fast.shape == slow.shape and torch.allclose(fast, slow, atol=1e-5)
+    # the broadcast sample points equal affine_grid's for the same frame (torch's (W, H, D) coordinate order)
+    origin, rot = problem_frame(cond)
+    p = torch.tensor([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    theta = torch.cat([p @ rot @ p, (origin @ p)[:, :, None]], dim=2)
+    ref = nn.functional.grid_sample(g, nn.functional.affine_grid(theta, list(g.shape), align_corners=False),
+                                    align_corners=False)  # fmt: skip
+    assert torch.allclose(problem_grid(g, cond), ref, atol=1e-4)
+    assert not torch.allclose(problem_grid(g, cond), g, atol=1e-2)  # and it is a real resampling

@@ -71,3 +71,47 @@ def test_bad_inputs():
         BottleneckSampler(dom, GOAL, np.zeros((2, 2)))
     with pytest.raises(BrrtInputError, match="domain"):
         UniformSampler(object())
+
+
+# ---------------------------------------------------------------------------------------- project_to_free
+def _ball_checker(radius: float = 0.105, tool: float = 0.02):
+    from brrt.geometry.scene import Obstacle, Pose, Scene, Sphere
+    from brrt.planning.collision import SceneChecker
+
+    return SceneChecker(Scene((Obstacle("ball", Sphere(radius), Pose((0.0, 0.0, 0.0))),)), tool)
+
+
+def test_project_to_free_moves_a_point_inside_an_obstacle_to_the_nearest_free_shell():
+    from brrt.planning.samplers import project_to_free
+
+    checker = _ball_checker()  # free where |p| > 0.125 (no shell lands on the boundary)
+    pts = np.array([[0.05, 0.0, 0.0], [0.3, 0.0, 0.0]])
+    out, moved = project_to_free(pts, checker, 0.2)
+    assert np.all(checker.points_free(out))
+    assert np.array_equal(out[1], pts[1]) and moved[1] == 0.0  # a free point stays where it is
+    # the nearest free shell around (0.05, 0, 0) is the 8 cm one (0.05 + 0.07 < 0.125 < 0.05 + 0.08)
+    assert moved[0] == pytest.approx(0.08)
+    assert np.linalg.norm(out[0] - pts[0]) == pytest.approx(moved[0])
+
+
+def test_project_to_free_prefers_the_side_of_the_start_goal_segment_and_keeps_hopeless_points():
+    from brrt.planning.samplers import project_to_free
+
+    checker = _ball_checker()
+    start, goal = np.array([-0.4, 0.0, 0.3]), np.array([0.4, 0.0, 0.3])
+    out, moved = project_to_free([[0.0, 0.0, 0.0]], checker, 0.2, start=start, goal=goal)
+    assert moved[0] == pytest.approx(0.13) and out[0, 2] > 0.1  # out through the top, toward the segment
+    same, none = project_to_free([[0.0, 0.0, 0.0]], checker, 0.1)  # no free point within 10 cm: kept
+    assert np.array_equal(same, [[0.0, 0.0, 0.0]]) and none[0] == 0.0
+    kept, zero = project_to_free([[0.0, 0.0, 0.0]], checker, 0.0)  # radius 0: the paper's points as given
+    assert np.array_equal(kept, [[0.0, 0.0, 0.0]]) and zero[0] == 0.0
+
+
+def test_project_to_free_stays_in_the_domain():
+    from brrt.planning.samplers import project_to_free
+
+    checker = _ball_checker()
+    dom = BoxDomain([-0.5, -0.5, -0.5], [0.5, 0.5, 0.0])  # no free point above the ball's centre plane
+    out, moved = project_to_free([[0.0, 0.0, 0.0]], checker, 0.2, domain=dom,
+                                 start=[-0.4, 0.0, 0.3], goal=[0.4, 0.0, 0.3])  # fmt: skip
+    assert moved[0] == pytest.approx(0.13) and out[0, 2] <= 0.0 and bool(dom.contains(out)[0])

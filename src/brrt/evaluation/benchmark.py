@@ -103,6 +103,7 @@ class EvaluateSettings:
     p_goal: float = 0.2
     p_bottleneck: float = 0.4
     sigma: float = 0.0
+    project_radius: float = 0.15
     n_random_bottlenecks: int = 3
     world: Literal["sensed", "geometry"] = "sensed"
     domain: Literal["reach_map", "workspace_box"] = "reach_map"
@@ -147,8 +148,9 @@ class EvaluateSettings:
             raise bad("p_bottleneck", f"p_goal + p_bottleneck must be <= 1, got {self.p_goal} + {self.p_bottleneck}")
         if self.sensed_margin is not None and not (math.isfinite(self.sensed_margin) and self.sensed_margin >= 0):
             raise bad("sensed_margin", f"must be null or a number >= 0, got {self.sensed_margin}")
-        if not (math.isfinite(self.sigma) and self.sigma >= 0):
-            raise bad("sigma", f"must be >= 0, got {self.sigma}")
+        for key in ("sigma", "project_radius"):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) >= 0):
+                raise bad(key, f"must be >= 0, got {getattr(self, key)}")
         if any(c in self.output_suffix for c in "/\\") or self.output_suffix in (".", ".."):
             raise bad("output_suffix", f"{self.output_suffix!r} must be a plain name (no path separators)")
 
@@ -386,7 +388,7 @@ def _base_row(job: Mapping[str, Any], planner: str) -> dict[str, Any]:
     return {
         "family": job["family"], "problem": job["id"], "scene": job["scene"], "seed_index": int(job["k"]),
         "seed": int(job["seed"]), "planner": planner, "world": job["settings"]["world"], "valid": True,
-        "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None,
+        "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None, "bottlenecks_moved_m": None,
         "sensed_margin": float(job.get("sensed_margin", 0.0)),
     }  # fmt: skip
 
@@ -411,7 +413,8 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
                 kind, B, sampler = "rrt_star", None, {"p_goal": s["rrt_p_goal"]}
             else:
                 kind = "b_rrt_star"
-                sampler = {"p_goal": s["p_goal"], "p_bottleneck": s["p_bottleneck"], "sigma": s["sigma"]}
+                sampler = {"p_goal": s["p_goal"], "p_bottleneck": s["p_bottleneck"], "sigma": s["sigma"],
+                           "project_radius": s["project_radius"]}
                 if planner == "b_rrt_star_random":
                     rng = np.random.default_rng(np.random.SeedSequence([int(job["seed"]), 0xB077]))
                     B = random_bottlenecks(domain, _checker(world, r), rng, int(s["n_random_bottlenecks"]))
@@ -453,6 +456,8 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
             dense_smoothed_free=d_smooth["free"],
             dense_smoothed_min_clearance=d_smooth["min_clearance"],
             message=res["message"],
+            bottlenecks_moved_m=res["bottlenecks_moved_m"] if kind == "b_rrt_star" else None,
+            bottleneck_projection_s=res["timings"].get("bottleneck_projection_s", 0.0),
             total_time_s=time.perf_counter() - t0,
             path=raw,
         )

@@ -93,6 +93,11 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
                 "checks_per_vertex": _median_ratio(rs, "collision_checks", "tree_size"),
                 "us_per_vertex": _median_ratio(rs, "planning_time_s", "tree_size", scale=1e6),
             }
+            moved = [float(v) for r in rs for v in (r.get("bottlenecks_moved_m") or [])]
+            if moved:  # b-RRT*: the points moved out of obstacles before planning (project_radius)
+                shifts = [v for v in moved if v > 0]
+                per[p]["points_moved"] = float(np.mean([v > 0 for v in moved]))
+                per[p]["median_shift_m"] = float(np.median(shifts)) if shifts else None
         out[fam] = {"tree_reduction": {"learned": learned, "oracle": oracle, "random": rand},
                     "learned_share_of_oracle_gain": recovered, "planners": per}  # fmt: skip
     return out
@@ -104,9 +109,12 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
          "recover, how many runs end unsolved (at a budget: their time is how fast a planner spends it, not a time "
          "to a path), and what a tree vertex costs (collision checks and planning time per vertex: samples aimed "
          "at points in or behind obstacles cost checks and add nothing).", "",
+         "Learned points whose tool sphere collides in the planner's map are moved to the nearest free point "
+         "first (`project_radius`); the last column is the share of them moved and the median move.", "",
          "| family | tree reduction: learned / oracle / random | learned share of the oracle's gain | unsolved: "
-         "RRT* / learned | checks per vertex: RRT* / learned / oracle | us per vertex: RRT* / learned |",
-         "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+         "RRT* / learned | checks per vertex: RRT* / learned / oracle | us per vertex: RRT* / learned | "
+         "learned points moved (median move) |",
+         "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
 
     def f(v: Optional[float], fmt: str) -> str:
         return "–" if v is None else fmt.format(v)
@@ -121,7 +129,9 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
             f"{f(get('rrt_star', 'checks_per_vertex'), '{:.2f}')} / "
             f"{f(get('b_rrt_star_learned', 'checks_per_vertex'), '{:.2f}')} / "
             f"{f(get('b_rrt_star_oracle', 'checks_per_vertex'), '{:.2f}')} | "
-            f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / {f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} |"
+            f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / {f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} | "
+            f"{f(get('b_rrt_star_learned', 'points_moved'), '{:.0%}')} "
+            f"({f(get('b_rrt_star_learned', 'median_shift_m'), '{:.3f} m')}) |"
         )
     L.append("")
     for fam, d in lim.items():

@@ -43,7 +43,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -62,6 +62,7 @@ __all__ = [
     "label_problem",
     "local_minima",
     "consensus_labels",
+    "combine_runs",
     "medoid_run",
     "select_bottleneck_indices",
     "select_bottlenecks",
@@ -377,6 +378,34 @@ def consensus_labels(
     return np.stack([run[sel], loc[sel]], axis=1), np.asarray(order_key)[srt]
 
 
+def combine_runs(runs: Sequence[Mapping[str, Any]], consensus: str, k: int, *, radius: float,
+                 min_separation: float) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """One problem's labels from its solved runs (``label_problem``'s last step; the label-noise benchmark's too).
+
+    ``runs``: dicts with ``labels`` (k, 3), ``clearance`` (k,), ``s`` (k,) arc lengths along the path and
+    ``path_length`` (m). Returns ``(medoid run index, labels (k, 3), clearances (k,), arc lengths (k,))``: the
+    medoid run's labels (:func:`medoid_run`), or with ``consensus`` "cluster" and several runs the best-supported
+    points (:func:`consensus_labels`, arc lengths at the median path length).
+    """
+    if not runs:
+        raise BrrtInputError("combine_runs: no solved runs")
+    if consensus not in CONSENSUS:
+        raise BrrtInputError(f"combine_runs consensus: one of {', '.join(CONSENSUS)}, got {consensus!r}")
+    L = [np.asarray(r["labels"], dtype=float) for r in runs]
+    lengths = [float(r["path_length"]) for r in runs]
+    m = medoid_run(L, lengths)
+    labels, clear, s = L[m], np.asarray(runs[m]["clearance"], dtype=float), np.asarray(runs[m]["s"], dtype=float)
+    if consensus == "cluster" and len(runs) > 1:
+        idx, frac = consensus_labels(
+            L, [np.asarray(r["s"], dtype=float) / max(n, 1e-12) for r, n in zip(runs, lengths)],
+            [np.asarray(r["clearance"], dtype=float) for r in runs], k, radius=radius, min_separation=min_separation,
+        )  # fmt: skip
+        labels = np.stack([L[a][b] for a, b in idx])
+        clear = np.array([float(np.asarray(runs[a]["clearance"])[b]) for a, b in idx])
+        s = np.asarray(frac, dtype=float) * float(np.median(lengths))
+    return m, labels, clear, s
+
+
 def label_problem(
     problem: Any,
     scene: Scene,
@@ -431,19 +460,12 @@ def label_problem(
             planning_time_s=float("nan"), min_clearance=float("nan"), total_time_s=total, n_runs=runs, n_solved=0,
             chosen_run=-1, message=f"no path in {runs} run(s) ({last}; {k} labels wanted)",
         )  # fmt: skip
-    m = medoid_run([d["labels"] for d in solved], [d["res"].path_length for d in solved])
+    kept = [{"run": d["run"], "labels": d["labels"], "clearance": d["clearance"], "s": d["s"],
+             "path_length": d["s_end"]} for d in solved]  # fmt: skip
+    m, labels, clear, lab_s = combine_runs(kept, consensus, settings.n_labels, radius=consensus_radius,
+                                           min_separation=settings.min_separation)  # fmt: skip
     best = solved[m]
     res = best["res"]
-    labels, clear, lab_s = best["labels"], best["clearance"], best["s"]
-    if consensus == "cluster" and len(solved) > 1:
-        idx, frac = consensus_labels(
-            [d["labels"] for d in solved], [d["s"] / max(d["s_end"], 1e-12) for d in solved],
-            [d["clearance"] for d in solved], settings.n_labels, radius=consensus_radius,
-            min_separation=settings.min_separation,
-        )  # fmt: skip
-        labels = np.stack([solved[a]["labels"][b] for a, b in idx])
-        clear = np.array([solved[a]["clearance"][b] for a, b in idx])
-        lab_s = frac * float(np.median([d["s_end"] for d in solved]))
     return LabelResult(
         success=True,
         labels=np.asarray(labels, dtype=float),
@@ -460,8 +482,7 @@ def label_problem(
         n_solved=len(solved),
         chosen_run=int(best["run"]),
         message="solved",
-        runs=[{"run": d["run"], "labels": d["labels"], "clearance": d["clearance"], "s": d["s"],
-               "path_length": d["s_end"]} for d in solved] if runs > 1 else [],
+        runs=kept if runs > 1 else [],
     )
 
 

@@ -134,7 +134,7 @@ class VoxNet(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(self.features(x))
+        return self.head(_run_features(self.features, x))
 
     def param_count(self, trainable_only: bool = False) -> int:
         return param_count(self, trainable_only)
@@ -162,21 +162,50 @@ def problem_frame(cond: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return origin, torch.stack([x, y, z], dim=2)
 
 
-_XYZ_TO_WHD = torch.tensor([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+def _lattice(n: int, ref: torch.Tensor) -> torch.Tensor:
+    """The ``n`` voxel centres of one axis in ``[-1, 1]`` (``grid_sample``'s ``align_corners=False`` convention)."""
+    return (2.0 * torch.arange(n, dtype=ref.dtype, device=ref.device) + 1.0) / n - 1.0
 
 
-def problem_grid(grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+def problem_grid(grid: torch.Tensor, cond: torch.Tensor,
+                 frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # fmt: skip
     """``grid`` (B, C, X, Y, Z) resampled (trilinear) on the same lattice laid along each problem's frame.
 
     The normalized frame is the grid box's ``[-1, 1]^3`` (a cubic grid), which is also ``grid_sample``'s
     coordinate box (``align_corners=False``), so a problem-frame point ``c`` samples the grid at
-    ``origin + R c``; outside the box the value is 0 (unknown).
+    ``origin + R c``; outside the box the value is 0 (unknown). ``frame``: :func:`problem_frame` of ``cond`` when
+    the caller has it already. The sample points are built axis by axis (three broadcast sums, not
+    ``affine_grid``'s per-voxel matrix product: the same points to rounding, and 10 times cheaper).
     """
-    origin, rot = problem_frame(cond.to(grid.dtype))
-    p = _XYZ_TO_WHD.to(grid)  # grid_sample orders coordinates (W, H, D) = (z, y, x) of our (X, Y, Z) arrays
-    theta = torch.cat([p @ rot @ p, (origin @ p)[:, :, None]], dim=2)
-    flow = nn.functional.affine_grid(theta, list(grid.shape), align_corners=False)
+    origin, rot = problem_frame(cond.to(grid.dtype)) if frame is None else frame
+    origin, rot = origin.to(grid.dtype), rot.to(grid.dtype)
+    n = grid.shape[2]
+    u = _lattice(n, grid)
+    # grid_sample reads our (X, Y, Z) arrays as (D, H, W) and its coordinates in the order (W, H, D) = (z, y, x):
+    # flip the coordinate order of the origin and of the rotation's rows
+    o, r = origin.flip(-1), rot.flip(-2)  # (B, 3), (B, 3 coords, 3 axes)
+    ax = [u[None, :, None] * r[:, None, :, k] for k in range(3)]  # (B, n, 3): steps along the problem's x, y, z
+    flow = (o[:, None, None, None, :] + ax[0][:, :, None, None, :] + ax[1][:, None, :, None, :]
+            + ax[2][:, None, None, :, :])  # fmt: skip
     return nn.functional.grid_sample(grid, flow, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+def _run_features(features: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """``features(x)``; without autograd, in eval mode, on a CPU, each Conv3d calls oneDNN directly.
+
+    torch's Conv3d dispatch picks a slow kernel for a single 32³ grid (5 ms against 1.2 ms for VoxNet's second
+    convolution on one core); ``torch.mkldnn_convolution`` computes the same convolution (to rounding).
+    Training (autograd on) and other devices take the ordinary path.
+    """
+    if (torch.is_grad_enabled() or features.training or x.device.type != "cpu" or x.dtype != torch.float32
+            or not torch.backends.mkldnn.is_available()):  # fmt: skip
+        return features(x)
+    for m in features:
+        if isinstance(m, nn.Conv3d) and m.padding_mode == "zeros" and not isinstance(m.padding, str):
+            x = torch.mkldnn_convolution(x.contiguous(), m.weight, m.bias, m.padding, m.stride, m.dilation, m.groups)
+        else:
+            x = m(x)
+    return x
 
 
 @dataclass(frozen=True)
@@ -204,14 +233,14 @@ class BottleneckNetConfig:
             raise ConfigError(f"BottleneckNetConfig.output_offset: 'none' or 'segment', got {self.output_offset!r}")
         if self.frame not in ("world", "problem"):
             raise ConfigError(f"BottleneckNetConfig.frame: 'world' or 'problem', got {self.frame!r}")
-        if self.frame == "problem" and (self.cond_dim != 6 or self.n_outputs % 3):
-            raise ConfigError("BottleneckNetConfig.frame 'problem' needs cond_dim 6 (start, goal) and xyz outputs")
-        if self.frame == "problem" and len(set(self.backbone.in_shape)) != 1:
-            raise ConfigError(f"BottleneckNetConfig.frame 'problem' needs a cubic grid, got {self.backbone.in_shape}")
-        if self.output_offset == "segment" and (self.cond_dim != 6 or self.n_outputs % 3):
-            raise ConfigError("BottleneckNetConfig.output_offset 'segment' needs cond_dim 6 (start, goal) and xyz outputs")
         if not isinstance(self.backbone, VoxNetConfig):
             raise ConfigError(f"BottleneckNetConfig.backbone: expected a VoxNetConfig, got {self.backbone!r}")
+        for key, needs in (("frame", self.frame == "problem"), ("output_offset", self.output_offset == "segment")):
+            if needs and (self.cond_dim != 6 or self.n_outputs % 3):
+                raise ConfigError(f"BottleneckNetConfig.{key} {getattr(self, key)!r} needs cond_dim 6 (start, goal) "
+                                  "and xyz outputs")  # fmt: skip
+        if self.frame == "problem" and len(set(self.backbone.in_shape)) != 1:
+            raise ConfigError(f"BottleneckNetConfig.frame 'problem' needs a cubic grid, got {self.backbone.in_shape}")
         for name in ("fc_hidden", "n_outputs"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -268,12 +297,18 @@ class BottleneckNet(nn.Module):
         f = self.seg_frac.to(cond.dtype)[None, :, None]
         return (s + f * (g - s)).reshape(len(cond), -1)
 
-    def head(self, feat: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    def frame_of(self, cond: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """:func:`problem_frame` of ``cond`` with ``frame`` "problem", else None (``warp`` and ``head`` take it)."""
+        return problem_frame(cond) if self.config.frame == "problem" else None
+
+    def head(self, feat: torch.Tensor, cond: torch.Tensor,
+             frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # fmt: skip
         """The dense layers on flattened convolutional features ``feat`` (B, feature_dim).
 
         With ``frame`` "problem" the last layer's outputs are point offsets along the problem's axes (from the
         start-goal midpoint, or from the segment points with ``output_offset`` "segment"), rotated back into the
-        grid's normalized frame here, so the network's outputs are always in that frame.
+        grid's normalized frame here, so the network's outputs are always in that frame. ``frame``:
+        :meth:`frame_of` ``(cond)`` when the caller has it already.
         """
         if self.config.feature_norm:
             feat = (feat - self.feat_mean) / self.feat_std
@@ -284,21 +319,23 @@ class BottleneckNet(nn.Module):
         c = cond.to(out.dtype)
         off = self.offset(c)
         if self.config.frame == "problem":
-            origin, rot = problem_frame(c)
+            origin, rot = self.frame_of(c) if frame is None else (frame[0].to(c.dtype), frame[1].to(c.dtype))
             q = out.reshape(len(out), -1, 3)
             base = off.reshape(q.shape) if off is not None else origin[:, None, :].expand_as(q)
             return (base + torch.einsum("bij,bkj->bki", rot, q)).reshape(len(out), -1)
         return out if off is None else out + off
 
-    def warp(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    def warp(self, grid: torch.Tensor, cond: torch.Tensor,
+             frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # fmt: skip
         """The grid the convolutions see: ``grid`` itself (``frame`` "world") or resampled in the problem frame."""
         if self.config.frame != "problem":
             return grid
-        return problem_grid(grid, cond)
+        return problem_grid(grid, cond, frame)
 
-    def features_of(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+    def features_of(self, grid: torch.Tensor, cond: torch.Tensor,
+                    frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # fmt: skip
         """Flattened convolutional features (B, feature_dim) of a batch of problems."""
-        return self.features(self.warp(grid, cond)).flatten(1)
+        return _run_features(self.features, self.warp(grid, cond, frame)).flatten(1)
 
     def set_features_frozen(self, frozen: bool) -> None:
         """Switch ``requires_grad`` of the convolutional features (the optimizer must be built after this)."""
@@ -326,7 +363,8 @@ class BottleneckNet(nn.Module):
         return net
 
     def forward(self, grid: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        return self.head(self.features_of(grid, cond), cond)
+        frame = self.frame_of(cond.to(grid.dtype))
+        return self.head(self.features_of(grid, cond, frame), cond, frame)
 
     def param_count(self, trainable_only: bool = False) -> int:
         return param_count(self, trainable_only)

@@ -267,7 +267,7 @@ def plan_scene(
     branches there when the path cannot be followed continuously from that one. Raises :class:`BrrtInputError` for bad input (see the module notes).
     """
     from brrt.planning.rrt_star import solve
-    from brrt.planning.samplers import BottleneckSampler, GoalBiasedSampler
+    from brrt.planning.samplers import BottleneckSampler, GoalBiasedSampler, project_to_free
     from brrt.planning.settings import BottleneckSettings, GoalBiasedSettings, RRTStarSettings
 
     t_total = time.perf_counter()
@@ -318,8 +318,12 @@ def plan_scene(
     q_start = _ik_at(robot, p_start, R, domain, "start")
     _ik_at(robot, p_goal, R, domain, "goal")
 
+    B_given, B_moved, t_project = B, np.zeros(len(B)), 0.0
     if planner == "b_rrt_star":
         bs = BottleneckSettings.from_dict(sampler_settings)
+        t0 = time.perf_counter()
+        B, B_moved = project_to_free(B, checker, bs.project_radius, domain=domain, start=p_start, goal=p_goal)
+        t_project = time.perf_counter() - t0
         sampler: Any = BottleneckSampler.from_settings(domain, p_goal, B, bs)
         sampler_cfg = bs.to_dict()
     else:
@@ -349,6 +353,8 @@ def plan_scene(
         "bottlenecks": _rows(B),
         # extras
         "bottlenecks_used": planner == "b_rrt_star",
+        "bottlenecks_given": _rows(B_given),
+        "bottlenecks_moved_m": [float(v) for v in B_moved],
         "message": res.message,
         "start": p_start.tolist(),
         "goal": p_goal.tolist(),
@@ -369,7 +375,7 @@ def plan_scene(
         "joint_path_max_step": None,
         "arm_collision": None,
         "arm_checks": {},
-        "timings": {},
+        "timings": {"bottleneck_projection_s": t_project},
     }
     if world.kind == "sensed":
         out["octree_resolution"] = world.resolution

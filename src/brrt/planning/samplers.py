@@ -24,6 +24,7 @@ __all__ = [
     "BRANCH_UNIFORM",
     "BRANCH_GOAL",
     "BRANCH_BOTTLENECK",
+    "project_to_free",
 ]
 
 BRANCH_UNIFORM, BRANCH_GOAL, BRANCH_BOTTLENECK = 0, 1, 2
@@ -139,3 +140,51 @@ class GoalBiasedSampler(BottleneckSampler):
     @classmethod
     def from_goal_settings(cls, domain: Domain, goal: Any, settings: GoalBiasedSettings) -> "GoalBiasedSampler":
         return cls(domain, goal, settings.p_goal)
+
+
+def _sphere_directions(n: int) -> np.ndarray:
+    """``n`` unit vectors spread evenly over the sphere (a Fibonacci lattice; deterministic)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    phi = np.pi * (1.0 + 5.0**0.5) * i
+    rho = np.sqrt(1.0 - z * z)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
+def project_to_free(points: Any, checker: Any, radius: float, *, domain: Any = None, start: Any = None,
+                    goal: Any = None, shell: float = 0.01, directions: int = 64) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Move each point where the tool sphere collides to the nearest free point within ``radius`` (m).
+
+    The search is on shells ``shell, 2 shell, ...`` m around the point, ``directions`` evenly spread points each
+    (one batched ``checker.points_free`` call for all of them); the first shell with a free point that lies in
+    ``domain`` (when it has ``contains``) wins, and of its free points the one nearest the start-goal segment
+    (when given; a bottleneck lies between them), else the first. A point with no free candidate is kept as it
+    is. Returns ``(points (K, 3), moved (K,) distances in m, 0 for the points left alone)``.
+    """
+    b = np.array(points, dtype=np.float64).reshape(-1, 3)
+    moved = np.zeros(len(b))
+    if len(b) == 0 or not radius > 0:
+        return b, moved
+    bad = ~np.asarray(checker.points_free(b), dtype=bool)
+    if not bad.any():
+        return b, moved
+    radii = np.arange(1, int(np.floor(radius / shell + 1e-9)) + 1) * shell
+    offsets = (radii[:, None, None] * _sphere_directions(int(directions))[None]).reshape(-1, 3)
+    for i in np.nonzero(bad)[0]:
+        cand = b[i] + offsets
+        ok = np.asarray(checker.points_free(cand), dtype=bool)
+        if domain is not None and callable(getattr(domain, "contains", None)):
+            ok &= np.asarray(domain.contains(cand), dtype=bool)
+        if not ok.any():
+            continue
+        first_shell = int(np.nonzero(ok)[0][0]) // int(directions)
+        sel = np.nonzero(ok[first_shell * directions : (first_shell + 1) * directions])[0] + first_shell * directions
+        j = int(sel[0])
+        if start is not None and goal is not None:
+            s0, g0 = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+            d = g0 - s0
+            t = np.clip((cand[sel] - s0) @ d / max(float(d @ d), 1e-12), 0.0, 1.0)
+            j = int(sel[np.argmin(np.linalg.norm(cand[sel] - (s0 + t[:, None] * d), axis=1))])
+        moved[i] = float(np.linalg.norm(cand[j] - b[i]))
+        b[i] = cand[j]
+    return b, moved

@@ -151,12 +151,17 @@ class BottleneckSettings:
     p_goal:        probability of sampling the goal.
     p_bottleneck:  probability of sampling one of the bottleneck points (chosen uniformly).
     sigma:         std-dev (m) of isotropic Gaussian noise added to a bottleneck sample (0: the point itself).
+    project_radius: a bottleneck point where the tool sphere collides (a prediction inside an obstacle) is moved
+                   to the nearest free point of the planner's own map within this distance, m, before planning
+                   (:func:`brrt.planning.samplers.project_to_free`); one with no free point that near is kept.
+                   0 keeps every point as given (the paper's algorithm).
     The remaining ``1 - p_goal - p_bottleneck`` is uniform in the domain.
     """
 
     p_goal: float = 0.2
     p_bottleneck: float = 0.4
     sigma: float = 0.0
+    project_radius: float = 0.15
 
     def __post_init__(self) -> None:
         n = type(self).__name__
@@ -169,6 +174,10 @@ class BottleneckSettings:
             raise BrrtInputError(f"{n}: p_goal + p_bottleneck must be <= 1, got {pg} + {pb}")
         if not math.isfinite(s) or s < 0:
             raise BrrtInputError(f"{n}.sigma: must be a finite number >= 0, got {self.sigma!r}")
+        pr = _number(n, "project_radius", self.project_radius)
+        if not math.isfinite(pr) or pr < 0:
+            raise BrrtInputError(f"{n}.project_radius: must be a finite number >= 0, got {self.project_radius!r}")
+        object.__setattr__(self, "project_radius", pr)
         object.__setattr__(self, "p_goal", pg)
         object.__setattr__(self, "p_bottleneck", pb)
         object.__setattr__(self, "sigma", s)
