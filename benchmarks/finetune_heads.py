@@ -6,7 +6,9 @@ Trains the paper's network (pretrained VoxNet convolutions frozen, new dense lay
 layer) on the stage's label dataset and split (``conf/finetune/default.yaml`` settings, no ablations) once per
 variant below, and reports the best validation loss (normalized MSE, what the defaults were chosen on), the test
 error in metres (matched, order-free) and its ratio to the best baseline, next to a start/goal-only affine fit.
-Each variant takes 15-30 s on 2 cores. Writes ``reports/finetune_heads.{json,md}``; nothing is asserted.
+Then the stage's own settings again on 1, 2, 3, ... problems of each training scene (``--per-scene``; the same
+scenes, validation and test split): does the network want more problems per scene or more scenes?
+Each variant takes 15-60 s on 2 cores. Writes ``reports/finetune_heads.{json,md}``; nothing is asserted.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,7 +29,7 @@ sys.path.insert(0, str(ROOT / "src"))
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
-from brrt.learning.finetune import FinetuneSettings, finetune  # noqa: E402
+from brrt.learning.finetune import FinetuneSettings, SceneSplit, _train_one, finetune, scene_split  # noqa: E402
 
 BASE = {"frame": "world", "output_offset": "none", "feature_norm": False, "weight_decay": 0.0, "mirror_augment": False}
 VARIANTS: dict[str, dict] = {
@@ -42,12 +45,17 @@ VARIANTS: dict[str, dict] = {
     "problem + segment + feature_norm + mirror": {"frame": "problem", "output_offset": "segment",
                                                    "feature_norm": True, "mirror_augment": True},  # fmt: skip
 }
+# conf/finetune/default.yaml (since 2026-12-17: the mirror row had the lowest validation loss)
+DEFAULT = {"frame": "problem", "output_offset": "segment", "feature_norm": True, "weight_decay": 1e-3,
+           "mirror_augment": True}  # fmt: skip
+VARIANTS["problem + segment + feature_norm + wd 1e-3 + mirror (default)"] = DEFAULT
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--per-scene", default="1,2,3", help="problems per training scene for the second table ('' skips)")
     a = ap.parse_args(argv)
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     default = from_mapping(FinetuneSettings, conf, "finetune")
@@ -66,8 +74,23 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(f"{name:44s} val {row['best_val_loss']:.5f}  test {row['test_error_m']:.4f} m  ratio {row['ratio']:.3f}"
               f"  ({row['epochs_run']} epochs, {row['time_s']:.0f} s)", flush=True)  # fmt: skip
+    curve = []
+    split = scene_split(ds, default.test_fraction, default.val_fraction, default.seed)
+    gi, s = ds.grid_index, dataclasses.replace(default, ablations=False)
+    for k in [int(v) for v in a.per_scene.split(",") if v.strip()]:
+        rng = np.random.default_rng(k)  # the same k problems of each scene whatever else runs
+        keep = np.sort(np.concatenate([rng.permutation(split.train[gi[split.train] == sc])[:k]
+                                       for sc in np.unique(gi[split.train])]))  # fmt: skip
+        t0 = time.perf_counter()
+        _, h = _train_one("frozen", ds, voxnet, s, SceneSplit(keep, split.val, split.test), s.epochs, s.patience,
+                          progress=False)  # fmt: skip
+        curve.append({"per_scene": k, "n_train": int(len(keep)), "best_val_loss": float(min(h["val_loss"])),
+                      "test_error_m": h["test_error_m"], "ratio": h["test_error_m"] / b,
+                      "time_s": time.perf_counter() - t0})  # fmt: skip
+        print(f"{k} per scene ({len(keep)} problems): val {curve[-1]['best_val_loss']:.5f}  "
+              f"test {h['test_error_m']:.4f} m  ratio {curve[-1]['ratio']:.3f}", flush=True)  # fmt: skip
     out = {"n_train": r["split"]["train"], "n_val": r["split"]["val"], "n_test": r["split"]["test"],
-           "labels_settings_key": ds.meta.get("settings_key"), "rows": rows}  # fmt: skip
+           "labels_settings_key": ds.meta.get("settings_key"), "rows": rows, "per_scene": curve}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_heads.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
@@ -78,6 +101,18 @@ def main(argv: list[str] | None = None) -> int:
     for row in rows:
         lines.append(f"| {row['variant']} | {row['best_val_loss']:.5f} | {row['test_error_m']:.4f} | {row['ratio']:.3f} | "
                      f"{row['linear_start_goal_m']:.4f} | {row['epochs_run']} |")  # fmt: skip
+    if curve:
+        n_sc = len(np.unique(gi[split.train]))
+        lines += ["", f"## The default settings on fewer problems per training scene ({n_sc} scenes)", "",
+                  "| problems per scene | training problems | val loss | test error (m) | / segment_even |",
+                  "|---:|---:|---:|---:|---:|"]  # fmt: skip
+        for c in curve:
+            lines.append(f"| {c['per_scene']} | {c['n_train']} | {c['best_val_loss']:.5f} | {c['test_error_m']:.4f} | "
+                         f"{c['ratio']:.3f} |")  # fmt: skip
+        default_row = next((row for row in rows if row["settings"] == {**BASE, **DEFAULT}), None)
+        if default_row is not None:
+            lines.append(f"| all | {out['n_train']} | {default_row['best_val_loss']:.5f} | "
+                         f"{default_row['test_error_m']:.4f} | {default_row['ratio']:.3f} |")  # fmt: skip
     (a.out / "finetune_heads.md").write_text("\n".join(lines) + "\n")
     return 0
 
