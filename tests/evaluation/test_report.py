@@ -41,6 +41,8 @@ def synthetic_rows(n_problems: int = 4, n_seeds: int = 3) -> list[dict]:
                         "dense_where": [0.1, 0.2, 0.3], "dense_smoothed_free": None,
                         "arm_collision_free": True if p in ("rrt_star",) else None,
                         "bottleneck_source": "labels" if p == "b_rrt_star_oracle" else None,
+                        # learned points: one of three moved 4 cm out of an obstacle in every run
+                        "bottlenecks_moved_m": [0.0, 0.04, 0.0] if p == "b_rrt_star_learned" else None,
                     })  # fmt: skip
     rows.append({"family": "narrow_circular", "problem": "narrow_circular-x", "scene": "s", "seed_index": 0, "seed": 0,
                  "planner": "rrt_star", "world": "geometry", "valid": False, "solved": False,
@@ -87,11 +89,14 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert lim["planners"]["rrt_star"]["unsolved"] == pytest.approx(1 / 12)  # one failed RRT* run per family
     assert lim["planners"]["b_rrt_star_learned"]["unsolved"] == 0.0
     assert lim["planners"]["rrt_star"]["us_per_vertex"] == pytest.approx(1e3, rel=0.15)  # time = tree x 1 ms
+    assert lim["planners"]["b_rrt_star_learned"]["points_moved"] == pytest.approx(1 / 3)
+    assert lim["planners"]["b_rrt_star_learned"]["median_shift_m"] == pytest.approx(0.04)
+    assert "points_moved" not in lim["planners"]["rrt_star"]
 
     md = paths["md_path"].read_text()
     assert "## What limits the result" in md
     eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
-    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim
+    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim and "| 33% (0.040 m) |" in eh_lim
     assert "learned b-RRT* spends 1.5x the collision checks per vertex of RRT*" in md
     for paper in ("-87 %", "-96 %", "-95 %", "-56 %", "-72 %", "-68 %"):
         assert paper in md

@@ -56,6 +56,9 @@ def test_sampler_probabilities_validated():
         BottleneckSettings(p_goal=0.7, p_bottleneck=0.5)
     with pytest.raises(BrrtInputError, match="sigma"):
         BottleneckSettings(sigma=-0.1)
+    with pytest.raises(BrrtInputError, match="project_radius"):
+        BottleneckSettings(project_radius=float("nan"))
+    assert BottleneckSettings(project_radius=0).project_radius == 0.0  # 0: the paper's points as given
 
 
 def test_settings_are_frozen():
