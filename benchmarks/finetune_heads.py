@@ -1,6 +1,6 @@
 """Which fine-tuning head? The frozen-feature fine-tune of the ``finetune`` stage under each input frame / head option.
 
-    .venv/bin/python benchmarks/finetune_heads.py          # after `dvc repro finetune` (needs data/labels, data/pretrain)
+    .venv/bin/python benchmarks/finetune_heads.py [--seeds 3] [--per-scene 1,2,3]   # after `dvc repro finetune`
 
 Trains the paper's network (pretrained VoxNet convolutions frozen, new dense layers, start + goal before the last
 layer) on the stage's label dataset and split (``conf/finetune/default.yaml`` settings, no ablations) once per
@@ -8,7 +8,9 @@ variant below, and reports the best validation loss (normalized MSE, what the de
 error in metres (matched, order-free) and its ratio to the best baseline, next to a start/goal-only affine fit.
 Then the stage's own settings again on 1, 2, 3, ... problems of each training scene (``--per-scene``; the same
 scenes, validation and test split): does the network want more problems per scene or more scenes?
-Each variant takes 15-60 s on 2 cores. Writes ``reports/finetune_heads.{json,md}``; nothing is asserted.
+Each fit takes 15-60 s on 2 cores, and every row is ``--seeds`` fits (default 3: one fit's test ratio moves by
+about 0.02 with the seed of the new layers alone): about 25 min in all. Writes ``reports/finetune_heads.{json,md}``;
+nothing is asserted.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ sys.path.insert(0, str(ROOT / "src"))
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
-from brrt.learning.finetune import FinetuneSettings, SceneSplit, _train_one, finetune, scene_split  # noqa: E402
+from brrt.learning.finetune import (  # noqa: E402
+    FinetuneSettings, SceneSplit, _baselines, _train_one, linear_reference, scene_split)
 
 BASE = {"frame": "world", "output_offset": "none", "feature_norm": False, "weight_decay": 0.0, "mirror_augment": False}
 VARIANTS: dict[str, dict] = {
@@ -51,56 +54,74 @@ DEFAULT = {"frame": "problem", "output_offset": "segment", "feature_norm": True,
 VARIANTS["problem + segment + feature_norm + wd 1e-3 + mirror (default)"] = DEFAULT
 
 
+def _fit(ds, voxnet, s: FinetuneSettings, split: SceneSplit, seeds: int, b: float) -> dict:
+    """``seeds`` fits of one setting on one split (only the new layers' initialization and the batch order
+    change with the seed): mean and range of the best validation loss, the test error and its ratio."""
+    val, test, epochs = [], [], []
+    for k in range(seeds):
+        _, h = _train_one("frozen", ds, voxnet, dataclasses.replace(s, seed=s.seed + k), split, s.epochs, s.patience,
+                          progress=False)  # fmt: skip
+        val.append(float(h["best_val_loss"]))
+        test.append(float(h["test_error_m"]))
+        epochs.append(int(h["epochs_run"]))
+    t = np.asarray(test)
+    return {"best_val_loss": float(np.mean(val)), "val_losses": val, "test_error_m": float(t.mean()),
+            "test_errors_m": test, "ratio": float(t.mean() / b), "ratio_range": [float(t.min() / b), float(t.max() / b)],
+            "epochs_run": epochs}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--seeds", type=int, default=3, help="fits per variant (initialization seeds; default 3)")
     ap.add_argument("--per-scene", default="1,2,3", help="problems per training scene for the second table ('' skips)")
     a = ap.parse_args(argv)
+    if a.seeds < 1:
+        ap.error("--seeds must be >= 1")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
-    default = from_mapping(FinetuneSettings, conf, "finetune")
+    default = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
     ds = load_label_dataset(a.data / "labels" / "train")
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
+    split = scene_split(ds, default.test_fraction, default.val_fraction, default.seed)  # the stage's split
+    b = _baselines(ds, split.train, split.test)["segment_even"]
+    lin = linear_reference(ds, split.train, split.test)
     rows = []
     for name, kw in VARIANTS.items():
-        s = dataclasses.replace(default, ablations=False, **{**BASE, **kw})
         t0 = time.perf_counter()
-        _, r = finetune(ds, voxnet, s, progress=False)
-        b = r["baselines"]["segment_even"]
-        row = {"variant": name, "settings": {**BASE, **kw}, "best_val_loss": r["best_val_loss"],
-               "test_error_m": r["test_error_m"], "segment_even_m": b, "ratio": r["test_error_m"] / b,
-               "linear_start_goal_m": r["reference"]["linear_start_goal"], "epochs_run": r["epochs_run"],
+        row = {"variant": name, "settings": {**BASE, **kw}, "segment_even_m": b, "linear_start_goal_m": lin,
+               **_fit(ds, voxnet, dataclasses.replace(default, **{**BASE, **kw}), split, a.seeds, b),
                "time_s": time.perf_counter() - t0}  # fmt: skip
         rows.append(row)
         print(f"{name:44s} val {row['best_val_loss']:.5f}  test {row['test_error_m']:.4f} m  ratio {row['ratio']:.3f}"
-              f"  ({row['epochs_run']} epochs, {row['time_s']:.0f} s)", flush=True)  # fmt: skip
+              f" ({row['ratio_range'][0]:.3f}-{row['ratio_range'][1]:.3f}; {row['time_s']:.0f} s)", flush=True)  # fmt: skip
     curve = []
-    split = scene_split(ds, default.test_fraction, default.val_fraction, default.seed)
-    gi, s = ds.grid_index, dataclasses.replace(default, ablations=False)
+    gi = ds.grid_index
     for k in [int(v) for v in a.per_scene.split(",") if v.strip()]:
         rng = np.random.default_rng(k)  # the same k problems of each scene whatever else runs
         keep = np.sort(np.concatenate([rng.permutation(split.train[gi[split.train] == sc])[:k]
                                        for sc in np.unique(gi[split.train])]))  # fmt: skip
         t0 = time.perf_counter()
-        _, h = _train_one("frozen", ds, voxnet, s, SceneSplit(keep, split.val, split.test), s.epochs, s.patience,
-                          progress=False)  # fmt: skip
-        curve.append({"per_scene": k, "n_train": int(len(keep)), "best_val_loss": float(min(h["val_loss"])),
-                      "test_error_m": h["test_error_m"], "ratio": h["test_error_m"] / b,
-                      "time_s": time.perf_counter() - t0})  # fmt: skip
-        print(f"{k} per scene ({len(keep)} problems): val {curve[-1]['best_val_loss']:.5f}  "
-              f"test {h['test_error_m']:.4f} m  ratio {curve[-1]['ratio']:.3f}", flush=True)  # fmt: skip
-    out = {"n_train": r["split"]["train"], "n_val": r["split"]["val"], "n_test": r["split"]["test"],
-           "labels_settings_key": ds.meta.get("settings_key"), "rows": rows, "per_scene": curve}  # fmt: skip
+        c = {"per_scene": k, "n_train": int(len(keep)),
+             **_fit(ds, voxnet, default, SceneSplit(keep, split.val, split.test), a.seeds, b),
+             "time_s": time.perf_counter() - t0}  # fmt: skip
+        curve.append(c)
+        print(f"{k} per scene ({len(keep)} problems): val {c['best_val_loss']:.5f}  test {c['test_error_m']:.4f} m  "
+              f"ratio {c['ratio']:.3f} ({c['ratio_range'][0]:.3f}-{c['ratio_range'][1]:.3f})", flush=True)  # fmt: skip
+    out = {"n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
+           "seeds": a.seeds, "labels_settings_key": ds.meta.get("settings_key"), "rows": rows, "per_scene": curve}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_heads.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
         f"# Fine-tuning heads (frozen features; {out['n_train']} train / {out['n_val']} val / {out['n_test']} test problems)",
-        "", "Written by `benchmarks/finetune_heads.py`. Chosen on `val loss`; the test columns are for reading only.", "",
-        "| variant | val loss | test error (m) | / segment_even | start/goal-only fit (m) | epochs |", "|---|---|---|---|---|---|",
+        "", f"Written by `benchmarks/finetune_heads.py --seeds {a.seeds}`: each row is the mean of {a.seeds} fits (new layers "
+        "initialized and batches shuffled by seeds 0, 1, ...; the same split), the range over them in brackets. "
+        "Chosen on `val loss`; the test columns are for reading only.", "",
+        "| variant | val loss | test error (m) | / segment_even | start/goal-only fit (m) |", "|---|---|---|---|---|",
     ]  # fmt: skip
     for row in rows:
-        lines.append(f"| {row['variant']} | {row['best_val_loss']:.5f} | {row['test_error_m']:.4f} | {row['ratio']:.3f} | "
-                     f"{row['linear_start_goal_m']:.4f} | {row['epochs_run']} |")  # fmt: skip
+        lines.append(f"| {row['variant']} | {row['best_val_loss']:.5f} | {row['test_error_m']:.4f} | {row['ratio']:.3f} "
+                     f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] | {row['linear_start_goal_m']:.4f} |")  # fmt: skip
     if curve:
         n_sc = len(np.unique(gi[split.train]))
         lines += ["", f"## The default settings on fewer problems per training scene ({n_sc} scenes)", "",
@@ -108,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                   "|---:|---:|---:|---:|---:|"]  # fmt: skip
         for c in curve:
             lines.append(f"| {c['per_scene']} | {c['n_train']} | {c['best_val_loss']:.5f} | {c['test_error_m']:.4f} | "
-                         f"{c['ratio']:.3f} |")  # fmt: skip
+                         f"{c['ratio']:.3f} [{c['ratio_range'][0]:.3f}, {c['ratio_range'][1]:.3f}] |")  # fmt: skip
         default_row = next((row for row in rows if row["settings"] == {**BASE, **DEFAULT}), None)
         if default_row is not None:
             lines.append(f"| all | {out['n_train']} | {default_row['best_val_loss']:.5f} | "
