@@ -167,7 +167,7 @@ evaluate:
   p_goal: 0.2
   p_bottleneck: 0.4
   sigma: 0.0
-  project_radius: 0.15
+  project_radius: 0.0
   n_random_bottlenecks: 3
   world: sensed
   domain: reach_map

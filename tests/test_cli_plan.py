@@ -121,12 +121,26 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     assert rc == 0, err
     r = json.loads(out.read_text())
     given = [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
-    assert r["planner"] == "b_rrt_star" and r["bottlenecks_given"] == given
-    # points where the tool sphere touches the wall are moved to the nearest free point (project_radius 0.15 m)
-    moved = np.asarray(r["bottlenecks_moved_m"])
-    B = np.asarray(r["bottlenecks"])
+    assert r["planner"] == "b_rrt_star" and r["bottlenecks"] == r["bottlenecks_given"] == given
+    assert r["bottlenecks_moved_m"] == [0.0, 0.0, 0.0]  # project_radius 0 by default: the points as given
+    assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
+
+
+def test_plan_scene_moves_bottlenecks_out_of_obstacles_when_asked():
+    from brrt.planning.pipeline import plan_scene
+
+    start, goal = [float(v) for v in START.split(",")], [float(v) for v in GOAL.split(",")]
+    given = [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
+    r = plan_scene(wall_with_hole(), start, goal, planner="b_rrt_star", bottlenecks=given, seed=0,
+                   sampler_settings={"project_radius": 0.15}, smooth=False, joint_path_enabled=False,
+                   arm_check=False)  # fmt: skip
+    moved, B = np.asarray(r["bottlenecks_moved_m"]), np.asarray(r["bottlenecks"])
+    assert r["bottlenecks_given"] == given and r["sampler_settings"]["project_radius"] == 0.15
     assert np.allclose(np.linalg.norm(B - np.asarray(given), axis=1), moved, atol=1e-6)
-    assert moved[1] > 0 and SceneChecker(wall_with_hole(), 0.05).points_free(B).all()
+    # the first point is the hole's centre (free); the other two lie 4 cm from the wall's faces at the hole's
+    # edge, inside the tool radius (5 cm): moved
+    assert moved[0] == 0.0 and moved[1] > 0 and moved[2] > 0
+    assert SceneChecker(wall_with_hole(), 0.05).points_free(B).all()
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
 
 

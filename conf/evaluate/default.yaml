@@ -11,8 +11,9 @@ rrt_p_goal: 0.1            # the RRT* baseline's goal bias (the paper: 10 %); al
 p_goal: 0.2                # b-RRT*: P(goal sample)        (the paper's Algorithm 2: 0.2; its code: 0.3)
 p_bottleneck: 0.4          # b-RRT*: P(bottleneck sample)  (the paper: 0.4; its code: 0.5)
 sigma: 0.0                 # b-RRT*: Gaussian noise on bottleneck samples, m (0: the points themselves)
-project_radius: 0.15       # b-RRT*: a point inside an obstacle (of the planner's map) moves to the nearest free
-                           # point within this distance, m, before planning (0: the points as given, the paper)
+project_radius: 0.0        # b-RRT*: > 0 moves a point inside an obstacle (of the planner's map) to the nearest
+                           # free point within this distance, m, before planning; 0: the points as given (the paper).
+                           # 0.15 measured worse on elongated_human (README, evaluate), so it is off
 n_random_bottlenecks: 3    # the random control's points per run
 world: sensed              # sensed (tool sphere vs the scene's octree.bt, as in the paper) | geometry (exact obstacles)
 domain: reach_map          # reach_map (data/reachability/reach_map.npz) | workspace_box (the scene's box; tests)

@@ -103,7 +103,7 @@ class EvaluateSettings:
     p_goal: float = 0.2
     p_bottleneck: float = 0.4
     sigma: float = 0.0
-    project_radius: float = 0.15
+    project_radius: float = 0.0
     n_random_bottlenecks: int = 3
     world: Literal["sensed", "geometry"] = "sensed"
     domain: Literal["reach_map", "workspace_box"] = "reach_map"
