@@ -122,8 +122,16 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     r = json.loads(out.read_text())
     given = [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
     assert r["planner"] == "b_rrt_star" and r["bottlenecks"] == r["bottlenecks_given"] == given
-    assert r["bottlenecks_moved_m"] == [0.0, 0.0, 0.0]  # project_radius 0 by default: the points as given
+    assert r["bottlenecks_moved_m"] == [0.0, 0.0, 0.0]  # --project-radius 0 by default: the points as given
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
+
+    out = tmp_path / "p.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+                     "--bottlenecks", "0.45,0,0.4; 0.40,0.1,0.35;0.5,0.1,0.45", "--project-radius", "0.15",
+                     "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    p = json.loads(out.read_text())
+    assert p["bottlenecks_given"] == given and p["bottlenecks_moved_m"][0] == 0.0 and min(p["bottlenecks_moved_m"][1:]) > 0
 
 
 def test_plan_scene_moves_bottlenecks_out_of_obstacles_when_asked():
@@ -164,6 +172,7 @@ def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys):
         (["--tool-radius", "0"], "--tool-radius"),
         (["--tool-radius", "-0.1"], "--tool-radius"),
         (["--step", "0"], "--step"),
+        (["--planner", "b_rrt_star", "--bottlenecks", "0.4,0.1,0.35", "--project-radius", "-1"], "--project-radius"),
         (["--time-limit", "-1"], "--time-limit"),
         (["--planner", "prm"], "unknown planner"),
         (["--planner", "b_rrt_star"], "--bottlenecks"),

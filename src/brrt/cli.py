@@ -2,7 +2,7 @@
 
     brrt sense SCENE --out DIR [--seed N] [--robot NAME]
     brrt plan SCENE --start X,Y,Z --goal X,Y,Z [--planner rrt_star|b_rrt_star] [--bottlenecks "X,Y,Z;..."]
-              [--seed N] [--time-limit S] [--step D] [--tool-radius R] [--world geometry|sensed]
+              [--project-radius R] [--seed N] [--time-limit S] [--step D] [--tool-radius R] [--world geometry|sensed]
               [--robot NAME] [--reach-map PATH] [--mcap FILE] [--rrd FILE] [--model CKPT] --out result.json
     brrt predict SCENE --start X,Y,Z --goal X,Y,Z --model CKPT [--seed N] [--robot NAME] [--camera-yaw DEG|auto]
               --out bottlenecks.json
@@ -162,6 +162,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     for name, value in (("--time-limit", time_limit), ("--step", step)):
         if value <= 0:
             raise BrrtInputError(f"{name}: must be positive, got {value:g}")
+    project = parse_number(args.project_radius, "--project-radius")
+    if project < 0:
+        raise BrrtInputError(f"--project-radius: must be >= 0, got {project:g}")
     radius = None
     if args.tool_radius is not None:
         radius = parse_number(args.tool_radius, "--tool-radius")
@@ -253,6 +256,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result = plan_scene(
         world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
         step=step, tool_radius=radius, robot=robot, domain=domain, keep_tree=want_logs,
+        sampler_settings={"project_radius": project} if args.planner == "b_rrt_star" else None,
     )  # fmt: skip
     tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
     if args.reach_map is not None:
@@ -359,6 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planner", default="rrt_star", metavar="rrt_star|b_rrt_star", help="default rrt_star")
     p.add_argument("--bottlenecks", default=None, metavar='"X,Y,Z;X,Y,Z;..."',
                    help="bottleneck points for b_rrt_star (required there)")
+    p.add_argument("--project-radius", default="0", metavar="R",
+                   help="b_rrt_star: move bottleneck points inside an obstacle to the nearest free point within R m "
+                        "first (default 0: the points as given, the paper's algorithm)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="planner seed (and sensor-noise seed for --world sensed)")
     p.add_argument("--time-limit", default="10", metavar="S", help="search budget in seconds (default 10)")
     p.add_argument("--step", default="0.05", metavar="D", help="RRT* extension step in m (default 0.05)")
