@@ -151,18 +151,17 @@ class BottleneckSettings:
     p_goal:        probability of sampling the goal.
     p_bottleneck:  probability of sampling one of the bottleneck points (chosen uniformly).
     sigma:         std-dev (m) of isotropic Gaussian noise added to a bottleneck sample (0: the point itself).
-    project_radius: > 0: a bottleneck point where the tool sphere collides (a prediction inside an obstacle) is
-                   moved to the nearest free point of the planner's own map within this distance, m, before
-                   planning (:func:`brrt.planning.samplers.project_to_free`); one with no free point that near is
-                   kept. 0 (the default, the paper's algorithm) keeps every point as given: 0.15 m made learned
-                   b-RRT*'s trees larger on elongated_human (-8 % against RRT* instead of -23 %, 2026-12-17).
+    project_radius: a bottleneck point where the tool sphere collides (a prediction inside an obstacle) is moved
+                   to the nearest free point of the planner's own map within this distance, m, before planning
+                   (:func:`brrt.planning.samplers.project_to_free`); one with no free point that near is kept.
+                   0 keeps every point as given (the paper's algorithm).
     The remaining ``1 - p_goal - p_bottleneck`` is uniform in the domain.
     """
 
     p_goal: float = 0.2
     p_bottleneck: float = 0.4
     sigma: float = 0.0
-    project_radius: float = 0.0
+    project_radius: float = 0.15
 
     def __post_init__(self) -> None:
         n = type(self).__name__
