@@ -48,10 +48,7 @@ VARIANTS: dict[str, dict] = {
     "problem + segment + feature_norm + mirror": {"frame": "problem", "output_offset": "segment",
                                                    "feature_norm": True, "mirror_augment": True},  # fmt: skip
 }
-# conf/finetune/default.yaml (since 2026-12-17: the mirror row had the lowest validation loss)
-DEFAULT = {"frame": "problem", "output_offset": "segment", "feature_norm": True, "weight_decay": 1e-3,
-           "mirror_augment": True}  # fmt: skip
-VARIANTS["problem + segment + feature_norm + wd 1e-3 + mirror (default)"] = DEFAULT
+DEFAULT_ROW = "the stage's settings (conf/finetune/default.yaml)"  # added in main(), read from the conf
 
 
 def _fit(ds, voxnet, s: FinetuneSettings, split: SceneSplit, seeds: int, b: float) -> dict:
@@ -86,8 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     split = scene_split(ds, default.test_fraction, default.val_fraction, default.seed)  # the stage's split
     b = _baselines(ds, split.train, split.test)["segment_even"]
     lin = linear_reference(ds, split.train, split.test)
+    variants = {**VARIANTS, DEFAULT_ROW: {k: getattr(default, k) for k in BASE}}
     rows = []
-    for name, kw in VARIANTS.items():
+    for name, kw in variants.items():
         t0 = time.perf_counter()
         row = {"variant": name, "settings": {**BASE, **kw}, "segment_even_m": b, "linear_start_goal_m": lin,
                **_fit(ds, voxnet, dataclasses.replace(default, **{**BASE, **kw}), split, a.seeds, b),
@@ -130,10 +128,9 @@ def main(argv: list[str] | None = None) -> int:
         for c in curve:
             lines.append(f"| {c['per_scene']} | {c['n_train']} | {c['best_val_loss']:.5f} | {c['test_error_m']:.4f} | "
                          f"{c['ratio']:.3f} [{c['ratio_range'][0]:.3f}, {c['ratio_range'][1]:.3f}] |")  # fmt: skip
-        default_row = next((row for row in rows if row["settings"] == {**BASE, **DEFAULT}), None)
-        if default_row is not None:
-            lines.append(f"| all | {out['n_train']} | {default_row['best_val_loss']:.5f} | "
-                         f"{default_row['test_error_m']:.4f} | {default_row['ratio']:.3f} |")  # fmt: skip
+        default_row = next(row for row in rows if row["variant"] == DEFAULT_ROW)
+        lines.append(f"| all | {out['n_train']} | {default_row['best_val_loss']:.5f} | "
+                     f"{default_row['test_error_m']:.4f} | {default_row['ratio']:.3f} |")  # fmt: skip
     (a.out / "finetune_heads.md").write_text("\n".join(lines) + "\n")
     return 0
 
