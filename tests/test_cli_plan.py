@@ -123,6 +123,8 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     given = [[0.45, 0, 0.4], [0.4, 0.1, 0.35], [0.5, 0.1, 0.45]]
     assert r["planner"] == "b_rrt_star" and r["bottlenecks"] == r["bottlenecks_given"] == given
     assert r["bottlenecks_moved_m"] == [0.0, 0.0, 0.0]  # --project-radius 0 by default: the points as given
+    # the hole's centre is free; the other two lie within the tool radius of the wall at the hole's edge
+    assert r["bottlenecks_blocked"] == [False, True, True]
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
 
     out = tmp_path / "p.json"

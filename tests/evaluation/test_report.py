@@ -43,6 +43,7 @@ def synthetic_rows(n_problems: int = 4, n_seeds: int = 3) -> list[dict]:
                         "bottleneck_source": "labels" if p == "b_rrt_star_oracle" else None,
                         # learned points: one of three moved 4 cm out of an obstacle in every run
                         "bottlenecks_moved_m": [0.0, 0.04, 0.0] if p == "b_rrt_star_learned" else None,
+                        "bottlenecks_blocked": [False, True, False] if p == "b_rrt_star_learned" else None,
                     })  # fmt: skip
     rows.append({"family": "narrow_circular", "problem": "narrow_circular-x", "scene": "s", "seed_index": 0, "seed": 0,
                  "planner": "rrt_star", "world": "geometry", "valid": False, "solved": False,
@@ -91,12 +92,15 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert lim["planners"]["rrt_star"]["us_per_vertex"] == pytest.approx(1e3, rel=0.15)  # time = tree x 1 ms
     assert lim["planners"]["b_rrt_star_learned"]["points_moved"] == pytest.approx(1 / 3)
     assert lim["planners"]["b_rrt_star_learned"]["median_shift_m"] == pytest.approx(0.04)
-    assert "points_moved" not in lim["planners"]["rrt_star"]
+    assert lim["planners"]["b_rrt_star_learned"]["points_blocked"] == pytest.approx(1 / 3)
+    assert "points_moved" not in lim["planners"]["rrt_star"] and "points_blocked" not in lim["planners"]["rrt_star"]
 
     md = paths["md_path"].read_text()
     assert "## What limits the result" in md
     eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
-    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim and "| 33% (0.040 m) |" in eh_lim
+    # no project_radius in the settings: the points were planned as given; the column is the share inside an obstacle
+    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim and eh_lim.endswith("| 33% |")
+    assert "planned as given" in md and "moved to the nearest free point" not in md
     assert "learned b-RRT* spends 1.5x the collision checks per vertex of RRT*" in md
     for paper in ("-87 %", "-96 %", "-95 %", "-56 %", "-72 %", "-68 %"):
         assert paper in md
@@ -113,6 +117,13 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert {r["family"] for r in recs} == {*FAMILIES, "overall"}
     for name in ("tree_size.png", "planning_time.png"):
         assert (paths["figures_dir"] / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # with projection on, the column is the share moved and the median move
+    meta["settings"] = {**settings, "project_radius": 0.15}
+    write_report(rows, summary, meta, **paths)
+    md = paths["md_path"].read_text()
+    eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
+    assert eh_lim.endswith("| 33% (0.040 m) |") and "within 0.15 m first" in md and "planned as given" not in md
 
 
 def test_verdict_words():

@@ -58,7 +58,8 @@ def test_sampler_probabilities_validated():
         BottleneckSettings(sigma=-0.1)
     with pytest.raises(BrrtInputError, match="project_radius"):
         BottleneckSettings(project_radius=float("nan"))
-    assert BottleneckSettings(project_radius=0).project_radius == 0.0  # 0: the paper's points as given
+    assert BottleneckSettings().project_radius == 0.0  # the default: the paper's points as given
+    assert BottleneckSettings(project_radius=0.15).project_radius == 0.15
 
 
 def test_settings_are_frozen():

@@ -389,6 +389,7 @@ def _base_row(job: Mapping[str, Any], planner: str) -> dict[str, Any]:
         "family": job["family"], "problem": job["id"], "scene": job["scene"], "seed_index": int(job["k"]),
         "seed": int(job["seed"]), "planner": planner, "world": job["settings"]["world"], "valid": True,
         "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None, "bottlenecks_moved_m": None,
+        "bottlenecks_blocked": None,
         "sensed_margin": float(job.get("sensed_margin", 0.0)),
     }  # fmt: skip
 
@@ -457,6 +458,7 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
             dense_smoothed_min_clearance=d_smooth["min_clearance"],
             message=res["message"],
             bottlenecks_moved_m=res["bottlenecks_moved_m"] if kind == "b_rrt_star" else None,
+            bottlenecks_blocked=res["bottlenecks_blocked"] if kind == "b_rrt_star" else None,
             bottleneck_projection_s=res["timings"].get("bottleneck_projection_s", 0.0),
             total_time_s=time.perf_counter() - t0,
             path=raw,

@@ -93,6 +93,9 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
                 "checks_per_vertex": _median_ratio(rs, "collision_checks", "tree_size"),
                 "us_per_vertex": _median_ratio(rs, "planning_time_s", "tree_size", scale=1e6),
             }
+            blocked = [bool(v) for r in rs for v in (r.get("bottlenecks_blocked") or [])]
+            if blocked:  # b-RRT*: the points given inside an obstacle of the planner's map
+                per[p]["points_blocked"] = float(np.mean(blocked))
             moved = [float(v) for r in rs for v in (r.get("bottlenecks_moved_m") or [])]
             if moved:  # b-RRT*: the points moved out of obstacles before planning (project_radius)
                 shifts = [v for v in moved if v > 0]
@@ -103,17 +106,26 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
     return out
 
 
-def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: int) -> list[str]:
+def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: int,
+                     project_radius: float = 0.0) -> list[str]:  # fmt: skip
+    if project_radius > 0:
+        where = (f"Learned points whose tool sphere collides in the planner's map are moved to the nearest free point "
+                 f"within {project_radius:g} m first (`evaluate.project_radius`); the last column is the share of "
+                 "them moved and the median move.")  # fmt: skip
+        last = "learned points moved (median move)"
+    else:
+        where = ("The learned points are planned as given (`evaluate.project_radius` 0, the paper's algorithm); the "
+                 "last column is the share of them where the tool sphere collides in the planner's map (a sample "
+                 "drawn there is rejected).")  # fmt: skip
+        last = "learned points inside an obstacle"
     L = ["## What limits the result", "",
          "Computed from the runs: how much of the oracle's tree reduction over random points the learned points "
          "recover, how many runs end unsolved (at a budget: their time is how fast a planner spends it, not a time "
          "to a path), and what a tree vertex costs (collision checks and planning time per vertex: samples aimed "
-         "at points in or behind obstacles cost checks and add nothing).", "",
-         "Learned points whose tool sphere collides in the planner's map are moved to the nearest free point "
-         "first (`project_radius`); the last column is the share of them moved and the median move.", "",
+         "at points in or behind obstacles cost checks and add nothing).", "", where, "",
          "| family | tree reduction: learned / oracle / random | learned share of the oracle's gain | unsolved: "
          "RRT* / learned | checks per vertex: RRT* / learned / oracle | us per vertex: RRT* / learned | "
-         "learned points moved (median move) |",
+         f"{last} |",
          "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
 
     def f(v: Optional[float], fmt: str) -> str:
@@ -130,9 +142,10 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
             f"{f(get('b_rrt_star_learned', 'checks_per_vertex'), '{:.2f}')} / "
             f"{f(get('b_rrt_star_oracle', 'checks_per_vertex'), '{:.2f}')} | "
             f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / {f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} | "
-            f"{f(get('b_rrt_star_learned', 'points_moved'), '{:.0%}')} "
-            f"({f(get('b_rrt_star_learned', 'median_shift_m'), '{:.3f} m')}) |"
-        )
+            + (f"{f(get('b_rrt_star_learned', 'points_moved'), '{:.0%}')} "
+               f"({f(get('b_rrt_star_learned', 'median_shift_m'), '{:.3f} m')}) |" if project_radius > 0 else
+               f"{f(get('b_rrt_star_learned', 'points_blocked'), '{:.0%}')} |")
+        )  # fmt: skip
     L.append("")
     for fam, d in lim.items():
         words = []
@@ -217,7 +230,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
     L += ["", "OMPL's planners are references: same checker (exact swept-sphere edges unless `ompl_motion=discrete`), "
           "their own random generator; RRTstar stops at its first solution; no arm check (`arm free` –).", ""]  # fmt: skip
     if summary.get("limits"):
-        L += _limits_markdown(summary["limits"], float(s["time_limit_s"]), int(s["max_iterations"]))
+        L += _limits_markdown(summary["limits"], float(s["time_limit_s"]), int(s["max_iterations"]),
+                              float(s.get("project_radius", 0.0) or 0.0))  # fmt: skip
 
     fails = summary["dense_check_failures"]
     L += ["## Independent dense check against the true geometry", ""]

@@ -469,8 +469,6 @@ def export_run(
             world, start, goal, planner=planner, bottlenecks=guide if source else None, seed=int(spec.seed),
             time_limit=settings.time_limit_s, step=settings.step, tool_radius=tool_radius, robot=robot,
             domain=domain, settings={"max_iterations": settings.max_iterations},
-            # b-RRT*: the bottleneck points as given, as the evaluate stage plans them (evaluate.project_radius 0)
-            sampler_settings={"project_radius": 0.0} if planner == "b_rrt_star" else None,
         )  # fmt: skip
     except BrrtInputError as exc:
         error = str(exc)

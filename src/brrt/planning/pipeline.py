@@ -319,9 +319,12 @@ def plan_scene(
     _ik_at(robot, p_goal, R, domain, "goal")
 
     B_given, B_moved, t_project = B, np.zeros(len(B)), 0.0
+    B_blocked = np.zeros(len(B), dtype=bool)
     if planner == "b_rrt_star":
         bs = BottleneckSettings.from_dict(sampler_settings)
         t0 = time.perf_counter()
+        if len(B):  # which points the tool sphere cannot reach (inside an obstacle of the planner's map)
+            B_blocked = ~np.asarray(checker.points_free(B), dtype=bool)
         B, B_moved = project_to_free(B, checker, bs.project_radius, domain=domain, start=p_start, goal=p_goal)
         t_project = time.perf_counter() - t0
         sampler: Any = BottleneckSampler.from_settings(domain, p_goal, B, bs)
@@ -355,6 +358,7 @@ def plan_scene(
         "bottlenecks_used": planner == "b_rrt_star",
         "bottlenecks_given": _rows(B_given),
         "bottlenecks_moved_m": [float(v) for v in B_moved],
+        "bottlenecks_blocked": [bool(v) for v in B_blocked],
         "message": res.message,
         "start": p_start.tolist(),
         "goal": p_goal.tolist(),

@@ -170,6 +170,10 @@ def project_to_free(points: Any, checker: Any, radius: float, *, domain: Any = N
         return b, moved
     radii = np.arange(1, int(np.floor(radius / shell + 1e-9)) + 1) * shell
     offsets = (radii[:, None, None] * _sphere_directions(int(directions))[None]).reshape(-1, 3)
+    segment = None
+    if start is not None and goal is not None:
+        s0, g0 = np.asarray(start, dtype=np.float64).reshape(3), np.asarray(goal, dtype=np.float64).reshape(3)
+        segment = (s0, g0 - s0)
     for i in np.nonzero(bad)[0]:
         cand = b[i] + offsets
         ok = np.asarray(checker.points_free(cand), dtype=bool)
@@ -180,9 +184,8 @@ def project_to_free(points: Any, checker: Any, radius: float, *, domain: Any = N
         first_shell = int(np.nonzero(ok)[0][0]) // int(directions)
         sel = np.nonzero(ok[first_shell * directions : (first_shell + 1) * directions])[0] + first_shell * directions
         j = int(sel[0])
-        if start is not None and goal is not None:
-            s0, g0 = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
-            d = g0 - s0
+        if segment is not None:
+            s0, d = segment
             t = np.clip((cand[sel] - s0) @ d / max(float(d @ d), 1e-12), 0.0, 1.0)
             j = int(sel[np.argmin(np.linalg.norm(cand[sel] - (s0 + t[:, None] * d), axis=1))])
         moved[i] = float(np.linalg.norm(cand[j] - b[i]))

@@ -154,14 +154,14 @@ class BottleneckSettings:
     project_radius: a bottleneck point where the tool sphere collides (a prediction inside an obstacle) is moved
                    to the nearest free point of the planner's own map within this distance, m, before planning
                    (:func:`brrt.planning.samplers.project_to_free`); one with no free point that near is kept.
-                   0 keeps every point as given (the paper's algorithm).
+                   0 (the default) keeps every point as given (the paper's algorithm).
     The remaining ``1 - p_goal - p_bottleneck`` is uniform in the domain.
     """
 
     p_goal: float = 0.2
     p_bottleneck: float = 0.4
     sigma: float = 0.0
-    project_radius: float = 0.15
+    project_radius: float = 0.0
 
     def __post_init__(self) -> None:
         n = type(self).__name__
