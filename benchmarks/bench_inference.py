@@ -1,6 +1,6 @@
 """Time one bottleneck prediction (grid + start + goal -> 3 points) on the CPU; writes ``reports/bench_inference.json``.
 
-    python benchmarks/bench_inference.py [--model data/finetune/model.pt] [--threads 1] [--repeats 200]
+    python benchmarks/bench_inference.py [--model data/finetune/model.pt] [--threads 1,2] [--repeats 200]
                                          [--out reports/bench_inference.json]
 
 Times :meth:`brrt.learning.predict.Predictor.predict` (normalization, the network forward pass in inference
@@ -8,12 +8,18 @@ mode, denormalization) for a single query, the way ``brrt plan --model`` calls i
 included (that is ``brrt sense``'s cost). Without ``--model`` (or when the file is missing) a randomly
 initialised BottleneckNet of the same architecture is timed: the cost does not depend on the weights.
 Target: under 5 ms per query.
+
+``--threads`` is a comma-separated list of torch intra-op thread counts, each timed in turn; the default is one
+thread and every core of the machine. ``brrt plan`` and ``brrt predict`` run with torch's default, every core,
+so the last entry is the latency a user sees; the one-thread figure is the cost when other work holds the
+other cores. The JSON's top-level ``median_ms`` / ``meets_target`` are the last run's (every core by default),
+``runs`` all of them.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import platform
 import statistics
 import time
@@ -40,50 +46,101 @@ def _predictor(model: Path | None):
     return Predictor(net, LabelFrame.from_grid_spec(spec), spec, 3, "random"), "random BottleneckNet (default config)"
 
 
+def _thread_counts(text: str) -> list[int]:
+    try:
+        counts = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        counts = []
+    if not counts or min(counts) < 1:
+        raise SystemExit(f"--threads: a comma-separated list of positive integers, got {text!r}")
+    return counts
+
+
+def _time(predictor, threads: int, repeats: int) -> dict:
+    import torch
+
+    torch.set_num_threads(threads)
+    rng = np.random.default_rng(0)
+    grid = np.where(rng.random((32, 32, 32)) < 0.1, 1.0, -1.0).astype(np.float32)
+    start, goal = np.array([0.3, 0.25, 0.3]), np.array([0.6, -0.25, 0.5])
+    for _ in range(20):  # warm-up (first calls allocate, oneDNN builds its kernels)
+        predictor.predict(grid, start, goal)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        predictor.predict(grid, start, goal)
+        times.append((time.perf_counter() - t0) * 1000.0)
+    times.sort()
+    median = statistics.median(times)
+    return {"threads": threads, "median_ms": median, "p90_ms": times[int(0.9 * (len(times) - 1))],
+            "min_ms": times[0], "meets_target": median < TARGET_MS}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", type=Path, default=Path("data/finetune/model.pt"))
-    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
+    ap.add_argument("--threads", default=f"1,{os.cpu_count() or 1}",
+                    help="comma-separated torch intra-op thread counts (default: 1 and every core)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--out", type=Path, default=Path("reports/bench_inference.json"))
     args = ap.parse_args(argv)
+    counts = list(dict.fromkeys(_thread_counts(args.threads)))
+    if args.repeats < 1:
+        raise SystemExit("--repeats: at least 1")
 
     import torch
 
     from brrt.atomic import atomic_write_json
 
-    torch.set_num_threads(args.threads)
     predictor, source = _predictor(args.model)
-    rng = np.random.default_rng(0)
-    grid = np.where(rng.random((32, 32, 32)) < 0.1, 1.0, -1.0).astype(np.float32)
-    start, goal = np.array([0.3, 0.25, 0.3]), np.array([0.6, -0.25, 0.5])
-    for _ in range(10):  # warm-up (first calls allocate)
-        predictor.predict(grid, start, goal)
-    times = []
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        predictor.predict(grid, start, goal)
-        times.append((time.perf_counter() - t0) * 1000.0)
-    times.sort()
+    runs = []
+    for n in counts:
+        runs.append(_time(predictor, n, args.repeats))
+        r = runs[-1]
+        print(f"{n} thread(s): median {r['median_ms']:.2f} ms, p90 {r['p90_ms']:.2f} ms per query "
+              f"(target < {TARGET_MS} ms)")  # fmt: skip
+    last = runs[-1]
     result = {
         "what": "Predictor.predict: one query (normalize, BottleneckNet forward, denormalize), CPU",
         "model": source,
         "params": predictor.model.param_count(),
-        "threads": args.threads,
+        "threads": last["threads"],
         "repeats": args.repeats,
-        "median_ms": statistics.median(times),
-        "p90_ms": times[int(0.9 * (len(times) - 1))],
-        "min_ms": times[0],
+        "median_ms": last["median_ms"],
+        "p90_ms": last["p90_ms"],
+        "min_ms": last["min_ms"],
         "target_ms": TARGET_MS,
-        "meets_target": statistics.median(times) < TARGET_MS,
+        "meets_target": last["meets_target"],
+        "runs": runs,
+        "cpu_count": os.cpu_count(),
+        "cpu_flags_avx512": _has_avx512(),
         "torch": torch.__version__,
         "machine": platform.machine(),
-        "processor": platform.processor() or platform.machine(),
+        "processor": _cpu_name() or platform.processor() or platform.machine(),
     }
     atomic_write_json(args.out, result)
-    print(f"{args.out}: median {result['median_ms']:.2f} ms, p90 {result['p90_ms']:.2f} ms per query "
-          f"({args.threads} thread(s); target < {TARGET_MS} ms)")  # fmt: skip
+    print(f"{args.out}: written (top level: the {last['threads']}-thread run)")
     return result
+
+
+def _cpu_info() -> str:
+    try:
+        return Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return ""
+
+
+def _cpu_name() -> str:
+    for line in _cpu_info().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return ""
+
+
+def _has_avx512() -> bool | None:
+    """Whether the CPU reports AVX-512 (oneDNN's fastest float32 kernels); None where /proc/cpuinfo is missing."""
+    info = _cpu_info()
+    return ("avx512f" in info) if info else None
 
 
 if __name__ == "__main__":

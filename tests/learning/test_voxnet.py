@@ -168,3 +168,44 @@ def test_inference_convolutions_match_the_training_path_and_problem_grid_matches
                                     align_corners=False)  # fmt: skip
     assert torch.allclose(problem_grid(g, cond), ref, atol=1e-4)
     assert not torch.allclose(problem_grid(g, cond), g, atol=1e-2)  # and it is a real resampling
+
+
+def test_problem_grid_of_one_grid_is_the_same_whatever_the_thread_count():
+    from brrt.learning.voxnet import _sample_chunks, problem_grid
+
+    torch.manual_seed(4)
+    g = torch.rand(2, 1, 32, 32, 32) * 2 - 1
+    cond = torch.rand(2, 6) * 1.6 - 0.8
+    prev = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        assert _sample_chunks(g[:1], 32) == 1
+        one = [problem_grid(g[i : i + 1], cond[i : i + 1]) for i in range(2)]
+        torch.set_num_threads(4)
+        assert _sample_chunks(g[:1], 32) == 4 and _sample_chunks(g, 32) == 1 and _sample_chunks(g[:1], 30) == 2
+        many = [problem_grid(g[i : i + 1], cond[i : i + 1]) for i in range(2)]  # sampled in 4 slabs
+        batch = problem_grid(g, cond)  # a batch: one call
+    finally:
+        torch.set_num_threads(prev)
+    for i in range(2):
+        assert many[i].shape == (1, 1, 32, 32, 32)
+        assert torch.equal(one[i], many[i]) and torch.equal(one[i], batch[i : i + 1])
+    assert not torch.equal(one[0], one[1])
+
+
+def test_conv_weights_are_channels_last_and_load_from_either_layout():
+    torch.manual_seed(5)
+    net = VoxNet().eval()
+    conv = [m for m in net.features if isinstance(m, torch.nn.Conv3d)]
+    assert all(m.weight.is_contiguous(memory_format=torch.channels_last_3d) for m in conv)
+    x = torch.rand(2, 1, 32, 32, 32) * 2 - 1
+    with torch.no_grad():
+        ref = net(x)
+    # a state dict saved in the standard (NCDHW) layout loads into the same network, values unchanged
+    state = {k: v.contiguous() for k, v in net.state_dict().items()}
+    assert not state["features.3.weight"].is_contiguous(memory_format=torch.channels_last_3d)
+    other = VoxNet().eval()
+    other.load_state_dict(state)
+    assert conv[1].weight.stride() == [m for m in other.features if isinstance(m, torch.nn.Conv3d)][1].weight.stride()
+    with torch.no_grad():
+        assert torch.equal(other(x), ref)

@@ -107,6 +107,22 @@ def test_project_to_free_prefers_the_side_of_the_start_goal_segment_and_keeps_ho
     assert np.array_equal(kept, [[0.0, 0.0, 0.0]]) and zero[0] == 0.0
 
 
+def test_project_to_free_takes_the_callers_blocked_flags_and_checks_their_length():
+    from brrt.planning.samplers import project_to_free
+
+    checker = _ball_checker()
+    pts = np.array([[0.05, 0.0, 0.0], [0.3, 0.0, 0.0]])
+    blocked = ~np.asarray(checker.points_free(pts), dtype=bool)
+    ref, ref_moved = project_to_free(pts, checker, 0.2)
+    out, moved = project_to_free(pts, checker, 0.2, blocked=blocked)
+    assert np.array_equal(out, ref) and np.array_equal(moved, ref_moved) and moved[0] > 0
+    # the flags decide which points are searched: a point flagged free is left where it is
+    kept, none = project_to_free(pts, checker, 0.2, blocked=[False, False])
+    assert np.array_equal(kept, pts) and not none.any()
+    with pytest.raises(ValueError, match="2 points"):
+        project_to_free(pts, checker, 0.2, blocked=[True])
+
+
 def test_project_to_free_stays_in_the_domain():
     from brrt.planning.samplers import project_to_free
 

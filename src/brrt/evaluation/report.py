@@ -106,6 +106,11 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
     return out
 
 
+def _fmt(v: Optional[float], fmt: str) -> str:
+    """A number in ``fmt``, or a dash where there is none."""
+    return "–" if v is None else fmt.format(v)
+
+
 def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: int,
                      project_radius: float = 0.0) -> list[str]:  # fmt: skip
     if project_radius > 0:
@@ -113,11 +118,18 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
                  f"within {project_radius:g} m first (`evaluate.project_radius`); the last column is the share of "
                  "them moved and the median move.")  # fmt: skip
         last = "learned points moved (median move)"
+
+        def last_cell(get: Any) -> str:
+            return (f"{_fmt(get('b_rrt_star_learned', 'points_moved'), '{:.0%}')} "
+                    f"({_fmt(get('b_rrt_star_learned', 'median_shift_m'), '{:.3f} m')})")  # fmt: skip
     else:
         where = ("The learned points are planned as given (`evaluate.project_radius` 0, the paper's algorithm); the "
                  "last column is the share of them where the tool sphere collides in the planner's map (a sample "
                  "drawn there is rejected).")  # fmt: skip
         last = "learned points inside an obstacle"
+
+        def last_cell(get: Any) -> str:
+            return _fmt(get("b_rrt_star_learned", "points_blocked"), "{:.0%}")
     L = ["## What limits the result", "",
          "Computed from the runs: how much of the oracle's tree reduction over random points the learned points "
          "recover, how many runs end unsolved (at a budget: their time is how fast a planner spends it, not a time "
@@ -128,9 +140,7 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
          f"{last} |",
          "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
 
-    def f(v: Optional[float], fmt: str) -> str:
-        return "–" if v is None else fmt.format(v)
-
+    f = _fmt
     for fam, d in lim.items():
         t, pl = d["tree_reduction"], d["planners"]
         get = lambda p, k: (pl.get(p) or {}).get(k)  # noqa: E731
@@ -142,9 +152,7 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
             f"{f(get('b_rrt_star_learned', 'checks_per_vertex'), '{:.2f}')} / "
             f"{f(get('b_rrt_star_oracle', 'checks_per_vertex'), '{:.2f}')} | "
             f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / {f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} | "
-            + (f"{f(get('b_rrt_star_learned', 'points_moved'), '{:.0%}')} "
-               f"({f(get('b_rrt_star_learned', 'median_shift_m'), '{:.3f} m')}) |" if project_radius > 0 else
-               f"{f(get('b_rrt_star_learned', 'points_blocked'), '{:.0%}')} |")
+            f"{last_cell(get)} |"
         )  # fmt: skip
     L.append("")
     for fam, d in lim.items():

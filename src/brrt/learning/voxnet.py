@@ -106,6 +106,13 @@ def _hidden_activation(config: VoxNetConfig) -> nn.Module:
 
 
 def _features(config: VoxNetConfig) -> nn.Sequential:
+    """The convolutional features, their weights laid out channels-last (NDHWC).
+
+    On the CPU oneDNN runs channels-last 3-D convolutions faster than NCDHW ones: a VoxNet training step
+    (batch 64) takes about 0.7 times as long, one inference forward pass about 0.9 times (2-core AMD EPYC,
+    2026-12-18). The weights are initialised first and then re-laid out, so their values do not depend on
+    the layout; ``state_dict`` round trips keep the values whatever the layout of the tensors loaded.
+    """
     return nn.Sequential(
         nn.Conv3d(1, config.conv1_filters, config.conv1_kernel, stride=config.conv1_stride),
         nn.LeakyReLU(config.leaky_slope),
@@ -114,7 +121,7 @@ def _features(config: VoxNetConfig) -> nn.Sequential:
         nn.LeakyReLU(config.leaky_slope),
         nn.MaxPool3d(config.pool),
         nn.Dropout(config.dropout[1]),
-    )
+    ).to(memory_format=torch.channels_last_3d)
 
 
 class VoxNet(nn.Module):
@@ -185,24 +192,46 @@ def problem_grid(grid: torch.Tensor, cond: torch.Tensor,
     # flip the coordinate order of the origin and of the rotation's rows
     o, r = origin.flip(-1), rot.flip(-2)  # (B, 3), (B, 3 coords, 3 axes)
     ax = [u[None, :, None] * r[:, None, :, k] for k in range(3)]  # (B, n, 3): steps along the problem's x, y, z
-    flow = (o[:, None, None, None, :] + ax[0][:, :, None, None, :] + ax[1][:, None, :, None, :]
-            + ax[2][:, None, None, :, :])  # fmt: skip
+    plane = (o[:, None, :] + ax[0])[:, :, None, :] + ax[1][:, None, :, :]  # (B, n, n, 3): small sums first
+    flow = plane[:, :, :, None, :] + ax[2][:, None, None, :, :]  # one full-size sum
+    k = _sample_chunks(grid, n)
+    if k > 1:  # one grid: grid_sample parallelizes over the batch only, so sample k slabs of the lattice as a batch
+        out = nn.functional.grid_sample(grid.expand(k, -1, -1, -1, -1), flow.reshape(k, n // k, n, n, 3),
+                                        mode="bilinear", padding_mode="zeros", align_corners=False)  # fmt: skip
+        return out.transpose(0, 1).reshape(1, grid.shape[1], n, n, n)
     return nn.functional.grid_sample(grid, flow, mode="bilinear", padding_mode="zeros", align_corners=False)
 
 
+def _sample_chunks(grid: torch.Tensor, n: int) -> int:
+    """How many slabs :func:`problem_grid` samples one CPU grid in: the largest power of two that is at most
+    torch's thread count and divides ``n`` (1 for a batch, another device or one thread). Every output value is
+    computed by the same trilinear formula either way, so the result is identical."""
+    if grid.shape[0] != 1 or grid.device.type != "cpu":
+        return 1
+    k, threads = 1, torch.get_num_threads()
+    while 2 * k <= threads and n % (2 * k) == 0:
+        k *= 2
+    return k
+
+
 def _run_features(features: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
-    """``features(x)``; without autograd, in eval mode, on a CPU, each Conv3d calls oneDNN directly.
+    """``features(x)`` on a channels-last input; without autograd, in eval mode, on a CPU, each Conv3d calls
+    oneDNN directly.
 
     torch's Conv3d dispatch picks a slow kernel for a single 32³ grid (5 ms against 1.2 ms for VoxNet's second
     convolution on one core); ``torch.mkldnn_convolution`` computes the same convolution (to rounding).
-    Training (autograd on) and other devices take the ordinary path.
+    Training (autograd on) and other devices take the ordinary path. The input is laid out like the weights
+    (channels-last, see :func:`_features`); the output's values and shape do not depend on the layout.
     """
+    x = x.contiguous(memory_format=torch.channels_last_3d)
     if (torch.is_grad_enabled() or features.training or x.device.type != "cpu" or x.dtype != torch.float32
             or not torch.backends.mkldnn.is_available()):  # fmt: skip
         return features(x)
     for m in features:
         if isinstance(m, nn.Conv3d) and m.padding_mode == "zeros" and not isinstance(m.padding, str):
-            x = torch.mkldnn_convolution(x.contiguous(), m.weight, m.bias, m.padding, m.stride, m.dilation, m.groups)
+            w = m.weight.contiguous(memory_format=torch.channels_last_3d)  # a no-op unless reloaded otherwise
+            x = torch.mkldnn_convolution(x.contiguous(memory_format=torch.channels_last_3d), w, m.bias, m.padding,
+                                         m.stride, m.dilation, m.groups)  # fmt: skip
         else:
             x = m(x)
     return x
@@ -322,7 +351,7 @@ class BottleneckNet(nn.Module):
             origin, rot = self.frame_of(c) if frame is None else (frame[0].to(c.dtype), frame[1].to(c.dtype))
             q = out.reshape(len(out), -1, 3)
             base = off.reshape(q.shape) if off is not None else origin[:, None, :].expand_as(q)
-            return (base + torch.einsum("bij,bkj->bki", rot, q)).reshape(len(out), -1)
+            return (base + q @ rot.transpose(1, 2)).reshape(len(out), -1)  # row k: rot @ q[k]
         return out if off is None else out + off
 
     def warp(self, grid: torch.Tensor, cond: torch.Tensor,

@@ -322,10 +322,11 @@ def plan_scene(
     B_blocked = np.zeros(len(B), dtype=bool)
     if planner == "b_rrt_star":
         bs = BottleneckSettings.from_dict(sampler_settings)
-        t0 = time.perf_counter()
         if len(B):  # which points the tool sphere cannot reach (inside an obstacle of the planner's map)
             B_blocked = ~np.asarray(checker.points_free(B), dtype=bool)
-        B, B_moved = project_to_free(B, checker, bs.project_radius, domain=domain, start=p_start, goal=p_goal)
+        t0 = time.perf_counter()
+        B, B_moved = project_to_free(B, checker, bs.project_radius, domain=domain, start=p_start, goal=p_goal,
+                                     blocked=B_blocked)  # fmt: skip
         t_project = time.perf_counter() - t0
         sampler: Any = BottleneckSampler.from_settings(domain, p_goal, B, bs)
         sampler_cfg = bs.to_dict()

@@ -152,20 +152,27 @@ def _sphere_directions(n: int) -> np.ndarray:
 
 
 def project_to_free(points: Any, checker: Any, radius: float, *, domain: Any = None, start: Any = None,
-                    goal: Any = None, shell: float = 0.01, directions: int = 64) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                    goal: Any = None, shell: float = 0.01, directions: int = 64,
+                    blocked: Any = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Move each point where the tool sphere collides to the nearest free point within ``radius`` (m).
 
     The search is on shells ``shell, 2 shell, ...`` m around the point, ``directions`` evenly spread points each
     (one batched ``checker.points_free`` call for all of them); the first shell with a free point that lies in
     ``domain`` (when it has ``contains``) wins, and of its free points the one nearest the start-goal segment
     (when given; a bottleneck lies between them), else the first. A point with no free candidate is kept as it
-    is. Returns ``(points (K, 3), moved (K,) distances in m, 0 for the points left alone)``.
+    is. ``blocked`` (K,): which points collide, when the caller has checked already (else checked here).
+    Returns ``(points (K, 3), moved (K,) distances in m, 0 for the points left alone)``.
     """
     b = np.array(points, dtype=np.float64).reshape(-1, 3)
     moved = np.zeros(len(b))
     if len(b) == 0 or not radius > 0:
         return b, moved
-    bad = ~np.asarray(checker.points_free(b), dtype=bool)
+    if blocked is None:
+        bad = ~np.asarray(checker.points_free(b), dtype=bool)
+    else:
+        bad = np.asarray(blocked, dtype=bool).reshape(-1)
+        if bad.shape != (len(b),):
+            raise ValueError(f"project_to_free: blocked has {bad.size} flags for {len(b)} points")
     if not bad.any():
         return b, moved
     radii = np.arange(1, int(np.floor(radius / shell + 1e-9)) + 1) * shell
