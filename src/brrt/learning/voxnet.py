@@ -109,7 +109,7 @@ def _features(config: VoxNetConfig) -> nn.Sequential:
     """The convolutional features, their weights laid out channels-last (NDHWC).
 
     On the CPU oneDNN runs channels-last 3-D convolutions faster than NCDHW ones: a VoxNet training step
-    (batch 64) takes about 0.7 times as long, one inference forward pass about 0.9 times (2-core AMD EPYC,
+    (batch 32) takes about 0.7 times as long, one inference forward pass about 0.9 times (2-core AMD EPYC,
     2026-12-18). The weights are initialised first and then re-laid out, so their values do not depend on
     the layout; ``state_dict`` round trips keep the values whatever the layout of the tensors loaded.
     """
