@@ -247,6 +247,7 @@ stages:
       - finetune.ablations
       - finetune.ablation_epochs
       - finetune.ablation_patience
+      - finetune.ablation_mirror_augment
       - finetune.output_offset
       - finetune.feature_norm
       - finetune.mirror_augment

@@ -138,8 +138,9 @@ finetune:
   threads: 2
   device: cpu
   ablations: true
-  ablation_epochs: 40
+  ablation_epochs: 25
   ablation_patience: 10
+  ablation_mirror_augment: false
   small_n: 200
   output_offset: segment
   feature_norm: true

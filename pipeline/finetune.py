@@ -17,7 +17,6 @@ BottleneckNet with frozen convolutions (``brrt.learning.finetune``); runs the ab
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import logging
 import time
@@ -82,7 +81,7 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
 
     from brrt.labelling.dataset import load_label_dataset
     from brrt.learning.checkpoint import save_checkpoint
-    from brrt.learning.finetune import PAPER_PARAMS, FinetuneSettings, finetune, run_ablations
+    from brrt.learning.finetune import PAPER_PARAMS, FinetuneSettings, finetune, fit_settings, run_ablations
     from brrt.learning.train import resolve_device
 
     if "finetune" not in cfg:
@@ -135,7 +134,7 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         "n_labels": ds.n_labels,
         "inputs": "start xyz, goal xyz in the label frame (x_n = (x - centre) / half_extent)",
         "outputs": "n_labels bottleneck points xyz, ordered start to goal, in the label frame",
-        "finetune": dataclasses.asdict(s),
+        "finetune": fit_settings(s),
         "test_error_m": res["test_error_m"],
         "baselines": res["baselines"],
         "labels_settings_key": ds.meta.get("settings_key"),

@@ -16,8 +16,9 @@ seed: 0
 threads: 2                 # torch intra-op threads
 device: cpu                # cpu | cuda | cuda:N (an error where CUDA is missing, never a silent fallback)
 ablations: true            # also scratch / frozen / tune_all, on the full pool and on small_n problems
-ablation_epochs: 40        # epoch cap of the scratch and tune_all ablations (they train every conv: slow on a CPU)
+ablation_epochs: 25        # epoch cap of the scratch and tune_all ablations (they train every conv: slow on a CPU)
 ablation_patience: 10
+ablation_mirror_augment: false  # the ablations (all three modes alike) train without the mirror images: half the cost
 small_n: 200               # the paper's dataset size
 output_offset: segment     # none | segment: the 9 outputs are offsets from the 1/4, 1/2, 3/4 points of the start-goal
                            # segment (a fixed skip connection; same function class, an easier start)

@@ -4,6 +4,7 @@ beats the midpoint baseline, and the stage writes a checkpoint that predicts by 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -16,7 +17,7 @@ from brrt.config import from_mapping
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.dataset import LabelEntry, LabelFrame, build_label_dataset, save_label_dataset
-from brrt.learning.checkpoint import save_checkpoint
+from brrt.learning.checkpoint import load_checkpoint, save_checkpoint
 from brrt.learning.finetune import (
     FinetuneSettings,
     build_model,
@@ -203,7 +204,10 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
     assert report["n_train"] + report["n_val"] + report["n_test"] == len(ds)
     ab = report["ablations"]
     assert set(ab) == {f"{m}_{n}" for m in ("scratch", "frozen", "tune_all") for n in ("full", "40")}
-    assert ab["frozen_full"]["test_error_m"] == report["test_error_m"]  # the main run, not trained twice
+    # the conf's main fit is mirror-augmented and its ablations are not: frozen_full is a fit of its own
+    assert all(v["mirror_augment"] is False for v in ab.values())
+    assert ab["frozen_full"]["n_train"] == report["n_train"]
+    assert ab["frozen_full"]["test_error_m"] != report["test_error_m"]
     assert ab["frozen_40"]["n_train"] + ab["frozen_40"]["n_val"] == 40
     assert ab["tune_all_full"]["trainable_params"] == report["params"] > ab["frozen_40"]["trainable_params"]
     assert ab["scratch_40"]["pretrained"] is False and ab["tune_all_40"]["epochs_run"] <= 2
@@ -215,6 +219,8 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
 
     # the checkpoint carries the normalization: predictions in metres with nothing else
     p = load_predictor(tmp_path / "data" / "finetune" / "model.pt")
+    _, _, extra = load_checkpoint(tmp_path / "data" / "finetune" / "model.pt")
+    assert extra["finetune"]["mirror_augment"] is True and "ablation_epochs" not in extra["finetune"]
     assert p.frame == ds.frame and p.spec == SPEC and p.n_labels == 3
     test = np.arange(len(ds))[:5]
     sg = ds.starts_goals_m()[test]
@@ -227,6 +233,25 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
         p.predict(ds.grid(0), [np.nan, 0, 0], sg[0, 1])
     with pytest.raises(BrrtInputError):
         p.predict(np.zeros((16, 16, 16)), sg[0, 0], sg[0, 1])
+
+
+def test_ablations_reuse_the_main_fit_only_with_the_same_augmentation(ds):
+    from brrt.learning.finetune import ABLATION_KEYS, finetune, fit_settings, run_ablations
+
+    voxnet = tiny_voxnet()
+    s = tiny_settings(epochs=10, patience=5, small_n=40, ablation_epochs=2, ablation_patience=2)
+    _, main = finetune(ds, voxnet, s)
+    same = run_ablations(ds, voxnet, s, main=main, modes=("frozen",))  # neither mirrored: reused
+    assert same["frozen_full"]["test_error_m"] == main["test_error_m"]
+    assert same["frozen_full"]["train_time_s"] == round(main["train_time_s"], 2)
+    other = run_ablations(ds, voxnet, dataclasses.replace(s, ablation_mirror_augment=True), main=main,
+                          modes=("frozen",))  # fmt: skip
+    assert other["frozen_full"]["mirror_augment"] is True and same["frozen_full"]["mirror_augment"] is False
+    assert other["frozen_full"]["test_error_m"] != main["test_error_m"]  # trained again, on the mirrored pool
+    # the checkpoint's settings: every field of the fit, none of the ablations'
+    fs = fit_settings(s)
+    assert set(fs) | set(ABLATION_KEYS) == {f.name for f in dataclasses.fields(FinetuneSettings)}
+    assert not set(fs) & set(ABLATION_KEYS) and fs["epochs"] == 10
 
 
 def test_stage_fails_clearly_without_inputs_or_with_a_wrong_pretrained_checkpoint(ds, tmp_path):

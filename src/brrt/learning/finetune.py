@@ -20,7 +20,8 @@ The procedure (:func:`finetune`):
 
 Ablations (:func:`run_ablations`): ``scratch`` (random convolutions, all layers trained), ``frozen`` (the paper)
 and ``tune_all`` (pretrained, then every layer trained), each on the whole training pool and on a subset of
-``small_n`` problems (whole scenes), all scored on the same test split.
+``small_n`` problems (whole scenes), all scored on the same test split, all with the same augmentation
+(``ablation_mirror_augment``), so the three modes are compared like with like.
 
 Everything is deterministic for a seed on the CPU (:func:`brrt.learning.train.deterministic`).
 """
@@ -62,6 +63,7 @@ __all__ = [
     "linear_reference",
     "finetune",
     "run_ablations",
+    "fit_settings",
     "PAPER_PARAMS",
 ]
 
@@ -99,6 +101,7 @@ class FinetuneSettings:
     output_offset: str = "none"
     feature_norm: bool = False
     mirror_augment: bool = False
+    ablation_mirror_augment: bool = False
     frame: str = "world"
 
     def __post_init__(self) -> None:
@@ -482,10 +485,15 @@ def run_ablations(
     All runs use the test split of :func:`scene_split`; the small runs take whole scenes of the training +
     validation pool and split their own validation scenes. ``ablation_epochs`` / ``ablation_patience`` cap
     the runs that train the convolutions (``scratch``, ``tune_all``); ``frozen`` runs get ``epochs`` /
-    ``patience`` like the main run; ``main`` (the :func:`finetune` result of mode "frozen") is reused as ``frozen_full`` instead of
-    training again. Each entry: ``test_error_m``, ``n_train``, ``n_val``, ``epochs_run``, ``best_epoch``,
-    ``epoch_cap``, ``train_time_s``, ``trainable_params``, ``pretrained``, ``frozen``.
+    ``patience`` like the main run. Every run trains with mirror augmentation iff ``ablation_mirror_augment``
+    (off by default: it doubles the cost of the runs that train the convolutions); ``main`` (the
+    :func:`finetune` result of mode "frozen") is reused as ``frozen_full`` instead of training again when its
+    augmentation is the same. Each entry: ``test_error_m``, ``n_train``, ``n_val``, ``epochs_run``,
+    ``best_epoch``, ``epoch_cap``, ``train_time_s``, ``trainable_params``, ``pretrained``, ``frozen``,
+    ``mirror_augment``.
     """
+    main_ok = s.mirror_augment == s.ablation_mirror_augment
+    s = dataclasses.replace(s, mirror_augment=s.ablation_mirror_augment)
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     pool = np.sort(np.concatenate([split.train, split.val]))
     small = subset_by_scene(ds, pool, s.small_n, s.seed)
@@ -496,7 +504,7 @@ def run_ablations(
     for size, sp in splits.items():
         for mode in modes:
             name = f"{mode}_{size}"
-            if name == "frozen_full" and main is not None and main.get("mode") == "frozen":
+            if name == "frozen_full" and main_ok and main is not None and main.get("mode") == "frozen":
                 h = {"test_error_m": main["test_error_m"], "epochs_run": main["epochs_run"],
                      "best_epoch": main["best_epoch"], "train_time_s": main["train_time_s"]}  # fmt: skip
                 cap, trainable = s.epochs, main["trainable_params"]
@@ -518,6 +526,7 @@ def run_ablations(
                 "trainable_params": int(trainable),
                 "pretrained": mode != "scratch",
                 "frozen": mode == "frozen",
+                "mirror_augment": bool(s.mirror_augment),
             }
             log.info("ablation %s: test error %.4f m (%d problems, %d epochs, %.0f s)", name,
                      out[name]["test_error_m"], len(sp.train), out[name]["epochs_run"], out[name]["train_time_s"])  # fmt: skip
@@ -526,3 +535,12 @@ def run_ablations(
 
 def settings_dict(s: FinetuneSettings) -> dict[str, Any]:
     return dataclasses.asdict(s)
+
+
+ABLATION_KEYS = ("ablations", "ablation_epochs", "ablation_patience", "ablation_mirror_augment", "small_n")
+
+
+def fit_settings(s: FinetuneSettings) -> dict[str, Any]:
+    """The settings of the main fit, without those of the ablations: what a checkpoint records (the ablations'
+    settings do not change the model, so changing them leaves the checkpoint, and what depends on it, as is)."""
+    return {k: v for k, v in dataclasses.asdict(s).items() if k not in ABLATION_KEYS}
