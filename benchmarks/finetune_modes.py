@@ -1,6 +1,6 @@
 """Is the bottleneck prediction multi-modal, and can the grid tell which mode? A K-hypothesis head on the stage's fit.
 
-    .venv/bin/python benchmarks/finetune_modes.py [--k 1,2,3] [--lambdas 0.01,0.1] [--seeds 2]   # after `dvc repro finetune`
+    .venv/bin/python benchmarks/finetune_modes.py [--k 1,2,3] [--lambdas 0.01,0.1] [--seeds 2] [--spread 0.15]
 
 The ``finetune`` stage's network (pretrained VoxNet convolutions frozen, problem frame, segment offsets, feature
 normalization, mirror augmentation: ``conf/finetune/default.yaml``) with its last layer widened to K hypotheses
@@ -45,13 +45,13 @@ from brrt.learning.finetune import (  # noqa: E402
 from brrt.learning.metrics import matched_error  # noqa: E402
 from brrt.learning.train import deterministic  # noqa: E402
 
-EPS = 0.05  # relaxed winner-takes-all: every hypothesis keeps a little of the gradient (no dead hypotheses)
+EPS = 0.05  # relaxed winner-takes-all (default): every hypothesis keeps a little of the gradient (no dead ones)
 
 
 class MultiHead(nn.Module):
     """K hypotheses of the stage's head (problem frame, segment offsets) and a K-way classifier."""
 
-    def __init__(self, net, k: int, seed: int) -> None:
+    def __init__(self, net, k: int, seed: int, spread: float = 0.0) -> None:
         super().__init__()
         c = net.config
         self.net, self.k = net, k
@@ -59,9 +59,16 @@ class MultiHead(nn.Module):
             torch.manual_seed(seed + 1000)
             self.out = nn.Linear(c.fc_hidden + c.cond_dim, 9 * k)
             self.cls = nn.Linear(c.fc_hidden + c.cond_dim, k)
-        # a small spread of the hypotheses' start (else they begin alike and only eps separates them)
+        # a small random spread of the hypotheses' start (else they begin alike and only eps separates them);
+        # with ``spread`` > 0 hypothesis j starts that far (normalized units) to one side of the start-goal
+        # segment, at angle 2 pi j / K in the problem frame's y-z plane (K = 2: left and right)
         with torch.no_grad():
-            self.out.bias.copy_(0.02 * torch.randn(9 * k, generator=torch.Generator().manual_seed(seed)))
+            b = 0.02 * torch.randn(k, 3, 3, generator=torch.Generator().manual_seed(seed))
+            if spread > 0 and k > 1:
+                ang = 2 * torch.pi * torch.arange(k) / k
+                b[:, :, 1] += spread * torch.cos(ang)[:, None]
+                b[:, :, 2] += spread * torch.sin(ang)[:, None]
+            self.out.bias.copy_(b.reshape(-1))
 
     def forward(self, feat: torch.Tensor, cond: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         net = self.net
@@ -77,10 +84,10 @@ class MultiHead(nn.Module):
         return pts.reshape(len(h), self.k, 9), self.cls(h)
 
 
-def _loss(pts: torch.Tensor, logits: torch.Tensor, y: torch.Tensor, lam: float) -> torch.Tensor:
+def _loss(pts: torch.Tensor, logits: torch.Tensor, y: torch.Tensor, lam: float, eps: float = EPS) -> torch.Tensor:
     e = ((pts - y[:, None, :]) ** 2).mean(dim=2)  # (B, K)
     win = e.argmin(dim=1)
-    wta = (1 - EPS) * e.gather(1, win[:, None]).squeeze(1) + EPS * e.mean(dim=1) if e.shape[1] > 1 else e[:, 0]
+    wta = (1 - eps) * e.gather(1, win[:, None]).squeeze(1) + eps * e.mean(dim=1) if e.shape[1] > 1 else e[:, 0]
     ce = nn.functional.cross_entropy(logits, win) if e.shape[1] > 1 else torch.zeros(())
     return wta.mean() + lam * ce
 
@@ -89,11 +96,12 @@ def _top1(pts: torch.Tensor, logits: torch.Tensor) -> torch.Tensor:
     return pts[torch.arange(len(pts)), logits.argmax(dim=1)]
 
 
-def fit_one(k: int, lam: float, seed: int, feats, s: FinetuneSettings, voxnet, stats) -> tuple[MultiHead, dict]:
+def fit_one(k: int, lam: float, seed: int, feats, s: FinetuneSettings, voxnet, stats,
+            spread: float = 0.0, eps: float = EPS) -> tuple[MultiHead, dict]:  # fmt: skip
     net = build_model("frozen", voxnet, s, n_outputs=9, seed=seed)  # the new hidden layer seeded too
     if s.feature_norm:
         net.set_feature_stats(*stats)
-    head = MultiHead(net, k, seed)
+    head = MultiHead(net, k, seed, spread)
     params = [p for p in head.parameters() if p.requires_grad]
     (ftr, ctr, ytr), (fva, cva, yva) = feats["train"], feats["val"]
     best, best_state, since, epochs = float("inf"), None, 0, 0
@@ -105,7 +113,7 @@ def fit_one(k: int, lam: float, seed: int, feats, s: FinetuneSettings, voxnet, s
             perm = torch.randperm(len(ytr), generator=gen)
             for i in range(0, len(perm), s.batch_size):
                 b = perm[i : i + s.batch_size]
-                loss = _loss(*head(ftr[b], ctr[b]), ytr[b], lam)
+                loss = _loss(*head(ftr[b], ctr[b]), ytr[b], lam, eps)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -144,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--k", default="1,2,3", help="hypothesis counts (comma-separated)")
     ap.add_argument("--lambdas", default="0.01,0.1", help="classifier loss weights (comma-separated; K = 1 has none)")
     ap.add_argument("--seeds", type=int, default=2, help="fits per row (seeds of the new layers and batch order)")
+    ap.add_argument("--spread", type=float, default=0.0,
+                    help="start hypothesis j this far to the side of the segment (normalized units; 0: 2 cm noise)")
+    ap.add_argument("--eps", type=float, default=EPS, help=f"relaxed winner-takes-all weight of the losers (default {EPS})")
     a = ap.parse_args(argv)
     ks = [int(v) for v in a.k.split(",") if v.strip()]
     lams = [float(v) for v in a.lambdas.split(",") if v.strip()]
@@ -174,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             fits = []
             for seed in range(a.seeds):
-                head, h = fit_one(k, lam, s.seed + seed, feats, s, voxnet, stats)
+                head, h = fit_one(k, lam, s.seed + seed, feats, s, voxnet, stats, a.spread, a.eps)
                 fits.append({**h, **score(head, feats, ds, split.test)})
             row = {"k": k, "lambda": lam, "fits": fits, "time_s": time.perf_counter() - t0,
                    **{m: float(np.mean([f[m] for f in fits])) for m in ("top1_m", "best_of_k_m", "classifier_acc")}}  # fmt: skip
@@ -183,13 +194,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"K {k} lambda {lam:g}: top1 {row['top1_m']:.4f} m ({row['top1_ratio']:.3f}), best of K "
                   f"{row['best_of_k_m']:.4f} m ({row['best_of_k_ratio']:.3f}), classifier {row['classifier_acc']:.2f} "
                   f"({row['time_s']:.0f} s)", flush=True)  # fmt: skip
-    out = {"segment_even_m": b, "n_train": int(len(split.train)), "n_val": int(len(split.val)),
-           "n_test": int(len(split.test)), "seeds": a.seeds, "eps": EPS, "rows": rows}  # fmt: skip
+    out = {"segment_even_m": b, "spread": a.spread, "n_train": int(len(split.train)), "n_val": int(len(split.val)),
+           "n_test": int(len(split.test)), "seeds": a.seeds, "eps": a.eps, "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_modes.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [f"# K-hypothesis heads ({out['n_train']} train / {out['n_val']} val / {out['n_test']} test problems)", "",
-             f"Written by `benchmarks/finetune_modes.py --k {a.k} --lambdas {a.lambdas} --seeds {a.seeds}`: the stage's "
-             f"head with K hypotheses and a mode classifier, relaxed winner-takes-all (eps {EPS}); each row the mean of "
+             f"Written by `benchmarks/finetune_modes.py --k {a.k} --lambdas {a.lambdas} --seeds {a.seeds} --spread {a.spread:g} --eps {a.eps:g}`: the stage's "
+             f"head with K hypotheses and a mode classifier, relaxed winner-takes-all (eps {a.eps:g}); each row the mean of "
              f"{a.seeds} fits. Errors in m on the test split, ratios to `segment_even` ({b:.4f} m).", "",
              "| K | lambda | top-1 (deployed) | / segment_even | best of K (oracle choice) | / segment_even | "
              "classifier picks the best |", "|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
