@@ -100,6 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{n} thread(s): median {r['median_ms']:.2f} ms, p90 {r['p90_ms']:.2f} ms per query "
               f"(target < {TARGET_MS} ms)")  # fmt: skip
     last = runs[-1]
+    cpu_name, avx512 = _cpu()
     result = {
         "what": "Predictor.predict: one query (normalize, BottleneckNet forward, denormalize), CPU",
         "model": source,
@@ -113,34 +114,25 @@ def main(argv: list[str] | None = None) -> dict:
         "meets_target": last["meets_target"],
         "runs": runs,
         "cpu_count": os.cpu_count(),
-        "cpu_flags_avx512": _has_avx512(),
+        "cpu_flags_avx512": avx512,
         "torch": torch.__version__,
         "machine": platform.machine(),
-        "processor": _cpu_name() or platform.processor() or platform.machine(),
+        "processor": cpu_name or platform.processor() or platform.machine(),
     }
     atomic_write_json(args.out, result)
     print(f"{args.out}: written (top level: the {last['threads']}-thread run)")
     return result
 
 
-def _cpu_info() -> str:
+def _cpu() -> tuple[str, bool | None]:
+    """The CPU's model name ("" if unknown) and whether it reports AVX-512 (oneDNN's fastest float32 kernels;
+    None where /proc/cpuinfo is missing), from one read of /proc/cpuinfo."""
     try:
-        return Path("/proc/cpuinfo").read_text()
+        info = Path("/proc/cpuinfo").read_text()
     except OSError:
-        return ""
-
-
-def _cpu_name() -> str:
-    for line in _cpu_info().splitlines():
-        if line.startswith("model name"):
-            return line.split(":", 1)[1].strip()
-    return ""
-
-
-def _has_avx512() -> bool | None:
-    """Whether the CPU reports AVX-512 (oneDNN's fastest float32 kernels); None where /proc/cpuinfo is missing."""
-    info = _cpu_info()
-    return ("avx512f" in info) if info else None
+        return "", None
+    name = next((line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name")), "")
+    return name, "avx512f" in info
 
 
 if __name__ == "__main__":

@@ -76,10 +76,8 @@ class MultiHead(nn.Module):
             feat = (feat - net.feat_mean) / net.feat_std
         h = torch.cat([net.hidden(feat), cond], dim=1)
         q = self.out(h).reshape(len(h), self.k, 3, 3)  # (B, K, 3 points, xyz) in the problem frame
-        origin, rot = net.frame_of(cond)
-        s, g = cond[:, None, :3], cond[:, None, 3:6]
-        frac = torch.tensor([0.25, 0.5, 0.75], dtype=cond.dtype)[None, :, None]
-        base = s + frac * (g - s)  # (B, 3, 3): the segment's quarter points
+        _, rot = net.frame_of(cond)
+        base = net.offset(cond).reshape(len(h), 3, 3)  # the stage head's own segment points (1/4, 1/2, 3/4)
         pts = base[:, None] + torch.einsum("bij,bkpj->bkpi", rot, q)
         return pts.reshape(len(h), self.k, 9), self.cls(h)
 
