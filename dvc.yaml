@@ -203,6 +203,7 @@ stages:
       - src/brrt/learning/finetune.py
       - src/brrt/learning/metrics.py
       - src/brrt/learning/voxnet.py
+      - src/brrt/learning/_warpcore.c
       - src/brrt/learning/train.py
       - src/brrt/learning/checkpoint.py
       - data/labels
@@ -289,6 +290,7 @@ stages:
       - src/brrt/learning/__init__.py
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/voxnet.py
+      - src/brrt/learning/_warpcore.c
       - src/brrt/reachability
       - src/brrt/robots
       - src/brrt/sensing/__init__.py
@@ -373,6 +375,7 @@ stages:
       - src/brrt/learning/__init__.py
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/voxnet.py
+      - src/brrt/learning/_warpcore.c
       - src/brrt/reachability
       - src/brrt/sensing/__init__.py
       - src/brrt/sensing/camera.py

@@ -20,7 +20,7 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
 fi
 
 # The stamp covers the pins and the compiled core's sources: a change to either reinstalls (and recompiles).
-want=$(cat requirements/lock.txt pyproject.toml setup.py src/brrt/planning/*.c | sha256sum | cut -d' ' -f1)
+want=$(cat requirements/lock.txt pyproject.toml setup.py src/brrt/planning/*.c src/brrt/learning/*.c | sha256sum | cut -d' ' -f1)
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ] && [ -x "$VENV/bin/brrt" ]; then
   exit 0
 fi
@@ -33,7 +33,7 @@ command -v "${CC:-gcc}" >/dev/null 2>&1 || command -v cc >/dev/null 2>&1 || {
   exit 1
 }
 "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e .
-"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra, brrt.planning._rrtcore" \
+"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra, brrt.planning._rrtcore, brrt.learning._warpcore" \
   || { echo "install: an installed package fails to import (see above)" >&2; exit 1; }
 echo "$want" > "$STAMP"
 echo "install: .venv ready" >&2

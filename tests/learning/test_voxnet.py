@@ -170,27 +170,66 @@ def test_inference_convolutions_match_the_training_path_and_problem_grid_matches
     assert not torch.allclose(problem_grid(g, cond), g, atol=1e-2)  # and it is a real resampling
 
 
-def test_problem_grid_of_one_grid_is_the_same_whatever_the_thread_count():
-    from brrt.learning.voxnet import _sample_chunks, problem_grid
+def _grid_sample_path(monkeypatch, g, cond):
+    """problem_grid with the compiled kernel switched off: torch's grid_sample."""
+    import brrt.learning.voxnet as voxnet
 
+    with monkeypatch.context() as m:
+        m.setattr(voxnet, "_warpcore", None)
+        return voxnet.problem_grid(g, cond)
+
+
+def test_compiled_problem_grid_is_grid_sample_bit_for_bit_whatever_the_thread_count(monkeypatch):
+    import brrt.learning.voxnet as voxnet
+
+    assert voxnet._warpcore is not None, "brrt.learning._warpcore is not built: run make install"
     torch.manual_seed(4)
-    g = torch.rand(2, 1, 32, 32, 32) * 2 - 1
-    cond = torch.rand(2, 6) * 1.6 - 0.8
+    g = torch.rand(3, 1, 32, 32, 32) * 2 - 1
+    g[1] = torch.where(g[1] > 0.6, 1.0, -1.0)  # an occupancy-like grid too
+    # frames inside the box, one start-goal pair near vertical (the frame's other branch), one far outside the box
+    cond = torch.rand(3, 6) * 1.6 - 0.8
+    cond[1, 3:6] = cond[1, 0:3] + torch.tensor([0.01, -0.02, 0.9])
+    cond[2] = cond[2] * 2.5
+    ref = _grid_sample_path(monkeypatch, g, cond)
     prev = torch.get_num_threads()
     try:
-        torch.set_num_threads(1)
-        assert _sample_chunks(g[:1], 32) == 1
-        one = [problem_grid(g[i : i + 1], cond[i : i + 1]) for i in range(2)]
-        torch.set_num_threads(4)
-        assert _sample_chunks(g[:1], 32) == 4 and _sample_chunks(g, 32) == 1 and _sample_chunks(g[:1], 30) == 2
-        many = [problem_grid(g[i : i + 1], cond[i : i + 1]) for i in range(2)]  # sampled in 4 slabs
-        batch = problem_grid(g, cond)  # a batch: one call
+        outs = []
+        for threads in (1, 2, 3):
+            torch.set_num_threads(threads)
+            outs.append(voxnet.problem_grid(g, cond))
+            outs.append(torch.cat([voxnet.problem_grid(g[i : i + 1], cond[i : i + 1]) for i in range(3)]))
     finally:
         torch.set_num_threads(prev)
-    for i in range(2):
-        assert many[i].shape == (1, 1, 32, 32, 32)
-        assert torch.equal(one[i], many[i]) and torch.equal(one[i], batch[i : i + 1])
-    assert not torch.equal(one[0], one[1])
+    for out in outs:
+        assert out.shape == (3, 1, 32, 32, 32) and out.dtype == torch.float32
+        assert torch.equal(out, ref)
+    assert not torch.equal(ref[0], g[0])  # a real resampling
+    assert (ref[2] == 0).any() and (ref[2] != 0).any()  # partly outside the box: zeros there
+    # more than one channel
+    g2 = torch.rand(2, 2, 32, 32, 32) * 2 - 1
+    assert torch.equal(voxnet.problem_grid(g2, cond[:2]), _grid_sample_path(monkeypatch, g2, cond[:2]))
+
+
+def test_problem_grid_takes_grid_sample_where_the_kernel_does_not_apply(monkeypatch):
+    import brrt.learning.voxnet as voxnet
+
+    calls = []
+    real = voxnet._problem_grid_native
+    monkeypatch.setattr(voxnet, "_problem_grid_native", lambda *a: calls.append(1) or real(*a))
+    torch.manual_seed(6)
+    g = torch.rand(1, 1, 32, 32, 32) * 2 - 1
+    cond = torch.rand(1, 6) * 1.6 - 0.8
+    voxnet.problem_grid(g, cond)
+    assert len(calls) == 1  # float32 CPU: compiled
+    out64 = voxnet.problem_grid(g.double(), cond.double())  # float64: grid_sample
+    gg = g.clone().requires_grad_(True)
+    out_grad = voxnet.problem_grid(gg, cond)  # a grid that needs gradients: grid_sample (autograd)
+    assert len(calls) == 1
+    assert out64.dtype == torch.float64 and out_grad.requires_grad
+    out_grad.sum().backward()
+    assert gg.grad is not None and gg.grad.abs().sum() > 0
+    with torch.no_grad():
+        assert len(calls) == 1 and voxnet.problem_grid(gg, cond) is not None and len(calls) == 2
 
 
 def test_conv_weights_are_channels_last_and_load_from_either_layout():
@@ -209,3 +248,21 @@ def test_conv_weights_are_channels_last_and_load_from_either_layout():
     assert conv[1].weight.stride() == [m for m in other.features if isinstance(m, torch.nn.Conv3d)][1].weight.stride()
     with torch.no_grad():
         assert torch.equal(other(x), ref)
+
+
+def test_compiled_problem_grid_checks_its_buffers():
+    import numpy as np
+
+    from brrt.learning import _warpcore
+
+    g, o, r, u = (np.zeros(n, np.float32) for n in (8, 3, 9, 2))
+    out = np.zeros(8, np.float32)
+    _warpcore.problem_grid(g, o, r, u, out, 1, 1, 2, 2, 2, 2)  # the right sizes
+    with pytest.raises(ValueError, match="grid has 32 bytes"):
+        _warpcore.problem_grid(g, o, r, u, out, 1, 1, 3, 2, 2, 2)
+    with pytest.raises(ValueError, match="out has"):
+        _warpcore.problem_grid(g, o, r, u, np.zeros(7, np.float32), 1, 1, 2, 2, 2, 2)
+    with pytest.raises(ValueError, match="positive"):
+        _warpcore.problem_grid(g, o, r, u, out, 1, 0, 2, 2, 2, 2)
+    with pytest.raises(ValueError, match="not C-contiguous"):
+        _warpcore.problem_grid(g, o, r, u, np.zeros(16, np.float32)[::2], 1, 1, 2, 2, 2, 2)
