@@ -1,0 +1,223 @@
+"""Would less noisy labels help the fine-tune? Labels from shortcut expert paths against the stage's raw-path labels.
+
+    .venv/bin/python benchmarks/label_shortcut.py [--workers 2] [--seeds 1]   # after `dvc repro finetune`
+
+For every training problem this replans the ``label_expert`` stage's expert runs (the same settings, seeds and
+reach map, so the raw-path labels come out as the stage's: checked against ``data/labels/train``), and labels each
+run twice by the stage's rules (clearance profile, three separated low-clearance points, the medoid run):
+
+* ``raw``: the run's first feasible path, as the stage does;
+* ``shortcut``: the same path shortcut (:func:`brrt.planning.smoothing.shortcut`, 100 tries), then twice densified
+  to 3 cm and shortcut again (300 tries each): close to the shortest path along the run's route, whose
+  lowest-clearance points are where that route grazes the obstacles rather than where the random tree wandered.
+
+It reports, for both label sets, the label noise as ``benchmarks/label_noise.py`` measures it (the medoid of runs
+``0 .. R/2 - 1`` against the medoid of runs ``R/2 .. R - 1``, matched distance) and the fine-tune of the stage's
+settings (``conf/finetune/default.yaml``, frozen features, no ablations, the stage's split) on each: test error,
+the ``segment_even`` baseline on the same labels, their ratio. Per-problem results are cached in
+``data/benchmarks/label_shortcut/train.jsonl`` (an interrupted run resumes). About 20 min for the labels on 2
+cores, then 2-4 min per fit. Writes ``reports/label_shortcut.{json,md}``; nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+KINDS = ("raw", "shortcut")
+_CACHE: dict[str, Any] = {}  # per worker process: the reach map and the last scenes
+
+
+def shortcut_path(path: np.ndarray, checker: Any, rng: np.random.Generator) -> np.ndarray:
+    """Shortcut, then twice densify to 3 cm and shortcut again (the waypoints can then slide along the route)."""
+    from brrt.planning.rrt_star import densify
+    from brrt.planning.smoothing import shortcut
+
+    q = shortcut(path, checker, rng, 100)
+    for _ in range(2):
+        q = shortcut(densify(q, 0.03), checker, rng, 300)
+    return q
+
+
+def label_runs(job: dict) -> dict:
+    """One problem: every expert run's labels of its raw and of its shortcut path, and each kind's medoid labels."""
+    from brrt.geometry.scene_io import load_scene
+    from brrt.labelling.bottlenecks import (ExpertSettings, clearance_profile, combine_runs, problem_rng,
+                                            select_bottleneck_indices)  # fmt: skip
+    from brrt.planning.collision import SceneChecker
+    from brrt.planning.problem import PlanningProblem, as_point
+    from brrt.planning.rrt_star import solve
+    from brrt.planning.samplers import GoalBiasedSampler
+    from brrt.reachability.reach_map import load_reach_map
+
+    p, le = job["problem"], job["label_expert"]
+    if "reach" not in _CACHE:
+        _CACHE["reach"] = load_reach_map(job["reach_map"])
+    domain = _CACHE["reach"]
+    key = "scene:" + p["scene"]
+    if key not in _CACHE:
+        if len(_CACHE) > 16:
+            _CACHE.clear()
+            _CACHE["reach"] = domain
+        _CACHE[key] = load_scene(job["scene_path"])
+    st = ExpertSettings(step=le["step"], max_iterations=le["max_iterations"], time_limit_s=le["time_limit_s"],
+                        p_goal=le["p_goal"], n_labels=le["n_labels"], min_separation=le["min_separation"],
+                        clearance_spacing=le["clearance_spacing"])  # fmt: skip
+    start, goal = as_point(p["start"], "problem start"), as_point(p["goal"], "problem goal")
+    checker = SceneChecker(_CACHE[key], float(job["tool_radius"]))
+    runs: dict[str, list[dict]] = {k: [] for k in KINDS}
+    # the stage's generators (label_problem: problem_rng(seed, id).spawn(runs)), so the raw runs are the stage's
+    for r, run_rng in enumerate(problem_rng(int(le["seed"]), str(p["id"])).spawn(int(le["runs_per_problem"]))):
+        res = solve(PlanningProblem(start, goal, domain), checker, GoalBiasedSampler(domain, goal, p_goal=st.p_goal),
+                    st.planner(), run_rng, clearance_spacing=st.clearance_spacing)  # fmt: skip
+        if not res.solved:
+            continue
+        paths = {"raw": res.waypoints, "shortcut": shortcut_path(res.waypoints, checker, np.random.default_rng([r, 1]))}
+        for kind, path in paths.items():
+            pts, s, c = clearance_profile(path, checker, st.clearance_spacing)
+            sel = select_bottleneck_indices(s, c, st.n_labels, st.min_separation)
+            runs[kind].append({"run": r, "labels": pts[sel].tolist(), "clearance": c[sel].tolist(),
+                               "s": s[sel].tolist(), "path_length": float(s[-1])})  # fmt: skip
+    out: dict[str, Any] = {"id": p["id"], "runs": runs}
+    for kind in KINDS:
+        out[kind] = (np.asarray(combine_runs(runs[kind], "medoid", st.n_labels, radius=0.05,
+                                             min_separation=st.min_separation)[1]).tolist()
+                     if runs[kind] else None)  # fmt: skip
+    return out
+
+
+def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, workers: int) -> dict[str, dict]:
+    from tqdm import tqdm
+
+    done: dict[str, dict] = {}
+    if cache.is_file():
+        for line in cache.read_text().splitlines():
+            if line.strip():
+                r = json.loads(line)
+                done[r["id"]] = r
+    todo = [{"problem": p, "label_expert": params["label_expert"], "tool_radius": params["robot"]["tool_radius"],
+             "scene_path": str(data / "synth_scenes" / "scenes" / p["scene"] / "scene.json"),
+             "reach_map": str(data / "reachability" / "reach_map.npz")}
+            for p in problems if p["id"] not in done]  # fmt: skip
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    with cache.open("a") as f, tqdm(total=len(todo), desc="label_shortcut", unit="problem") as bar:
+        # spawn, not fork: coal/open3d threads do not survive a fork (as in the stage)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            for r in pool.map(label_runs, todo, chunksize=4):
+                f.write(json.dumps(r) + "\n")
+                f.flush()
+                done[r["id"]] = r
+                bar.update(1)
+    return done
+
+
+def _half_noise(rec: dict[str, dict], ids: list[str], kind: str, R: int, min_sep: float) -> tuple[float, int]:
+    """Mean matched distance between the medoid labels of runs 0 .. R/2 - 1 and of runs R/2 .. R - 1."""
+    from brrt.labelling.bottlenecks import combine_runs
+    from brrt.learning.metrics import matched_error
+
+    h, A, B = R // 2, [], []
+    for pid in ids:
+        runs = rec[pid]["runs"][kind]
+        a, b = [r for r in runs if r["run"] < h], [r for r in runs if r["run"] >= h]
+        if a and b:
+            A.append(combine_runs(a, "medoid", 3, radius=0.05, min_separation=min_sep)[1])
+            B.append(combine_runs(b, "medoid", 3, radius=0.05, min_separation=min_sep)[1])
+    return float(matched_error(np.stack(A), np.stack(B)).mean()), len(A)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from brrt.config import from_mapping
+    from brrt.labelling.dataset import load_label_dataset
+    from brrt.learning.checkpoint import load_checkpoint
+    from brrt.learning.finetune import FinetuneSettings, _baselines, _train_one, scene_split
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--workers", type=int, default=2, help="labelling processes (default 2)")
+    ap.add_argument("--seeds", type=int, default=1, help="fits per label set (initialization seeds; default 1)")
+    a = ap.parse_args(argv)
+    if a.workers < 1 or a.seeds < 1:
+        ap.error("--workers and --seeds must be >= 1")
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    ds = load_label_dataset(a.data / "labels" / "train")
+    ids = [str(x) for x in ds.problem_ids]
+    by_id = {p["id"]: p for p in json.loads((a.data / "synth_scenes" / "problems.json").read_text())["train"]}
+    t0 = time.perf_counter()
+    rec = _label_all([by_id[i] for i in ids], params, a.data, a.data / "benchmarks" / "label_shortcut" / "train.jsonl",
+                     a.workers)  # fmt: skip
+    label_s = time.perf_counter() - t0
+    stage = ds.labels_m()
+    raw = np.stack([np.asarray(rec[i]["raw"]) for i in ids])
+    dev = float(np.abs(raw - stage).max())  # float32 storage in the dataset: ~1e-7 m
+    if dev > 1e-5:
+        raise SystemExit(f"the replanned raw labels differ from data/labels/train by up to {dev:.3g} m: "
+                         "re-run `dvc repro label_expert` (or the params changed since)")  # fmt: skip
+    ok = np.array([rec[i]["shortcut"] is not None for i in ids])
+    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
+    s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
+    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
+    R, min_sep = int(params["label_expert"]["runs_per_problem"]), float(params["label_expert"]["min_separation"])
+    rows = []
+    for kind in KINDS:
+        T = ds.targets.copy()
+        for j, pid in enumerate(ids):
+            if ok[j]:
+                T[j] = ds.normalize(np.asarray(rec[pid][kind])).reshape(-1)
+        dk = dataclasses.replace(ds, targets=T.astype(ds.targets.dtype))
+        seg = _baselines(dk, split.train, split.test)["segment_even"]
+        noise, n_noise = _half_noise(rec, ids, kind, R, min_sep)
+        errs, t1 = [], time.perf_counter()
+        for k in range(a.seeds):
+            _, h = _train_one("frozen", dk, voxnet, dataclasses.replace(s, seed=s.seed + k), split, s.epochs,
+                              s.patience, progress=False)  # fmt: skip
+            errs.append(float(h["test_error_m"]))
+        row = {"labels": kind, "half_to_half_m": noise, "noise_problems": n_noise, "segment_even_m": seg,
+               "test_errors_m": errs, "test_error_m": float(np.mean(errs)), "ratio": float(np.mean(errs) / seg),
+               "fit_time_s": time.perf_counter() - t1}  # fmt: skip
+        rows.append(row)
+        print(f"{kind:8s} half-to-half {noise:.3f} m  segment_even {seg:.4f} m  test {row['test_error_m']:.4f} m  "
+              f"ratio {row['ratio']:.3f}", flush=True)  # fmt: skip
+    out = {"n_problems": len(ids), "n_shortcut_labelled": int(ok.sum()), "runs_per_problem": R, "seeds": a.seeds,
+           "n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
+           "raw_vs_stage_max_m": dev, "label_time_s": label_s, "labels_settings_key": ds.meta.get("settings_key"),
+           "rows": rows}  # fmt: skip
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "label_shortcut.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    lines = [
+        f"# Labels from shortcut expert paths ({len(ids)} training problems, {R} expert runs each)", "",
+        f"Written by `benchmarks/label_shortcut.py --seeds {a.seeds}`. The same expert runs labelled on their raw "
+        "first path (the stage's labels, reproduced to "
+        f"{dev:.1g} m) and on that path shortcut. Label noise: medoid of runs 0-{R // 2 - 1} against medoid of runs "
+        f"{R // 2}-{R - 1}, matched distance. Fine-tune: the stage's settings, frozen features, the stage's split "
+        f"({out['n_train']} / {out['n_val']} / {out['n_test']}), the mean of {a.seeds} fit(s) (seeds of the new layers), "
+        "their range in brackets; the baseline is scored on the same labels. `floor`: half the label noise over the "
+        "baseline, the least test ratio any predictor could reach on labels that noisy (see `label_noise.md`).", "",
+        "| labels | label noise, half to half (m) | segment_even (m) | floor | fine-tuned test error (m) | ratio |",
+        "|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for r in rows:
+        lines.append(f"| {r['labels']} | {r['half_to_half_m']:.3f} | {r['segment_even_m']:.4f} | "
+                     f"{r['half_to_half_m'] / 2 / r['segment_even_m']:.2f} | {r['test_error_m']:.4f} "
+                     f"[{min(r['test_errors_m']):.4f}, {max(r['test_errors_m']):.4f}] | {r['ratio']:.3f} |")  # fmt: skip
+    (a.out / "label_shortcut.md").write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
