@@ -41,6 +41,15 @@ KINDS = ("raw", "shortcut")
 _CACHE: dict[str, Any] = {}  # per worker process: the reach map and the last scenes
 
 
+def _medoid_labels(runs: list[dict], k: int, min_sep: float) -> list | None:
+    """The stage's labels from these solved runs (the medoid run's, ``combine_runs``); None without runs."""
+    from brrt.labelling.bottlenecks import combine_runs
+
+    if not runs:
+        return None
+    return np.asarray(combine_runs(runs, "medoid", k, radius=0.05, min_separation=min_sep)[1]).tolist()
+
+
 def shortcut_path(path: np.ndarray, checker: Any, rng: np.random.Generator) -> np.ndarray:
     """Shortcut, then twice densify to 3 cm and shortcut again (the waypoints can then slide along the route)."""
     from brrt.planning.rrt_star import densify
@@ -55,8 +64,7 @@ def shortcut_path(path: np.ndarray, checker: Any, rng: np.random.Generator) -> n
 def label_runs(job: dict) -> dict:
     """One problem: every expert run's labels of its raw and of its shortcut path, and each kind's medoid labels."""
     from brrt.geometry.scene_io import load_scene
-    from brrt.labelling.bottlenecks import (ExpertSettings, clearance_profile, combine_runs, problem_rng,
-                                            select_bottleneck_indices)  # fmt: skip
+    from brrt.labelling.bottlenecks import ExpertSettings, clearance_profile, problem_rng, select_bottleneck_indices
     from brrt.planning.collision import SceneChecker
     from brrt.planning.problem import PlanningProblem, as_point
     from brrt.planning.rrt_star import solve
@@ -93,9 +101,7 @@ def label_runs(job: dict) -> dict:
                                "s": s[sel].tolist(), "path_length": float(s[-1])})  # fmt: skip
     out: dict[str, Any] = {"id": p["id"], "runs": runs}
     for kind in KINDS:
-        out[kind] = (np.asarray(combine_runs(runs[kind], "medoid", st.n_labels, radius=0.05,
-                                             min_separation=st.min_separation)[1]).tolist()
-                     if runs[kind] else None)  # fmt: skip
+        out[kind] = _medoid_labels(runs[kind], st.n_labels, st.min_separation)
     return out
 
 
@@ -124,19 +130,20 @@ def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, work
     return done
 
 
-def _half_noise(rec: dict[str, dict], ids: list[str], kind: str, R: int, min_sep: float) -> tuple[float, int]:
+def _half_noise(rec: dict[str, dict], ids: list[str], kind: str, R: int, k: int, min_sep: float
+                ) -> tuple[float, int]:  # fmt: skip
     """Mean matched distance between the medoid labels of runs 0 .. R/2 - 1 and of runs R/2 .. R - 1."""
-    from brrt.labelling.bottlenecks import combine_runs
     from brrt.learning.metrics import matched_error
 
     h, A, B = R // 2, [], []
     for pid in ids:
         runs = rec[pid]["runs"][kind]
-        a, b = [r for r in runs if r["run"] < h], [r for r in runs if r["run"] >= h]
-        if a and b:
-            A.append(combine_runs(a, "medoid", 3, radius=0.05, min_separation=min_sep)[1])
-            B.append(combine_runs(b, "medoid", 3, radius=0.05, min_separation=min_sep)[1])
-    return float(matched_error(np.stack(A), np.stack(B)).mean()), len(A)
+        a = _medoid_labels([r for r in runs if r["run"] < h], k, min_sep)
+        b = _medoid_labels([r for r in runs if r["run"] >= h], k, min_sep)
+        if a is not None and b is not None:
+            A.append(a)
+            B.append(b)
+    return float(matched_error(np.asarray(A), np.asarray(B)).mean()), len(A)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -181,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                 T[j] = ds.normalize(np.asarray(rec[pid][kind])).reshape(-1)
         dk = dataclasses.replace(ds, targets=T.astype(ds.targets.dtype))
         seg = _baselines(dk, split.train, split.test)["segment_even"]
-        noise, n_noise = _half_noise(rec, ids, kind, R, min_sep)
+        noise, n_noise = _half_noise(rec, ids, kind, R, ds.n_labels, min_sep)
         errs, t1 = [], time.perf_counter()
         for k in range(a.seeds):
             _, h = _train_one("frozen", dk, voxnet, dataclasses.replace(s, seed=s.seed + k), split, s.epochs,
