@@ -86,26 +86,35 @@ def label_runs(job: dict) -> dict:
                         clearance_spacing=le["clearance_spacing"])  # fmt: skip
     start, goal = as_point(p["start"], "problem start"), as_point(p["goal"], "problem goal")
     checker = SceneChecker(_CACHE[key], float(job["tool_radius"]))
-    runs: dict[str, list[dict]] = {k: [] for k in KINDS}
-    # the stage's generators (label_problem: problem_rng(seed, id).spawn(runs)), so the raw runs are the stage's
-    for r, run_rng in enumerate(problem_rng(int(le["seed"]), str(p["id"])).spawn(int(le["runs_per_problem"]))):
+    t0 = time.perf_counter()
+    kinds = tuple(job.get("kinds", KINDS))
+    runs: dict[str, list[dict]] = {k: [] for k in kinds}
+    # the stage's generators (label_problem: problem_rng(seed, id).spawn(runs)), so with the stage's seed (the
+    # default) the raw runs are the stage's; job["seed"] gives other, independent runs of the same expert
+    seed = int(job.get("seed", le["seed"]))
+    for r, run_rng in enumerate(problem_rng(seed, str(p["id"])).spawn(int(le["runs_per_problem"]))):
         res = solve(PlanningProblem(start, goal, domain), checker, GoalBiasedSampler(domain, goal, p_goal=st.p_goal),
                     st.planner(), run_rng, clearance_spacing=st.clearance_spacing)  # fmt: skip
         if not res.solved:
             continue
-        paths = {"raw": res.waypoints, "shortcut": shortcut_path(res.waypoints, checker, np.random.default_rng([r, 1]))}
+        paths = {"raw": res.waypoints}
+        if "shortcut" in kinds:
+            paths["shortcut"] = shortcut_path(res.waypoints, checker, np.random.default_rng([r, 1]))
         for kind, path in paths.items():
             pts, s, c = clearance_profile(path, checker, st.clearance_spacing)
             sel = select_bottleneck_indices(s, c, st.n_labels, st.min_separation)
             runs[kind].append({"run": r, "labels": pts[sel].tolist(), "clearance": c[sel].tolist(),
                                "s": s[sel].tolist(), "path_length": float(s[-1])})  # fmt: skip
-    out: dict[str, Any] = {"id": p["id"], "runs": runs}
-    for kind in KINDS:
+    out: dict[str, Any] = {"id": p["id"], "runs": runs, "time_s": time.perf_counter() - t0}
+    for kind in kinds:
         out[kind] = _medoid_labels(runs[kind], st.n_labels, st.min_separation)
     return out
 
 
-def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, workers: int) -> dict[str, dict]:
+def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, workers: int,
+               extra: dict | None = None, desc: str = "label_shortcut") -> dict[str, dict]:  # fmt: skip
+    """``label_runs`` on every problem not yet in ``cache`` (a JSON-lines file, appended as results come), in
+    ``workers`` processes; ``extra`` is merged into every job (``seed``, ``kinds``). Returns id -> record."""
     from tqdm import tqdm
 
     done: dict[str, dict] = {}
@@ -116,10 +125,10 @@ def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, work
                 done[r["id"]] = r
     todo = [{"problem": p, "label_expert": params["label_expert"], "tool_radius": params["robot"]["tool_radius"],
              "scene_path": str(data / "synth_scenes" / "scenes" / p["scene"] / "scene.json"),
-             "reach_map": str(data / "reachability" / "reach_map.npz")}
+             "reach_map": str(data / "reachability" / "reach_map.npz"), **(extra or {})}
             for p in problems if p["id"] not in done]  # fmt: skip
     cache.parent.mkdir(parents=True, exist_ok=True)
-    with cache.open("a") as f, tqdm(total=len(todo), desc="label_shortcut", unit="problem") as bar:
+    with cache.open("a") as f, tqdm(total=len(todo), desc=desc, unit="problem") as bar:
         # spawn, not fork: coal/open3d threads do not survive a fork (as in the stage)
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
             for r in pool.map(label_runs, todo, chunksize=4):
