@@ -1,0 +1,231 @@
+"""A head that localizes: three heatmaps over the frozen convolutions' feature lattice instead of dense layers.
+
+    .venv/bin/python benchmarks/finetune_heatmap.py [--seeds 3] [--mirror]   # after `dvc repro finetune`
+
+``benchmarks/label_predictors.py`` finds the network's largest gap on narrow circular, where the labels sit in a
+hole of a wall that a shortest path through the sensed grid finds: a matter of *where* in the grid, which dense
+layers on pooled features answer poorly. This head keeps the stage's frozen, pretrained VoxNet convolutions and
+its problem frame (the grid resampled along each problem's start-goal frame, ``frame: problem``) and replaces the
+dense layers by a small fully convolutional net on the second convolution's output before its pool (12³ x 32,
+12 cm cells; standardized with training-set statistics), with the problem's geometry as five more channels
+(the cells' problem-frame coordinates, their distance to the start-goal segment, their position along it):
+three 3³ convolutions (dilations 1, 2, 4, so each cell sees most of the grid), then one heatmap per bottleneck,
+a softmax over the cells (learned temperature) and the heatmap-weighted mean of the cell centres (soft-argmax):
+three points in the problem frame, rotated back. Loss: MSE on the ordered labels in the normalized frame, like
+the stage (a rotation keeps squared distances); Adam 1e-3, weight decay 1e-4, batch 32, early stopping on the
+stage's validation split, the stage's test split for the report. ``--mirror`` also trains on every problem
+mirrored in the problem frame's x-z plane (grid flipped along y before the convolutions, labels' y negated).
+
+Reports, per fit (``--seeds``: the new layers' initialization and batch order) and as the mean, the test error
+(matched, order-free) and its ratio to ``segment_even``, overall and by family, next to the stage's model
+(``data/finetune/model.pt``) on the same problems. About 6-9 min per fit on 2 cores (13 s per epoch, twice that
+with ``--mirror``). Writes ``reports/finetune_heatmap.{json,md}``; nothing is asserted. A one-off study, not
+wired into the stage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from brrt.config import from_mapping  # noqa: E402
+from brrt.labelling.dataset import load_label_dataset  # noqa: E402
+from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
+from brrt.learning.finetune import FinetuneSettings, predict_normalized, scene_split  # noqa: E402
+from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
+from brrt.learning.predict import load_predictor  # noqa: E402
+from brrt.learning.voxnet import problem_frame, problem_grid  # noqa: E402
+
+N_FEATURE_LAYERS = 5  # conv1, LeakyReLU, dropout, conv2, LeakyReLU: conv2's output before the pool
+
+
+def cell_centres(n: int, grid_n: int, conv1_kernel: int = 5, conv1_stride: int = 2, conv2_kernel: int = 3) -> torch.Tensor:
+    """Normalized coordinates of the n cells of conv2's output along one axis (no padding): cell j of conv2
+    covers conv1 cells j .. j + k2 - 1, centred on conv1 cell j + (k2 - 1) / 2, which is centred on input voxel
+    stride * that + (k1 - 1) / 2; voxel i's centre is (2 i + 1) / grid_n - 1."""
+    j = torch.arange(n, dtype=torch.float32)
+    voxel = conv1_stride * (j + (conv2_kernel - 1) / 2) + (conv1_kernel - 1) / 2
+    return (2 * voxel + 1) / grid_n - 1
+
+
+class HeatmapHead(nn.Module):
+    """Feature lattice (B, C, n, n, n) + geometry channels -> k points (B, k, 3) in the problem frame."""
+
+    def __init__(self, c_in: int, coords: torch.Tensor, k: int = 3, width: int = 32) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv3d(c_in + 5, width, 3, padding=1), nn.ReLU(),
+            nn.Conv3d(width, width, 3, padding=2, dilation=2), nn.ReLU(),
+            nn.Conv3d(width, width, 3, padding=4, dilation=4), nn.ReLU(),
+            nn.Conv3d(width, k, 1),
+        )  # fmt: skip
+        self.log_temperature = nn.Parameter(torch.zeros(()))
+        self.register_buffer("coords", coords)  # (3, n, n, n)
+
+    def geometry(self, half: torch.Tensor) -> torch.Tensor:
+        """(B, 5, n, n, n): x, y, z of each cell, its distance to the segment from (-half, 0, 0) to (half, 0, 0),
+        and x / half (clipped to +-3); ``half`` (B,) is half the start-goal distance (normalized units)."""
+        x, y, z = (self.coords[i][None] for i in range(3))
+        h = half[:, None, None, None]
+        on = torch.maximum(torch.minimum(x, h), -h)
+        dist = torch.sqrt((x - on) ** 2 + y**2 + z**2)
+        along = (x / h).clamp(-3, 3)
+        return torch.cat([self.coords[None].expand(len(half), -1, -1, -1, -1), dist[:, None], along[:, None]], 1)
+
+    def forward(self, feat: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+        logits = self.net(torch.cat([feat, self.geometry(half)], 1)).flatten(2) * torch.exp(self.log_temperature)
+        return torch.einsum("bkm,cm->bkc", torch.softmax(logits, -1), self.coords.flatten(1))
+
+
+def _family_ratios(err: np.ndarray, seg: np.ndarray, fam: np.ndarray) -> dict[str, float]:
+    out = {"all": float(err.mean() / seg.mean())}
+    out.update({str(f): float(err[fam == f].mean() / seg[fam == f].mean()) for f in sorted(set(fam.tolist()))})
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--seeds", type=int, default=3, help="fits (seeds 0, 1, ...; default 3)")
+    ap.add_argument("--epochs", type=int, default=40)
+    ap.add_argument("--patience", type=int, default=10)
+    ap.add_argument("--width", type=int, default=32, help="channels of the head's convolutions")
+    ap.add_argument("--mirror", action="store_true", help="also train on the problem-frame mirror images")
+    ap.add_argument("--threads", type=int, default=2)
+    a = ap.parse_args(argv)
+    if min(a.seeds, a.epochs, a.patience, a.width, a.threads) < 1:
+        ap.error("--seeds, --epochs, --patience, --width and --threads must be >= 1")
+    torch.set_num_threads(a.threads)
+    ds = load_label_dataset(a.data / "labels" / "train")
+    s = from_mapping(FinetuneSettings, yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text()),
+                     "finetune")  # fmt: skip
+    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
+    voxnet.eval()
+    k = ds.n_labels
+    grids = torch.from_numpy(ds.grids[ds.grid_index]).float().unsqueeze(1)
+    cond = torch.from_numpy(ds.inputs).float()
+    target = torch.from_numpy(ds.targets).float().reshape(-1, k, 3)
+    t0 = time.perf_counter()
+    with torch.no_grad():
+        origin, rot = problem_frame(cond)
+        feats, feats_m = [], []
+        for i in range(0, len(cond), 64):
+            pg = problem_grid(grids[i : i + 64], cond[i : i + 64], (origin[i : i + 64], rot[i : i + 64]))
+            feats.append(voxnet.features[:N_FEATURE_LAYERS](pg))
+            if a.mirror:
+                feats_m.append(voxnet.features[:N_FEATURE_LAYERS](pg.flip(3)))
+        F = torch.cat(feats)
+        Fm = torch.cat(feats_m) if a.mirror else None
+        q = torch.einsum("nji,nkj->nki", rot, target - origin[:, None, :])  # problem frame: R^T (t - o)
+    feature_s = time.perf_counter() - t0
+    n = F.shape[-1]
+    u = cell_centres(n, grids.shape[-1])
+    coords = torch.stack(torch.meshgrid(u, u, u, indexing="ij"))
+    tr = torch.from_numpy(split.train)
+    mu, sd = F[tr].mean((0, 2, 3, 4), keepdim=True), F[tr].std((0, 2, 3, 4), keepdim=True) + 1e-3
+    Fn = (F - mu) / sd
+    Fmn = (Fm - mu) / sd if a.mirror else None
+    half = 0.5 * (cond[:, 3:] - cond[:, :3]).norm(dim=1)
+    flip = torch.tensor([1.0, -1.0, 1.0])
+    # training samples: (problem, mirrored?)
+    samples = torch.cat([torch.stack([tr, torch.zeros_like(tr)], 1)]
+                        + ([torch.stack([tr, torch.ones_like(tr)], 1)] if a.mirror else []))  # fmt: skip
+    te_idx, va_idx = torch.from_numpy(split.test), torch.from_numpy(split.val)
+    labels_te = ds.labels_m()[split.test]
+    seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(k)), labels_te)
+    fam = np.asarray(ds.families).astype(str)[split.test]
+
+    def run(head: HeatmapHead, idx: torch.Tensor) -> torch.Tensor:
+        head.eval()
+        with torch.no_grad():
+            return torch.cat([head(Fn[idx[i : i + 64]], half[idx[i : i + 64]]) for i in range(0, len(idx), 64)])
+
+    def to_metres(idx: torch.Tensor, p: torch.Tensor) -> np.ndarray:
+        w = origin[idx][:, None, :] + torch.einsum("nij,nkj->nki", rot[idx], p)
+        return ds.denormalize(w.reshape(len(idx), -1).double().numpy()).reshape(len(idx), k, 3)
+
+    fits = []
+    for seed in range(a.seeds):
+        torch.manual_seed(seed)
+        gen = torch.Generator().manual_seed(seed)
+        head = HeatmapHead(F.shape[1], coords, k, a.width)
+        opt = torch.optim.Adam(head.parameters(), lr=1e-3, weight_decay=1e-4)
+        best, best_state, best_epoch, since, t1 = float("inf"), None, 0, 0, time.perf_counter()
+        for epoch in range(1, a.epochs + 1):
+            head.train()
+            for b in samples[torch.randperm(len(samples), generator=gen)].split(32):
+                i, m = b[:, 0], b[:, 1].bool()
+                feat = Fn[i].clone()
+                tgt = q[i].clone()
+                if m.any():
+                    feat[m] = Fmn[i[m]]
+                    tgt[m] = tgt[m] * flip
+                loss = ((head(feat, half[i]) - tgt) ** 2).mean()
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+            val = float(((run(head, va_idx) - q[va_idx]) ** 2).mean())
+            if val < best:
+                best, best_epoch, since = val, epoch, 0
+                best_state = {key: v.clone() for key, v in head.state_dict().items()}
+            else:
+                since += 1
+                if since >= a.patience:
+                    break
+        head.load_state_dict(best_state)
+        err = matched_error(to_metres(te_idx, run(head, te_idx)), labels_te)
+        fit = {"seed": seed, "test_error_m": float(err.mean()), "ratios": _family_ratios(err, seg, fam),
+               "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
+               "fit_time_s": time.perf_counter() - t1}  # fmt: skip
+        fits.append(fit)
+        print(f"seed {seed}: test {fit['test_error_m']:.4f} m, ratio {fit['ratios']['all']:.3f}, "
+              f"best epoch {best_epoch} of {epoch}, {fit['fit_time_s']:.0f} s", flush=True)  # fmt: skip
+    stage_model = load_predictor(a.data / "finetune" / "model.pt").model
+    stage_err = matched_error(ds.denormalize(predict_normalized(stage_model, ds, split.test)).reshape(-1, k, 3),
+                              labels_te)  # fmt: skip
+    groups = ["all", *sorted(set(fam.tolist()))]
+    mean = {g: float(np.mean([f["ratios"][g] for f in fits])) for g in groups}
+    out = {"fits": fits, "mean_ratios": mean, "mean_test_error_m": float(np.mean([f["test_error_m"] for f in fits])),
+           "stage_model": {"test_error_m": float(stage_err.mean()), "ratios": _family_ratios(stage_err, seg, fam)},
+           "segment_even_m": float(seg.mean()), "n_test": len(split.test), "mirror": a.mirror, "width": a.width,
+           "epochs": a.epochs, "patience": a.patience, "params": sum(p.numel() for p in head.parameters()),
+           "feature_time_s": feature_s}  # fmt: skip
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "finetune_heatmap.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    counts = {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}
+    rng = {g: (min(f["ratios"][g] for f in fits), max(f["ratios"][g] for f in fits)) for g in groups}
+    flags = f"--seeds {a.seeds}" + (" --mirror" if a.mirror else "")
+    lines = [
+        f"# A localizing (heatmap) head on the frozen convolutions ({len(split.train)} train / {len(split.val)} val / "
+        f"{len(split.test)} test problems)", "",
+        f"Written by `benchmarks/finetune_heatmap.py {flags}`: test error over `segment_even`'s on the same problems, "
+        f"by family; the heatmap head is the mean of {a.seeds} fit(s) (seeds 0, 1, ...), the range in brackets; "
+        f"{out['params']:,} trainable parameters. The stage's model is `data/finetune/model.pt` (its dense head).", "",
+        "| head | " + " | ".join(f"{g} ({counts[g]})" for g in groups) + " |",
+        "|---|" + "---|" * len(groups),
+        "| the stage's model (dense layers) | " + " | ".join(f"{out['stage_model']['ratios'][g]:.3f}" for g in groups)
+        + " |",
+        "| heatmap head | " + " | ".join(f"{mean[g]:.3f} [{rng[g][0]:.3f}, {rng[g][1]:.3f}]" for g in groups) + " |",
+        "", f"Test error: heatmap head {out['mean_test_error_m']:.4f} m, the stage's model "
+        f"{out['stage_model']['test_error_m']:.4f} m, `segment_even` {out['segment_even_m']:.4f} m.",
+    ]  # fmt: skip
+    (a.out / "finetune_heatmap.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
