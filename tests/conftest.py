@@ -14,6 +14,20 @@ if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sib
 
 
 @pytest.fixture(scope="session")
+def benchmark_module():
+    """``load(name)``: the module ``benchmarks/<name>.py`` (the benchmarks are scripts, not a package)."""
+    import importlib.util
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+
+    return load
+
+
+@pytest.fixture(scope="session")
 def ur5():
     """The UR5 model, loaded once for the whole session (every test module shares it)."""
     from brrt.robots.catalog import load_robot

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -12,15 +11,10 @@ import pytest
 from brrt.geometry.scene import Box, Obstacle, Pose, Scene
 from brrt.geometry.scene_io import save_scene, write_point_cloud
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
-def df():
-    spec = importlib.util.spec_from_file_location("dense_failures", ROOT / "benchmarks" / "dense_failures.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def df(benchmark_module):
+    return benchmark_module("dense_failures")
 
 
 def _synth(tmp_path: Path) -> Path:

@@ -3,21 +3,13 @@ soft-argmax returns the cell a heatmap picks."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
-def hm():
-    spec = importlib.util.spec_from_file_location("finetune_heatmap", ROOT / "benchmarks" / "finetune_heatmap.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def hm(benchmark_module):
+    return benchmark_module("finetune_heatmap")
 
 
 def test_cell_centres_are_the_receptive_field_centres(hm):

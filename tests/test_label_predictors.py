@@ -2,21 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
-def lp():
-    spec = importlib.util.spec_from_file_location("label_predictors", ROOT / "benchmarks" / "label_predictors.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def lp(benchmark_module):
+    return benchmark_module("label_predictors")
 
 
 def _wall(hole: bool) -> np.ndarray:
