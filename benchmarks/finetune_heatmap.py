@@ -18,7 +18,8 @@ mirrored in the problem frame's x-z plane (grid flipped along y before the convo
 
 Reports, per fit (``--seeds``: the new layers' initialization and batch order) and as the mean, the test error
 (matched, order-free) and its ratio to ``segment_even``, overall and by family, next to the stage's model
-(``data/finetune/model.pt``) on the same problems. About 6-9 min per fit on 2 cores (13 s per epoch, twice that
+(``data/finetune/model.pt``) on the same problems, and two averages of predictions: the heatmap fits', and that
+with the stage's model (half each). About 6-9 min per fit on 2 cores (13 s per epoch, twice that
 with ``--mirror``). Writes ``reports/finetune_heatmap.{json,md}``; nothing is asserted. A one-off study, not
 wired into the stage.
 """
@@ -157,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         w = origin[idx][:, None, :] + torch.einsum("nij,nkj->nki", rot[idx], p)
         return ds.denormalize(w.reshape(len(idx), -1).double().numpy()).reshape(len(idx), k, 3)
 
-    fits = []
+    fits, preds = [], []
     for seed in range(a.seeds):
         torch.manual_seed(seed)
         gen = torch.Generator().manual_seed(seed)
@@ -186,7 +187,9 @@ def main(argv: list[str] | None = None) -> int:
                 if since >= a.patience:
                     break
         head.load_state_dict(best_state)
-        err = matched_error(to_metres(te_idx, run(head, te_idx)), labels_te)
+        pred_m = to_metres(te_idx, run(head, te_idx))
+        preds.append(pred_m)
+        err = matched_error(pred_m, labels_te)
         fit = {"seed": seed, "test_error_m": float(err.mean()), "ratios": _family_ratios(err, seg, fam),
                "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
                "fit_time_s": time.perf_counter() - t1}  # fmt: skip
@@ -194,15 +197,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seed {seed}: test {fit['test_error_m']:.4f} m, ratio {fit['ratios']['all']:.3f}, "
               f"best epoch {best_epoch} of {epoch}, {fit['fit_time_s']:.0f} s", flush=True)  # fmt: skip
     stage_model = load_predictor(a.data / "finetune" / "model.pt").model
-    stage_err = matched_error(ds.denormalize(predict_normalized(stage_model, ds, split.test)).reshape(-1, k, 3),
-                              labels_te)  # fmt: skip
+    stage_pred = ds.denormalize(predict_normalized(stage_model, ds, split.test)).reshape(-1, k, 3)
+    stage_err = matched_error(stage_pred, labels_te)
+    # averages of ordered predictions (both heads predict the labels in their start-to-goal order)
+    heat_mean = np.mean(preds, axis=0)
+    ensembles = {
+        f"heatmap head, the {a.seeds} fits averaged": heat_mean,
+        "heatmap fits averaged + the stage's model, half each": 0.5 * (heat_mean + stage_pred),
+    }
+    ens = {}
+    for name, p in ensembles.items():
+        e = matched_error(p, labels_te)
+        ens[name] = {"test_error_m": float(e.mean()), "ratios": _family_ratios(e, seg, fam)}
     groups = ["all", *sorted(set(fam.tolist()))]
     mean = {g: float(np.mean([f["ratios"][g] for f in fits])) for g in groups}
     out = {"fits": fits, "mean_ratios": mean, "mean_test_error_m": float(np.mean([f["test_error_m"] for f in fits])),
            "stage_model": {"test_error_m": float(stage_err.mean()), "ratios": _family_ratios(stage_err, seg, fam)},
            "segment_even_m": float(seg.mean()), "n_test": len(split.test), "mirror": a.mirror, "width": a.width,
            "epochs": a.epochs, "patience": a.patience, "params": sum(p.numel() for p in head.parameters()),
-           "feature_time_s": feature_s}  # fmt: skip
+           "feature_time_s": feature_s, "ensembles": ens}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_heatmap.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     counts = {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}
@@ -219,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         "| the stage's model (dense layers) | " + " | ".join(f"{out['stage_model']['ratios'][g]:.3f}" for g in groups)
         + " |",
         "| heatmap head | " + " | ".join(f"{mean[g]:.3f} [{rng[g][0]:.3f}, {rng[g][1]:.3f}]" for g in groups) + " |",
+        *(f"| {name} | " + " | ".join(f"{r['ratios'][g]:.3f}" for g in groups) + " |" for name, r in ens.items()),
         "", f"Test error: heatmap head {out['mean_test_error_m']:.4f} m, the stage's model "
         f"{out['stage_model']['test_error_m']:.4f} m, `segment_even` {out['segment_even_m']:.4f} m.",
     ]  # fmt: skip
