@@ -133,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
         q = torch.einsum("nji,nkj->nki", rot, target - origin[:, None, :])  # problem frame: R^T (t - o)
     feature_s = time.perf_counter() - t0
     n = F.shape[-1]
-    u = cell_centres(n, grids.shape[-1])
+    vc = voxnet.config  # the pretrained network's own kernel sizes and stride place the cells
+    u = cell_centres(n, grids.shape[-1], vc.conv1_kernel, vc.conv1_stride, vc.conv2_kernel)
     coords = torch.stack(torch.meshgrid(u, u, u, indexing="ij"))
     tr = torch.from_numpy(split.train)
     mu, sd = F[tr].mean((0, 2, 3, 4), keepdim=True), F[tr].std((0, 2, 3, 4), keepdim=True) + 1e-3
