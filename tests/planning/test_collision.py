@@ -289,3 +289,72 @@ def test_native_box_corner_and_mesh_tests_decide_exactly_away_from_touching():
             assert c.segment_free(a, b) is want_free
             assert c.n_fcl == fcl0  # decided natively
             assert _python_segment_free(c, a, b) is want_free  # fcl's answer
+
+
+_TOUCH_SCRIPT = r"""
+import json, sys
+import numpy as np
+from brrt.geometry.scene import Box, Capsule, Cylinder, Obstacle, Pose, Scene
+from brrt.planning.collision import SceneChecker
+from brrt.planning.distance import scene_distance
+
+R = 0.05
+rc, hc = 0.096139247922056136897, 0.16360915767752748362
+c0 = np.array([0.88354063954497852329, -0.51206110539117843938, 0.08180457883876374181])
+q = (0.3, -0.2, 0.1, 0.927)
+q = tuple(np.array(q) / np.linalg.norm(q))
+scene = Scene((
+    Obstacle("upright", Cylinder(rc, hc), Pose(tuple(c0))),
+    Obstacle("tilted", Cylinder(rc, hc), Pose((0.3, 0.4, 0.2), q)),
+    Obstacle("capsule", Capsule(0.07, 0.2), Pose((-0.4, 0.1, 0.3))),
+    Obstacle("slab", Box((0.4, 0.4, 0.05)), Pose((0.88, -0.51, -0.2))),
+), name="touching")
+checker = SceneChecker(scene, R)
+rng = np.random.default_rng(0)
+pts = []
+for ob, r, h in ((scene.obstacles[0], rc, hc), (scene.obstacles[1], rc, hc), (scene.obstacles[2], 0.07, 0.2)):
+    ang = rng.uniform(0, 2 * np.pi, 200)
+    z = rng.uniform(-h / 2, h / 2, 200)
+    gap = rng.choice([0.0, 1e-12, -1e-12, 1e-11, -1e-11], 200)
+    local = np.stack([(r + R + gap) * np.cos(ang), (r + R + gap) * np.sin(ang), z], axis=1)
+    pts.append(local @ ob.pose.rotation.T + np.asarray(ob.pose.position))
+P = np.concatenate(pts)
+# one point on the upright cylinder's side that is also 1 cm deep in the slab's top
+P = np.vstack([P, c0 + [rc + R, 0.0, -0.2 + 0.025 + R - 0.01 - c0[2]]])
+got = checker.clearances(P)
+want = scene_distance(P, scene) - R
+print(json.dumps({"got": got.tolist(), "want": want.tolist()}))
+"""
+
+
+def test_clearance_of_a_sphere_touching_a_curved_side_does_not_abort_the_process():
+    """fcl's signed distance aborts the process (a C++ exception) for a sphere within ~1e-9 m of touching a
+    cylinder's or capsule's side; clearances() answers those analytically. In a subprocess, so a regression
+    fails this test instead of killing the test run."""
+    import json
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _TOUCH_SCRIPT], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout)
+    got, want = np.array(out["got"]), np.array(out["want"])
+    assert got.shape == (601,) and np.all(np.isfinite(got))
+    assert np.allclose(got[:600], want[:600], atol=1e-9) and np.all(np.abs(got[:600]) < 1e-9)
+    assert got[600] == pytest.approx(-0.01, abs=1e-6)  # the slab's penetration, not the cylinder's zero
+
+
+def test_clearance_guard_leaves_every_other_query_to_fcl_bit_for_bit():
+    scene = box_with_slot()
+    c = SceneChecker(scene, TOOL_R)
+    rng = np.random.default_rng(11)
+    P = rng.uniform(-0.5, 0.5, (500, 3))
+    assert c._touching(P) is None
+    assert np.array_equal(c.clearances(P), np.array([c._distance(p) for p in P]))
+    # The post's side exactly touched: only that query is guarded, and it reads (about) zero.
+    P[0] = (0.25 + 0.05 + TOOL_R, -0.1, 0.1)
+    mask = c._touching(P)
+    assert mask is not None and np.flatnonzero(mask.any(axis=1)).tolist() == [0]
+    got = c.clearances(P)
+    assert abs(got[0]) < 1e-9
+    assert np.array_equal(got[1:], np.array([c._distance(p) for p in P[1:]]))

@@ -51,6 +51,7 @@ import numpy as np
 
 from brrt.errors import BrrtInputError
 from brrt.geometry.scene import Box, Capsule, Cylinder, Mesh, Scene, Sphere
+from brrt.planning.distance import obstacle_distance
 
 try:  # the compiled part of the planner (the RRT* loop and SceneChecker's native narrow phase)
     from brrt.planning import _rrtcore
@@ -71,6 +72,11 @@ _CELL = 0.1  # broad-phase memo cell (m): a planner step (5 cm) spans one or two
 _INV_CELL = 1.0 / _CELL
 _CELL_SPAN = 3  # queries spanning more cells than this per axis skip the memo
 _MEMO_MIN = 6  # scenes with more obstacles than this use the memo
+# fcl's signed sphere distance (GJK/EPA through libccd) throws a C++ exception that aborts the whole process
+# ("Error with configuration", "The origin is outside of the polytope": std::terminate, not a Python error) when
+# the tool sphere is within about 1e-9 m of touching a cylinder's or a capsule's curved side. Queries within this
+# band of such a surface take SceneChecker's guarded path instead (100 times the measured band).
+_TOUCH_BAND = 1e-7
 
 
 @runtime_checkable
@@ -526,6 +532,8 @@ class SceneChecker(_BroadPhaseChecker):
                 self._all_primitive = False
         super().__init__(tool_radius, np.array(los).reshape(-1, 3), np.array(his).reshape(-1, 3), frames)
         self._objects = objs  # keep the geometries alive for the manager
+        # Cylinders and capsules: the obstacles whose touching queries clearances() guards (see _TOUCH_BAND).
+        self._curved = [j for j, ob in enumerate(scene.obstacles) if isinstance(ob.shape, (Cylinder, Capsule))]
         self._manager = fcl.DynamicAABBTreeCollisionManager()
         if objs:
             self._manager.registerObjects(objs)
@@ -686,11 +694,52 @@ class SceneChecker(_BroadPhaseChecker):
                 return True
         return False
 
+    def clearances(self, points: Any) -> np.ndarray:
+        """Distance from each sphere centre to the nearest obstacle surface minus the tool radius (fcl's signed
+        distance; negative inside primitives, 0 inside or on meshes; ``inf`` with no obstacles).
+
+        A sphere within ``_TOUCH_BAND`` of touching a cylinder's or capsule's curved side would abort the process
+        inside fcl, so those queries take :meth:`_distance_guarded`; every other query is fcl's, as before.
+        """
+        p = _as_points(points, "points")
+        if not self._any:
+            return np.full(len(p), np.inf)
+        touching = self._touching(p)
+        if touching is None:
+            return np.array([self._distance(q) for q in p], dtype=np.float64)
+        return np.array([self._distance(q) if not t.any() else self._distance_guarded(q, t) for q, t in
+                         zip(p, touching)], dtype=np.float64)  # fmt: skip
+
+    def _touching(self, p: np.ndarray) -> np.ndarray | None:
+        """(N, number of curved obstacles) mask of the queries within ``_TOUCH_BAND`` of touching each cylinder or
+        capsule (analytic signed distances, :func:`brrt.planning.distance.obstacle_distance`); None if none is."""
+        if not self._curved:
+            return None
+        obs = self.scene.obstacles
+        gap = np.stack([obstacle_distance(p, obs[j]) for j in self._curved], axis=1) - self._r_fcl
+        mask = np.abs(gap) < _TOUCH_BAND
+        return mask if mask.any() else None
+
+    def _distance_guarded(self, p: np.ndarray, touching: np.ndarray) -> float:
+        """:meth:`_distance` for a query that touches (within ``_TOUCH_BAND``) the curved obstacles flagged in
+        ``touching``: their analytic signed distance, fcl's for every other obstacle one by one; the minimum."""
+        skip = {self._curved[k] for k in np.flatnonzero(touching)}
+        obs = self.scene.obstacles
+        d = min(float(obstacle_distance(p[None], obs[j])[0]) - self._r_fcl for j in skip)
+        self._sphere.setTranslation(p)
+        for j, obj in enumerate(self._objects):
+            if j not in skip:
+                d = min(d, float(fcl.distance(self._sphere, obj, self._dreq, fcl.DistanceResult())))
+        return self._finish(d)
+
     def _distance(self, p: np.ndarray) -> float:
         self._sphere.setTranslation(p)
         dd = fcl.DistanceData(request=self._dreq)
         self._manager.distance(self._sphere, dd, self._dcallback)
-        d = float(dd.result.min_distance)
+        return self._finish(float(dd.result.min_distance))
+
+    def _finish(self, d: float) -> float:
+        """fcl's minimum distance of the (``_r_fcl``) sphere to a clearance of the tool."""
         if d < 1e-12:
             # In collision. fcl's signed distance holds for primitive pairs; with meshes it reports arbitrary
             # values (negative, or a denormal), so report 0 there.
