@@ -143,8 +143,9 @@ def exact_scene_job(job: dict) -> dict:
     lo, hi, res = np.asarray(job["lo"]), np.asarray(job["hi"]), float(job["res"])
     shape = tuple(int(v) for v in np.round((hi - lo) / res))
     cells = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1).reshape(-1, 3)
-    # Voxel centres sit on round coordinates, and python-fcl's signed distance aborts the process (libccd EPA,
-    # "origin is outside of the polytope") when a sphere exactly touches a cylinder's cap: shift them by 0.1 mm.
+    # Voxel centres sit on round coordinates, where python-fcl's signed distance aborted the process (a sphere
+    # touching a cylinder's side) before SceneChecker.clearances guarded those queries (5d7fd97); the 0.1 mm shift
+    # stays so that the committed report is what this code computes.
     centres = lo + 1e-4 + (cells + 0.5) * res
     free = (checker.clearances(centres) > 0).reshape(shape)
     graph = voxel_graph(free, res)
