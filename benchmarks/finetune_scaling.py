@@ -1,6 +1,6 @@
 """How does the fine-tuned network's test ratio scale with the training data: more scenes, or less noisy labels?
 
-    .venv/bin/python benchmarks/finetune_scaling.py [--seeds 3] [--fractions 0.125,0.25,0.5] [--runs 1,4,16,32]
+    .venv/bin/python benchmarks/finetune_scaling.py [--seeds 2] [--fractions 0.125,0.25,0.5] [--runs 1,4,16,32]
     # after `dvc repro finetune`, benchmarks/label_shortcut.py and benchmarks/label_predictors.py (their run caches)
 
 Issue 4 asks for a test error at most half the best baseline's (ratio 0.5); the stage reaches about 0.8. This
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
-    ap.add_argument("--seeds", type=int, default=3, help="fits per row (new layers' seeds; default 3)")
+    ap.add_argument("--seeds", type=int, default=2, help="fits per row (new layers' seeds; default 2)")
     ap.add_argument("--fractions", default="0.125,0.25,0.5", help="fractions of the training problems (whole scenes)")
     ap.add_argument("--runs", default="1,4,16,32", help="expert runs per problem for the label rows ('' skips)")
     a = ap.parse_args(argv)
