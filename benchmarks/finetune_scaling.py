@@ -179,7 +179,6 @@ def main(argv: list[str] | None = None) -> int:
     if any(not 0 < f < 1 for f in fractions):
         ap.error("--fractions: each in (0, 1); the whole set is a row of its own")
     run_counts = [int(v) for v in a.runs.split(",") if v.strip()]
-    t_all = time.perf_counter()
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     le = params["label_expert"]
@@ -264,8 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {"n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
            "seeds": a.seeds, "segment_even_m": seg, "label_noise_floor": floor, "scenes": scenes,
            "power_law": fits, "label_runs": runs_rows, "labels_differing_from_stage_at_16": n_differ_16,
-           "labels_settings_key": ds.meta.get("settings_key"),
-           "wall_s_this_run": time.perf_counter() - t_all}  # fmt: skip
+           "labels_settings_key": ds.meta.get("settings_key")}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_scaling.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     _plot(scenes, runs_rows, fits, a.out / "figures" / "finetune_scaling.png")
