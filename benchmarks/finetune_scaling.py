@@ -205,11 +205,10 @@ def main(argv: list[str] | None = None) -> int:
         e = np.asarray(r["test_errors_m"]["stage"])
         row = {"fraction": f, "n_train": int(len(keep)), "n_scenes": int(len(np.unique(ds.grid_index[keep]))),
                "test_error_m": float(e.mean()), "test_errors_m": e.tolist(), "ratio": float(e.mean() / seg),
-               "ratio_range": [float(e.min() / seg), float(e.max() / seg)], "epochs_run": r["epochs_run"],
-               "time_s": time.perf_counter() - t0}  # fmt: skip
+               "ratio_range": [float(e.min() / seg), float(e.max() / seg)], "epochs_run": r["epochs_run"]}  # fmt: skip
         scenes.append(row)
         print(f"{row['n_train']:4d} problems ({row['n_scenes']} scenes): ratio {row['ratio']:.3f} "
-              f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] ({row['time_s']:.0f} s)", flush=True)
+              f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] ({time.perf_counter() - t0:.0f} s)", flush=True)
     ns = np.array([r["n_train"] for r in scenes], float)
     rs = np.array([r["ratio"] for r in scenes])
     fits = {"no floor": power_law_n(ns, rs, 0.0, 0.5)}
@@ -254,10 +253,10 @@ def main(argv: list[str] | None = None) -> int:
             row = {"runs": n, "test_error_m_same": r["test_error_m"]["same"], "segment_even_m_same": seg_n,
                    "ratio_same": r["test_error_m"]["same"] / seg_n, "test_error_m_stage": r["test_error_m"]["stage"],
                    "ratio_stage": r["test_error_m"]["stage"] / seg, "test_errors_m": r["test_errors_m"],
-                   "epochs_run": r["epochs_run"], "time_s": time.perf_counter() - t0}  # fmt: skip
+                   "epochs_run": r["epochs_run"]}  # fmt: skip
             runs_rows.append(row)
             print(f"labels of {n:2d} runs: ratio {row['ratio_same']:.3f} on their own test labels "
-                  f"(segment_even {seg_n:.4f} m), {row['ratio_stage']:.3f} on the stage's ({row['time_s']:.0f} s)",
+                  f"(segment_even {seg_n:.4f} m), {row['ratio_stage']:.3f} on the stage's ({time.perf_counter() - t0:.0f} s)",
                   flush=True)  # fmt: skip
 
     out = {"n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
