@@ -50,15 +50,17 @@ from brrt.learning.finetune import (  # noqa: E402
     FinetuneSettings, SceneSplit, _baselines, _train_one, evaluate_m, predict_normalized, scene_split, subset_by_scene)
 
 
+def _jsonl(path: Path) -> list[dict]:
+    """The records of a JSON-lines file ([] if there is none)."""
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
 def read_runs(path: Path, kind: str = "raw") -> dict[str, list[dict]]:
     """problem id -> its solved runs of ``kind`` (each with ``run``, ``labels``, ``clearance``, ``s``,
     ``path_length``) from a run cache of ``label_shortcut.py`` / ``label_predictors.py``."""
-    out: dict[str, list[dict]] = {}
-    for line in path.read_text().splitlines():
-        if line.strip():
-            r = json.loads(line)
-            out[str(r["id"])] = list(r["runs"][kind])
-    return out
+    return {str(r["id"]): list(r["runs"][kind]) for r in _jsonl(path)}
 
 
 def pooled_runs(stage: list[dict], extra: list[dict], runs_per_problem: int) -> list[dict | None]:
@@ -94,16 +96,11 @@ def power_law_n(ns: np.ndarray, ratios: np.ndarray, floor: float, target: float)
 
 
 def _fits(ds: Any, voxnet: Any, s: FinetuneSettings, split: SceneSplit, seeds: int,
-          score: list[tuple[str, Any]], cache: Path, row: str) -> dict[str, Any]:  # fmt: skip
+          score: list[tuple[str, Any]], cache: Path, done: dict, row: str) -> dict[str, Any]:  # fmt: skip
     """``seeds`` fits; for each (name, dataset) in ``score`` the test error of the predictions against that
-    dataset's labels: mean, per fit. Each fit's result is appended to ``cache`` (JSON lines, keyed by ``row`` and
-    seed) and read back from it on a rerun, so an interrupted run resumes where it stopped."""
-    done = {}
-    if cache.is_file():
-        for line in cache.read_text().splitlines():
-            if line.strip():
-                r = json.loads(line)
-                done[(r["row"], r["seed"])] = r
+    dataset's labels: mean, per fit. ``done``: the fits already in ``cache`` ((row, seed) -> record), which are
+    not run again; each new fit is appended to ``cache`` (JSON lines) and to ``done``, so an interrupted run
+    resumes where it stopped."""
     errs: dict[str, list[float]] = {name: [] for name, _ in score}
     epochs = []
     for j in range(seeds):
@@ -118,6 +115,7 @@ def _fits(ds: Any, voxnet: Any, s: FinetuneSettings, split: SceneSplit, seeds: i
             cache.parent.mkdir(parents=True, exist_ok=True)
             with cache.open("a") as fh:
                 fh.write(json.dumps(r) + "\n")
+            done[(row, seed)] = r
         for name, _ in score:
             errs[name].append(float(r["errors"][name]))
         epochs.append(int(r["epochs_run"]))
@@ -194,13 +192,14 @@ def main(argv: list[str] | None = None) -> int:
     h = hashlib.sha256("\n".join(str(x) for x in ds.problem_ids).encode())
     h.update(np.ascontiguousarray(ds.targets).tobytes())
     cache = a.data / "benchmarks" / "finetune_scaling" / f"fits_{h.hexdigest()[:16]}.jsonl"
+    done = {(r["row"], r["seed"]): r for r in _jsonl(cache)}
 
     # -- more scenes ---------------------------------------------------------------------------------------------
     scenes = []
     for f in [*fractions, 1.0]:
         keep = split.train if f == 1.0 else subset_by_scene(ds, split.train, int(round(f * len(split.train))), s.seed)
         t0 = time.perf_counter()
-        r = _fits(ds, voxnet, s, SceneSplit(keep, split.val, split.test), a.seeds, [("stage", ds)], cache,
+        r = _fits(ds, voxnet, s, SceneSplit(keep, split.val, split.test), a.seeds, [("stage", ds)], cache, done,
                   f"scenes:{len(keep)}")
         e = np.asarray(r["test_errors_m"]["stage"])
         row = {"fraction": f, "n_train": int(len(keep)), "n_scenes": int(len(np.unique(ds.grid_index[keep]))),
@@ -237,11 +236,12 @@ def main(argv: list[str] | None = None) -> int:
 
         # the caches' first R runs must give the stage's labels, or the rows below are not about the stage's expert
         # (compared as stored: float32 targets, which the float64 metres round to)
-        n_differ_16 = int(np.sum(np.any(targets(R) != ds.targets, axis=1)))
+        targets_R = targets(R)
+        n_differ_16 = int(np.sum(np.any(targets_R != ds.targets, axis=1)))
         for n in run_counts:
             if n > 2 * R:
                 raise SystemExit(f"--runs: at most {2 * R} runs are cached per problem, got {n}")
-            ds_n = dataclasses.replace(ds, targets=targets(n))
+            ds_n = dataclasses.replace(ds, targets=targets_R if n == R else targets(n))
             seg_n = _baselines(ds_n, split.train, split.test)["segment_even"]
             t0 = time.perf_counter()
             if n == R and n_differ_16 == 0:  # the stage's labels: the whole-set row's fits, same and stage alike
@@ -249,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
                 r = {"test_error_m": {"same": float(np.mean(full)), "stage": float(np.mean(full))},
                      "test_errors_m": {"same": full, "stage": full}, "epochs_run": scenes[-1]["epochs_run"]}  # fmt: skip
             else:
-                r = _fits(ds_n, voxnet, s, split, a.seeds, [("same", ds_n), ("stage", ds)], cache, f"runs:{n}")
+                r = _fits(ds_n, voxnet, s, split, a.seeds, [("same", ds_n), ("stage", ds)], cache, done,
+                          f"runs:{n}")
             row = {"runs": n, "test_error_m_same": r["test_error_m"]["same"], "segment_even_m_same": seg_n,
                    "ratio_same": r["test_error_m"]["same"] / seg_n, "test_error_m_stage": r["test_error_m"]["stage"],
                    "ratio_stage": r["test_error_m"]["stage"] / seg, "test_errors_m": r["test_errors_m"],
