@@ -353,8 +353,11 @@ def test_clearance_guard_leaves_every_other_query_to_fcl_bit_for_bit():
     assert np.array_equal(c.clearances(P), np.array([c._distance(p) for p in P]))
     # The post's side exactly touched: only that query is guarded, and it reads (about) zero.
     P[0] = (0.25 + 0.05 + TOOL_R, -0.1, 0.1)
-    mask = c._touching(P)
-    assert mask is not None and np.flatnonzero(mask.any(axis=1)).tolist() == [0]
+    touching = c._touching(P)
+    assert touching is not None
+    mask, gap = touching
+    assert mask.shape == gap.shape == (len(P), len(c._curved))
+    assert np.flatnonzero(mask.any(axis=1)).tolist() == [0]
     got = c.clearances(P)
     assert abs(got[0]) < 1e-9
     assert np.array_equal(got[1:], np.array([c._distance(p) for p in P[1:]]))

@@ -96,11 +96,11 @@ static void sample_one(const float *in, int64_t C, int64_t D, int64_t H, int64_t
     }
 }
 
-/* one call's work; rows [i0, i1) of the lattice's first axis, every problem of the batch */
+/* one call's work: every problem of the batch, the whole lattice */
 typedef struct {
     const float *G, *O, *R, *U;
     float *Out;
-    int64_t B, C, D, H, W, n, i0, i1;
+    int64_t B, C, D, H, W, n;
 } Job;
 
 static void run_job(const Job *jb) {
@@ -110,7 +110,7 @@ static void run_job(const Job *jb) {
         const float *ob = jb->O + 3 * b, *rb = jb->R + 9 * b;  /* rb[3 c + a]: coordinate c of the problem's axis a */
         const float *in = jb->G + b * C * D * H * W;
         float *ot = jb->Out + b * C * cells;
-        for (int64_t i = jb->i0; i < jb->i1; ++i) {
+        for (int64_t i = 0; i < n; ++i) {
             const float pi0 = ob[0] + U[i] * rb[0], pi1 = ob[1] + U[i] * rb[3], pi2 = ob[2] + U[i] * rb[6];
             for (int64_t j = 0; j < n; ++j) {
                 const float pj0 = pi0 + U[j] * rb[1], pj1 = pi1 + U[j] * rb[4], pj2 = pi2 + U[j] * rb[7];
@@ -153,7 +153,7 @@ static PyObject *problem_grid(PyObject *self, PyObject *args) {
     if (get_f32(oout, &out, 1, (Py_ssize_t)(B * C) * cells, "out") < 0) goto fail_u;
 
     Py_BEGIN_ALLOW_THREADS
-    Job job = {g.buf, o.buf, r.buf, u.buf, out.buf, B, C, D, H, W, n, 0, n};
+    Job job = {g.buf, o.buf, r.buf, u.buf, out.buf, B, C, D, H, W, n};
     run_job(&job);
     Py_END_ALLOW_THREADS
 

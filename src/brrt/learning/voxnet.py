@@ -29,6 +29,11 @@ from torch import nn
 
 from brrt.errors import ConfigError
 
+try:
+    from brrt.learning import _warpcore
+except ImportError:  # not built (a source tree without `make install`): problem_grid takes grid_sample
+    _warpcore = None
+
 __all__ = [
     "VoxNetConfig",
     "VoxNet",
@@ -204,12 +209,6 @@ def problem_grid(grid: torch.Tensor, cond: torch.Tensor,
     plane = (o[:, None, :] + ax[0])[:, :, None, :] + ax[1][:, None, :, :]  # (B, n, n, 3): small sums first
     flow = plane[:, :, :, None, :] + ax[2][:, None, None, :, :]  # one full-size sum
     return nn.functional.grid_sample(grid, flow, mode="bilinear", padding_mode="zeros", align_corners=False)
-
-
-try:
-    from brrt.learning import _warpcore
-except ImportError:  # not built (a source tree without `make install`): problem_grid takes grid_sample
-    _warpcore = None
 
 
 def _native_ok(grid: torch.Tensor, o: torch.Tensor, r: torch.Tensor) -> bool:

@@ -702,30 +702,31 @@ class SceneChecker(_BroadPhaseChecker):
         inside fcl, so those queries take :meth:`_distance_guarded`; every other query is fcl's, as before.
         """
         p = _as_points(points, "points")
-        if not self._any:
-            return np.full(len(p), np.inf)
-        touching = self._touching(p)
+        touching = self._touching(p) if self._any else None
         if touching is None:
-            return np.array([self._distance(q) for q in p], dtype=np.float64)
-        return np.array([self._distance(q) if not t.any() else self._distance_guarded(q, t) for q, t in
-                         zip(p, touching)], dtype=np.float64)  # fmt: skip
+            return super().clearances(p)
+        mask, gap = touching
+        return np.array([self._distance(q) if not m.any() else self._distance_guarded(q, m, g) for q, m, g in
+                         zip(p, mask, gap)], dtype=np.float64)  # fmt: skip
 
-    def _touching(self, p: np.ndarray) -> np.ndarray | None:
-        """(N, number of curved obstacles) mask of the queries within ``_TOUCH_BAND`` of touching each cylinder or
-        capsule (analytic signed distances, :func:`brrt.planning.distance.obstacle_distance`); None if none is."""
+    def _touching(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """For the queries within ``_TOUCH_BAND`` of touching a cylinder or capsule: the (N, number of curved
+        obstacles) mask of which, and the (N, same) analytic gaps (signed distance minus the fcl sphere's radius,
+        :func:`brrt.planning.distance.obstacle_distance`); None if no query is."""
         if not self._curved:
             return None
         obs = self.scene.obstacles
         gap = np.stack([obstacle_distance(p, obs[j]) for j in self._curved], axis=1) - self._r_fcl
         mask = np.abs(gap) < _TOUCH_BAND
-        return mask if mask.any() else None
+        return (mask, gap) if mask.any() else None
 
-    def _distance_guarded(self, p: np.ndarray, touching: np.ndarray) -> float:
+    def _distance_guarded(self, p: np.ndarray, touching: np.ndarray, gap: np.ndarray) -> float:
         """:meth:`_distance` for a query that touches (within ``_TOUCH_BAND``) the curved obstacles flagged in
-        ``touching``: their analytic signed distance, fcl's for every other obstacle one by one; the minimum."""
-        skip = {self._curved[k] for k in np.flatnonzero(touching)}
-        obs = self.scene.obstacles
-        d = min(float(obstacle_distance(p[None], obs[j])[0]) - self._r_fcl for j in skip)
+        ``touching``: their analytic gap (from :meth:`_touching`), fcl's distance for every other obstacle one by
+        one; the minimum."""
+        hit = np.flatnonzero(touching)
+        skip = {self._curved[k] for k in hit}
+        d = float(gap[hit].min())
         self._sphere.setTranslation(p)
         for j, obj in enumerate(self._objects):
             if j not in skip:
