@@ -96,6 +96,7 @@ def exported(tmp_path_factory, scene_dir, ur5):
 def test_run_is_executed_within_the_velocity_limits_and_logged_sample_by_sample(exported, ur5):
     spec, rec, out = exported
     assert rec["solved"] and rec["joint_path_ok"] and rec["error"] is None
+    assert rec["joint_path_reason"] is None  # set only when the arm cannot follow the smoothed path
     msgs = read_mcap(out / f"{spec.name}.mcap")
     n = rec["n_samples"]
     assert n > 10 and len(msgs["/tf"]) == n == len(msgs["/joint_states"]) == rec["mcap"]["tf_messages"]
