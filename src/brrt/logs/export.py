@@ -496,7 +496,8 @@ def export_run(
     rec.update(
         problem=spec.problem, family=problem.get("family"), planner=spec.planner, seed=int(spec.seed),
         solved=bool(result.get("solved")), joint_path_ok=result.get("joint_path_ok"),
-        joint_path_reason=result.get("joint_path_reason") or None, arm_collision_free=result.get("arm_collision_free"), tree_vertices=int(len(tree_pos)),
+        joint_path_reason=result.get("joint_path_reason") or None,
+        arm_collision_free=result.get("arm_collision_free"), tree_vertices=int(len(tree_pos)),
         path_length=result.get("path_length"), planning_time_s=result.get("planning_time_s"),
         rate_hz=settings.rate_hz, max_speed_ratio=_max_speed_ratio(t, Q, v), error=error,
         bottlenecks_predicted_source=predicted_source, n_expert=0 if expert_pts is None else int(len(expert_pts)),
