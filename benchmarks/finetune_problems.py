@@ -1,0 +1,435 @@
+"""More training data for the same kind of labels: more problems per scene, or more scenes? The fine-tune's ratio.
+
+    .venv/bin/python benchmarks/finetune_problems.py [--extra 5,15] [--scenes 162,486] [--runs 4] [--seeds 2]
+    # after `dvc repro finetune`
+
+The stage draws 5 problems in each of its 162 training scenes and labels each with 16 expert runs.
+``finetune_scaling.py`` showed that labels of more than 4 runs do not help the fit, and that the ratio falls by
+about 0.05 per doubling of the training scenes up to the stage's 162 (an extrapolation beyond that). This
+benchmark measures the two ways to more data beyond the stage's set, with the stage's own split and settings,
+leaving its training problems, its validation and test problems and their 16-run labels as they are:
+
+* *more problems per scene*: for every scene of the stage's training split it draws ``max(--extra)`` new problems
+  by ``synth_scenes``' rules (``sample_problems`` with ``require_passage``, IK-reachable ends, start and goal clear
+  of the scene's sensed octree by the tool radius plus the default margin), from a seed stream of its own;
+* *more scenes*: ``max(--scenes)`` new training scenes made by ``synth_scenes``' own code and settings with
+  another ``scene.train_seed`` (``NEW_SCENES_SEED``), 5 problems each; a row takes the first k (families balanced);
+* every new problem is labelled by the stage's expert (``label_expert``'s settings and reach map) with ``--runs``
+  runs, the medoid run's labels (``label_shortcut.label_runs``);
+* each row fits the stage's frozen-feature head (``conf/finetune/default.yaml``, no ablations) on the stage's
+  training problems plus the row's new ones, ``--seeds`` fits (the new layers' seed), and tests it on the stage's
+  test split against the stage's labels.
+
+New problems, scenes and labels are cached under ``data/benchmarks/finetune_problems/`` (a rerun resumes), and so
+is each fit. Writes ``reports/finetune_problems.{json,md}`` and ``reports/figures/finetune_problems.png``; nothing
+is asserted. About 35 min on 2 cores from nothing (most of it synthesizing the new scenes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+import warnings
+import zlib
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from label_shortcut import _label_all  # noqa: E402
+
+STREAM = 7331  # the new problems' seed stream (synth_scenes uses its train_seed / eval_seed streams)
+NEW_SCENES_SEED = 11  # scene.train_seed of the new training scenes (the stage's: 1 for training, 2 for evaluation)
+
+
+def synth_settings(params: dict) -> Any:
+    """``synth_scenes``' settings from ``params.yaml`` (as ``pipeline/synth_scenes.py`` builds them)."""
+    from brrt.config import from_mapping
+    from brrt.settings import (GridSettings, OctreeSettings, PreprocessSettings, RobotSettings, SceneSettings,
+                               SensorSettings)  # fmt: skip
+    from brrt.synthesis import SynthSettings
+
+    return SynthSettings(
+        seed=int(params["seed"]), robot=from_mapping(RobotSettings, params["robot"], "robot"),
+        scene=from_mapping(SceneSettings, params["scene"], "scene"),
+        sensor=from_mapping(SensorSettings, params["sensor"], "sensor"),
+        preprocess=from_mapping(PreprocessSettings, params["preprocess"], "preprocess"),
+        grid=from_mapping(GridSettings, params["grid"], "grid"),
+        octree=from_mapping(OctreeSettings, params["octree"], "octree"),
+    )  # fmt: skip
+
+
+def draw_problems(job: dict) -> list[dict]:
+    """``job["n"]`` new problems in one scene, by ``synth_scenes``' rules (runs in a worker process)."""
+    from brrt.geometry.octree import fcl_octree
+    from brrt.geometry.scene_io import load_scene
+    from brrt.planning.collision import OctreeChecker, SceneChecker
+    from brrt.planning.pipeline import default_sensed_margin
+    from brrt.scenes.problems import ProblemSamplingWarning, sample_problems
+    from brrt.synthesis import _context
+
+    settings = job["settings"]
+    ctx = _context(settings)
+    scene_dir = Path(job["scene_dir"])
+    scene = load_scene(scene_dir / "scene.json")
+    checker = SceneChecker(scene, settings.robot.tool_radius)
+    sensed = OctreeChecker(fcl_octree(scene_dir / "octree.bt"),
+                           settings.robot.tool_radius + default_sensed_margin(settings.octree.resolution))  # fmt: skip
+    rng = np.random.default_rng([settings.seed, STREAM, zlib.crc32(job["scene"].encode())])
+    out: list[Any] = []
+    for _ in range(4):  # a few rounds, as synth_scenes tops up the problems its sensed octree rejects
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ProblemSamplingWarning)
+            more = sample_problems(
+                scene, job["n"] - len(out), rng, checker=checker, reachable=ctx["reachable"],
+                tool_radius=settings.robot.tool_radius, min_distance=settings.scene.min_distance,
+                max_tries=settings.scene.max_tries, scene_id=job["scene"], require_passage=True,
+            )  # fmt: skip
+        if more:
+            P = np.array([[p.start, p.goal] for p in more], dtype=np.float64).reshape(-1, 3)
+            ok = np.asarray(sensed.points_free(P), dtype=bool).reshape(-1, 2).all(axis=1)
+            out += [p for p, k in zip(more, ok) if k]
+        if len(out) >= job["n"]:
+            break
+    return [{"id": f"{job['scene']}-x{k:03d}", "scene": job["scene"], "family": job["family"],
+             "start": [float(v) for v in p.start], "goal": [float(v) for v in p.goal]}
+            for k, p in enumerate(out[: job["n"]])]  # fmt: skip
+
+
+def new_problems(scenes: list[tuple[str, str]], n: int, params: dict, data: Path, cache: Path,
+                 workers: int) -> dict[str, list[dict]]:  # fmt: skip
+    """scene id -> its ``n`` new problems, fewer where the scene gives no more (cached in ``cache``: scene id ->
+    the number asked for and the problems; redrawn when ``n`` grows)."""
+    from tqdm import tqdm
+
+    done = json.loads(cache.read_text()) if cache.is_file() else {}
+    settings = synth_settings(params)
+    todo = [{"scene": sc, "family": fam, "n": n, "settings": settings,
+             "scene_dir": str(data / "synth_scenes" / "scenes" / sc)}
+            for sc, fam in scenes if sc not in done or done[sc]["n"] < n]  # fmt: skip
+    if todo:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool, \
+                tqdm(total=len(todo), desc="new problems", unit="scene") as bar:  # fmt: skip
+            for job, probs in zip(todo, pool.map(draw_problems, todo)):
+                done[job["scene"]] = {"n": n, "problems": probs}
+                bar.update(1)
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps(done, indent=1, sort_keys=True) + "\n")
+    return {sc: done[sc]["problems"][:n] for sc, _ in scenes}
+
+
+def augmented(ds: Any, problems: list[dict], rec: dict[str, dict], spec: Any,
+              new_grids: dict[str, np.ndarray] | None = None) -> tuple[Any, list[dict]]:  # fmt: skip
+    """``ds`` with the labelled new problems appended; returns it and the problems that got labels (a problem that
+    no run solved is left out, as the stage leaves it out). A problem's ``key`` (default its ``id``) and
+    ``key_scene`` (default its ``scene``) name it in the dataset; a scene of ``ds`` keeps its grid row, the others
+    take theirs from ``new_grids`` (appended)."""
+    from brrt.labelling.dataset import LabelEntry, build_label_dataset
+
+    new_grids = new_grids or {}
+    grids = ds.grids
+    row = {str(sc): i for i, sc in enumerate(ds.scene_ids)}
+    entries, kept = [], []
+    for p in problems:
+        r = rec[p["id"]]
+        if r["raw"] is None:
+            continue
+        lab = np.asarray(r["raw"], dtype=float)
+        chosen = next(x for x in r["runs"]["raw"] if np.allclose(x["labels"], lab))
+        entries.append(LabelEntry(problem_id=p.get("key", p["id"]), scene_id=p.get("key_scene", p["scene"]),
+                                  family=p["family"], start=p["start"], goal=p["goal"], labels=lab,
+                                  label_clearance=np.asarray(chosen["clearance"]),
+                                  path_length=float(chosen["path_length"]), tree_size=0))  # fmt: skip
+        kept.append(p)
+    used = {e.scene_id for e in entries}
+    x = build_label_dataset(entries, {sc: (ds.grids[row[sc]] if sc in row else new_grids[sc]) for sc in used},
+                            spec, ds.n_labels)  # fmt: skip
+    assert np.allclose(x.frame.normalize(np.zeros(3)), ds.frame.normalize(np.zeros(3)))
+    added = [str(sc) for sc in x.scene_ids if str(sc) not in row]
+    for sc in added:
+        row[sc] = len(row)
+    if added:
+        grids = np.concatenate([ds.grids, np.stack([new_grids[sc] for sc in added]).astype(ds.grids.dtype)])
+    gi = np.array([row[str(x.scene_ids[j])] for j in x.grid_index], dtype=ds.grid_index.dtype)
+    def cat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.concatenate([a, b if a.dtype.kind == "U" else b.astype(a.dtype)])  # ids: the longer width
+
+    out = dataclasses.replace(
+        ds, grids=grids, scene_ids=np.concatenate([ds.scene_ids, np.array(added, dtype=str)]),
+        grid_index=cat(ds.grid_index, gi), inputs=cat(ds.inputs, x.inputs), targets=cat(ds.targets, x.targets),
+        problem_ids=cat(ds.problem_ids, x.problem_ids), families=cat(ds.families, x.families),
+        label_clearance=cat(ds.label_clearance, x.label_clearance), path_length=cat(ds.path_length, x.path_length),
+        tree_size=cat(ds.tree_size, x.tree_size),
+    )  # fmt: skip
+    return out, kept
+
+
+def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int) -> tuple[Path, list[dict], float]:
+    """``n_scenes`` new training scenes by ``synth_scenes``' own code and settings with another ``train_seed``
+    (``NEW_SCENES_SEED``), into ``work/root/synth_scenes`` (made once; remade when the settings change). Returns
+    the data root to label them from (with the stage's reach map linked in), their problems, and the seconds the
+    synthesis took now (0 when it was already there)."""
+    from brrt.synthesis import synthesize
+
+    s = synth_settings(params)
+    if NEW_SCENES_SEED in (s.scene.train_seed, s.scene.eval_seed):
+        raise SystemExit(f"NEW_SCENES_SEED {NEW_SCENES_SEED} is one of the stage's seed streams")
+    # one evaluation problem per family: synth_scenes needs at least one; they are not used
+    scene = dataclasses.replace(s.scene, n_train=n_scenes * s.scene.problems_per_scene, n_eval_per_family=1,
+                                train_seed=NEW_SCENES_SEED)  # fmt: skip
+    s = dataclasses.replace(s, scene=scene)
+    root = work / "root"
+    synth, stamp = root / "synth_scenes", root / "settings.json"
+    key = json.dumps(dataclasses.asdict(s), sort_keys=True, default=str)
+    t0 = time.perf_counter()
+    if not (synth / "problems.json").is_file() or not stamp.is_file() or stamp.read_text() != key:
+        root.mkdir(parents=True, exist_ok=True)
+        synthesize(s, synth, report_path=root / "scenes.json", figures_dir=None, workers=workers)
+        stamp.write_text(key)
+    t_synth = time.perf_counter() - t0
+    link = root / "reachability"
+    if not link.exists():
+        link.symlink_to((data / "reachability").resolve(), target_is_directory=True)
+    return root, json.loads((synth / "problems.json").read_text())["train"], t_synth
+
+
+def _plot(rows: list[dict], target: float, path: Path, laws: dict | None = None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for lever, style, lab in (("problems", "o-", "more problems per training scene"),
+                              ("scenes", "s-", "more training scenes (5 problems each)")):  # fmt: skip
+        rr = [r for r in rows if r["lever"] in (lever, "stage")]
+        n = np.array([r["n_train"] for r in rr], float)
+        y = np.array([r["ratio"] for r in rr])
+        lo = np.array([r["ratio_range"][0] for r in rr])
+        hi = np.array([r["ratio_range"][1] for r in rr])
+        ax.errorbar(n, y, yerr=[y - lo, hi - y], fmt=style, capsize=3, label=lab)
+    xs = np.geomspace(min(r["n_train"] for r in rows), max(r["n_train"] for r in rows), 50)
+    for name, f in (laws or {}).items():
+        if f:
+            ax.plot(xs, f["floor"] + f["a"] * xs ** -f["b"], ":", lw=1, label=f"finetune_scaling's power law ({name})")
+    ax.axhline(target, color="tab:red", lw=1, label=f"target {target}")
+    ax.set_xscale("log")
+    ax.set_xlabel("training problems")
+    ax.set_ylabel("test error / segment_even (the stage's test split)")
+    ax.set_title("more data for the stage's fit (mean and range of the fits)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from brrt.config import from_mapping
+    from brrt.geometry.voxel_grid import GridSpec, load_grid
+    from brrt.labelling.dataset import load_label_dataset
+    from brrt.learning.checkpoint import load_checkpoint
+    from brrt.learning.finetune import (FinetuneSettings, SceneSplit, _baselines, _train_one, predict_normalized,
+                                        scene_split)  # fmt: skip
+    from brrt.learning.metrics import even_fractions, matched_error, segment_baseline
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--extra", default="5,15", help="new problems per training scene, one row each ('' skips)")
+    ap.add_argument("--scenes", default="162,486", help="new training scenes, one row each ('' skips)")
+    ap.add_argument("--runs", type=int, default=4, help="expert runs per new problem (default 4)")
+    ap.add_argument("--seeds", type=int, default=2, help="fits per row (new layers' seeds; default 2)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling (default 2)")
+    a = ap.parse_args(argv)
+    extras = sorted({int(v) for v in a.extra.split(",") if v.strip()})
+    scene_counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
+    if any(v < 1 for v in extras + scene_counts) or a.runs < 1 or a.seeds < 1 or a.workers < 1:
+        ap.error("--extra and --scenes: positive integers; --runs, --seeds and --workers >= 1")
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
+    s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
+    ds = load_label_dataset(a.data / "labels" / "train")
+    spec = GridSpec.from_dict(json.loads((a.data / "synth_scenes" / "manifest.json").read_text())["grid"])
+    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
+    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    seg = _baselines(ds, split.train, split.test)["segment_even"]
+    fam_of = {str(ds.scene_ids[ds.grid_index[i]]): str(ds.families[i]) for i in range(len(ds))}
+    train_scenes = sorted({str(ds.scene_ids[ds.grid_index[i]]) for i in split.train})
+    per_scene_stage = len(split.train) / len(train_scenes)
+    le = dict(params["label_expert"], runs_per_problem=a.runs)
+    work = a.data / "benchmarks" / "finetune_problems"
+    wall: dict[str, float] = {}
+
+    # -- lever 1: more problems in the stage's training scenes ------------------------------------------------------
+    problems, drawn = [], {}
+    if extras:
+        t0 = time.perf_counter()
+        drawn = new_problems([(sc, fam_of[sc]) for sc in train_scenes], extras[-1], params, a.data,
+                             work / "problems.json", a.workers)  # fmt: skip
+        wall["draw"] = time.perf_counter() - t0
+        problems = [p for sc in train_scenes for p in drawn[sc]]
+    short = {sc: len(p) for sc, p in drawn.items() if len(p) < (extras[-1] if extras else 0)}
+    t0 = time.perf_counter()
+    rec = _label_all(problems, {**params, "label_expert": le}, a.data, work / f"labels_runs{a.runs}.jsonl",
+                     a.workers, extra={"kinds": ["raw"]}, desc="new labels") if problems else {}  # fmt: skip
+    wall["label_problems"] = time.perf_counter() - t0
+
+    # -- lever 2: new training scenes ---------------------------------------------------------------------------------
+    scene_problems, new_grids, scene_order = [], {}, []
+    if scene_counts:
+        root, sp, wall["synth_scenes"] = new_scenes(scene_counts[-1], params, a.data, work, a.workers)
+        tag = f"s{NEW_SCENES_SEED}:"
+        for p in sp:
+            scene_problems.append({**p, "key": tag + p["id"], "key_scene": tag + p["scene"]})
+        # scenes in an order that keeps the families balanced in every prefix: index first, then family
+        scene_order = sorted({p["scene"] for p in sp}, key=lambda sc: (int(sc.rsplit("-", 1)[1]), sc))
+        for sc in scene_order:
+            new_grids[tag + sc] = load_grid(root / "synth_scenes" / "scenes" / sc)[0]
+        t0 = time.perf_counter()
+        rec_s = _label_all(sp, {**params, "label_expert": le}, root, work / f"labels_scenes_runs{a.runs}.jsonl",
+                           a.workers, extra={"kinds": ["raw"]}, desc="new scenes' labels")  # fmt: skip
+        wall["label_scenes"] = time.perf_counter() - t0
+        rec.update({tag + k: v for k, v in rec_s.items()})
+        for p in scene_problems:
+            p["id"] = p["key"]
+    big, kept = augmented(ds, problems + scene_problems, rec, spec, new_grids)
+    idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
+    rank = {p["id"]: k for sc in train_scenes for k, p in enumerate(drawn.get(sc, []))}
+    scene_rank = {sc: k for k, sc in enumerate(scene_order)}
+
+    plans: list[tuple[str, int, np.ndarray]] = [("stage", 0, split.train)]
+    for e in extras:
+        add = [idx_of[p["id"]] for p in kept if p["id"] in rank and rank[p["id"]] < e]
+        plans.append(("problems", e, np.concatenate([split.train, np.asarray(add, dtype=int)])))
+    for k in scene_counts:
+        add = [idx_of[p["key"]] for p in kept if "key_scene" in p and scene_rank[p["scene"]] < k]
+        plans.append(("scenes", k, np.concatenate([split.train, np.asarray(add, dtype=int)])))
+
+    fit_cache = work / "fits.jsonl"
+    done = {}
+    if fit_cache.is_file():
+        done = {(r["key"], r["seed"]): r for r in map(json.loads, fit_cache.read_text().splitlines()) if r}
+    test_fam = np.asarray(ds.families).astype(str)[split.test]
+    fams = sorted(set(test_fam.tolist()))
+    seg_each = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(ds.n_labels)),
+                             ds.labels_m()[split.test])  # fmt: skip
+    rows = []
+    for lever, amount, train in plans:
+        # a fit is keyed by what it trains on (problem ids and targets), so a rerun with other rows reuses it
+        h = hashlib.sha256("\n".join(str(big.problem_ids[i]) for i in train).encode())
+        h.update(np.ascontiguousarray(big.targets[train]).tobytes())
+        key = h.hexdigest()[:16]
+        errs, fam_errs, epochs, secs = [], {f: [] for f in fams}, [], []
+        for j in range(a.seeds):
+            seed = s.seed + j
+            r = done.get((key, seed))
+            if r is None:
+                t1 = time.perf_counter()
+                model, hist = _train_one("frozen", big, voxnet, dataclasses.replace(s, seed=seed),
+                                         SceneSplit(train, split.val, split.test), s.epochs, s.patience,
+                                         progress=False)  # fmt: skip
+                pred = big.denormalize(predict_normalized(model, big, split.test)).reshape(len(split.test), -1, 3)
+                each = matched_error(pred, ds.labels_m()[split.test])
+                r = {"key": key, "seed": seed, "errors": each.tolist(), "epochs_run": int(hist["epochs_run"]),
+                     "fit_s": time.perf_counter() - t1}  # fmt: skip
+                fit_cache.parent.mkdir(parents=True, exist_ok=True)
+                with fit_cache.open("a") as fh:
+                    fh.write(json.dumps(r) + "\n")
+                done[(key, seed)] = r
+            each = np.asarray(r["errors"])
+            errs.append(float(each.mean()))
+            for f in fams:
+                fam_errs[f].append(float(each[test_fam == f].mean() / seg_each[test_fam == f].mean()))
+            epochs.append(r["epochs_run"])
+            secs.append(r["fit_s"])
+        n_scenes = len({int(big.grid_index[i]) for i in train})
+        row = {"lever": lever, "amount": amount, "n_train": int(len(train)), "n_scenes": n_scenes,
+               "per_scene": round(len(train) / n_scenes, 2), "test_error_m": float(np.mean(errs)),
+               "ratio": float(np.mean(errs) / seg), "ratio_range": [float(min(errs) / seg), float(max(errs) / seg)],
+               "ratio_by_family": {f: float(np.mean(v)) for f, v in fam_errs.items()}, "epochs_run": epochs,
+               "fit_s": secs}  # fmt: skip
+        rows.append(row)
+        print(f"{lever} +{amount}: {row['n_train']} problems in {n_scenes} scenes, ratio {row['ratio']:.3f} "
+              f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}]", flush=True)  # fmt: skip
+
+    # each step's seconds when it last did its work (a rerun from the caches takes about none)
+    wall_path = work / "wall_s.json"
+    wall_all = json.loads(wall_path.read_text()) if wall_path.is_file() else {}
+    wall_all.update({k: v for k, v in wall.items() if v > 2.0 or k not in wall_all})
+    wall_path.write_text(json.dumps(wall_all, indent=1, sort_keys=True) + "\n")
+    wall = wall_all
+    n_new = {"problems": sum(1 for p in kept if "key_scene" not in p), "scenes": sum(1 for p in kept if "key_scene" in p)}
+    out = {"extra": extras, "scenes": scene_counts, "runs": a.runs, "seeds": a.seeds,
+           "n_train_stage": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
+           "train_scenes_stage": len(train_scenes), "segment_even_m": seg, "new_problems_drawn": len(problems),
+           "new_scene_problems": len(scene_problems), "labelled": n_new, "scenes_short_of_problems": short,
+           "new_scenes_train_seed": NEW_SCENES_SEED, "wall_s": wall, "rows": rows}  # fmt: skip
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "finetune_problems.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    R = int(params["label_expert"]["runs_per_problem"])
+    lines = [
+        f"# More training data for the stage's fit ({len(train_scenes)} training scenes, the stage's {len(split.val)} "
+        f"validation and {len(split.test)} test problems)", "",
+        f"Written by `benchmarks/finetune_problems.py --extra {a.extra} --scenes {a.scenes} --runs {a.runs} "
+        f"--seeds {a.seeds}`: the stage's frozen-feature fit (`conf/finetune/default.yaml`) on its "
+        f"{len(split.train)} training problems ({R}-run labels) plus new ones ({a.runs}-run labels, the stage's "
+        f"expert otherwise), each row the mean of {a.seeds} fits, the range in brackets. Ratio: test error over "
+        f"`segment_even`'s ({seg:.4f} m) on the stage's test labels, by family on the right. Figure: "
+        "`reports/figures/finetune_problems.png`.", "",
+        f"* *More problems per scene*: up to {extras[-1] if extras else 0} new problems in each training scene by "
+        f"`synth_scenes`' rules ({len(problems)} drawn, {n_new['problems']} solved by at least one run).",
+        f"* *More scenes*: {len(scene_order)} new training scenes by `synth_scenes`' code and settings with "
+        f"`train_seed` {NEW_SCENES_SEED} ({len(scene_problems)} problems, {n_new['scenes']} solved), the first k "
+        "of them (families balanced).", "",
+        "Seconds on 2 cores, when each step last ran (the caches then make a rerun take seconds): "
+        + ", ".join(f"{k} {v:.0f}" for k, v in wall.items()) + "; each fit's are in the JSON.", "",
+        "| lever | added | training problems | scenes | per scene | test error (m) | / segment_even | "
+        + " | ".join(fams) + " |",
+        "|---|---:|---:|---:|---:|---:|---:|" + "---:|" * len(fams),
+    ]  # fmt: skip
+    for r in rows:
+        lines.append(f"| {r['lever']} | {r['amount']} | {r['n_train']} | {r['n_scenes']} | {r['per_scene']:g} | "
+                     f"{r['test_error_m']:.4f} | {r['ratio']:.3f} [{r['ratio_range'][0]:.3f}, "
+                     f"{r['ratio_range'][1]:.3f}] | " + " | ".join(f"{r['ratio_by_family'][f]:.2f}" for f in fams)
+                     + " |")  # fmt: skip
+    if short:
+        by_fam: dict[str, int] = {}
+        for sc in short:
+            by_fam[fam_of[sc]] = by_fam.get(fam_of[sc], 0) + 1
+        lines += ["", f"Scenes that gave fewer than {extras[-1]} new problems in `synth_scenes`' tries: {len(short)} "
+                  f"({', '.join(f'{f} {n}' for f, n in sorted(by_fam.items()))}; at least {min(short.values())}; "
+                  "listed in the JSON)."]  # fmt: skip
+    # the power laws that finetune_scaling.py fitted to whole-scene subsets of the stage's set, checked here beyond it
+    scaling = a.out / "finetune_scaling.json"
+    laws: dict = json.loads(scaling.read_text()).get("power_law", {}) if scaling.is_file() else {}
+    checks = [r for r in rows if r["lever"] == "scenes"]
+    if checks and any(laws.values()):
+        lines += ["", "`finetune_scaling.py`'s power laws (fitted on whole-scene subsets of the stage's training set, "
+                  "`reports/finetune_scaling.json`) against the new scenes' rows:", ""]  # fmt: skip
+        for name, f in laws.items():
+            if f:
+                pred = ", ".join(f"{f['floor'] + f['a'] * r['n_train'] ** -f['b']:.3f} at {r['n_train']}" for r in checks)
+                lines.append(f"* {name}: predicted {pred}; measured "
+                             + ", ".join(f"{r['ratio']:.3f}" for r in checks))  # fmt: skip
+        out["power_law_check"] = {name: [f["floor"] + f["a"] * r["n_train"] ** -f["b"] for r in checks]
+                                  for name, f in laws.items() if f}  # fmt: skip
+        (a.out / "finetune_problems.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    _plot(rows, 0.5, a.out / "figures" / "finetune_problems.png", laws)
+    (a.out / "finetune_problems.md").write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
