@@ -146,6 +146,14 @@ def test_tiny_end_to_end_finetune_beats_the_midpoint_baseline_and_is_reproducibl
     assert res["baselines"]["midpoint"] == pytest.approx(mid)
     assert res["test_error_m"] < 0.6 * mid
     assert res["test_error_m"] == pytest.approx(evaluate_m(ds, test, predict_normalized(model, ds, test)))
+    by = res["errors_by_split"]
+    assert set(by) == {"train", "val", "test"} and by["test"]["error_m"] == res["test_error_m"]
+    assert by["test"]["segment_even_m"] == pytest.approx(res["baselines"]["segment_even"])
+    for name in ("train", "val"):
+        idx = res["split_indices"][name]
+        assert by[name]["n"] == len(idx)
+        assert by[name]["error_m"] == pytest.approx(evaluate_m(ds, idx, predict_normalized(model, ds, idx)))
+        assert by[name]["ratio"] == pytest.approx(by[name]["error_m"] / by[name]["segment_even_m"])
     h = res["history"]
     assert len(h["epoch"]) == res["epochs_run"] and h["train_loss"][-1] < h["train_loss"][0]
     assert min(h["val_loss"]) == pytest.approx(res["best_val_loss"])
@@ -198,7 +206,7 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
     on_disk = json.loads((tmp_path / "reports" / "finetune.json").read_text())
     assert on_disk == json.loads(json.dumps(report))
     for key in ("test_error_m", "baselines", "ablations", "n_train", "n_test", "params", "trainable_params",
-                "train_time_s", "epochs_run", "eval_split"):  # fmt: skip
+                "train_time_s", "epochs_run", "eval_split", "errors_by_split"):  # fmt: skip
         assert key in report
     assert set(report["baselines"]) == {"mean_train_label", "midpoint", "segment_even"}
     assert report["n_train"] + report["n_val"] + report["n_test"] == len(ds)

@@ -433,15 +433,27 @@ def finetune(
 ) -> tuple[BottleneckNet, dict[str, Any]]:
     """The main fine-tune (``mode`` "frozen": the paper) on ``ds`` (the label dataset's training split).
 
-    Returns the trained network and a result dict: ``test_error_m``, ``baselines`` (name -> m), ``reference``
-    (a start/goal-only affine fit), ``split`` sizes, ``history`` (per-epoch lists), ``params``,
-    ``trainable_params``, ``train_time_s``, ``epochs_run``, ``best_epoch``, ``stopped_early``, ``split_indices``
-    and, with ``eval_ds``, ``eval`` (its error, baselines and size).
+    Returns the trained network and a result dict: ``test_error_m``, ``errors_by_split`` (train / val / test:
+    ``n``, ``error_m``, ``segment_even_m``, ``ratio``, the trained network in eval mode), ``baselines``
+    (name -> m), ``reference`` (a start/goal-only affine fit), ``split`` sizes, ``history`` (per-epoch lists),
+    ``params``, ``trainable_params``, ``train_time_s``, ``epochs_run``, ``best_epoch``, ``stopped_early``,
+    ``split_indices`` and, with ``eval_ds``, ``eval`` (its error, baselines and size).
     """
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     model, hist = _train_one(mode, ds, voxnet, s, split, s.epochs, s.patience, backbone, progress)
+    # the same matched error on every split, each against segment_even on its own problems: how far the fit's
+    # training error lies below its validation and test errors (over-fitting, or a head that cannot fit at all)
+    by_split: dict[str, dict[str, float]] = {}
+    for name, idx in (("train", split.train), ("val", split.val), ("test", split.test)):
+        if len(idx) == 0:
+            continue
+        err = hist["test_error_m"] if name == "test" else evaluate_m(ds, idx, predict_normalized(model, ds, idx))
+        seg = float(_baselines(ds, split.train, idx)["segment_even"])
+        by_split[name] = {"n": int(len(idx)), "error_m": float(err), "segment_even_m": seg,
+                          "ratio": float(err / seg) if seg > 0 else float("nan")}  # fmt: skip
     result: dict[str, Any] = {
         "test_error_m": hist["test_error_m"],
+        "errors_by_split": by_split,
         "baselines": _baselines(ds, split.train, split.test),
         "reference": {"linear_start_goal": linear_reference(ds, split.train, split.test)},
         "split": {**split.sizes(), "by": "scene",
