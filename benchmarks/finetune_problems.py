@@ -370,7 +370,8 @@ def main(argv: list[str] | None = None) -> int:
     wall_all.update({k: v for k, v in wall.items() if v > 2.0 or k not in wall_all})
     wall_path.write_text(json.dumps(wall_all, indent=1, sort_keys=True) + "\n")
     wall = wall_all
-    n_new = {"problems": sum(1 for p in kept if "key_scene" not in p), "scenes": sum(1 for p in kept if "key_scene" in p)}
+    n_scene_kept = sum(1 for p in kept if "key_scene" in p)
+    n_new = {"problems": len(kept) - n_scene_kept, "scenes": n_scene_kept}
     out = {"extra": extras, "scenes": scene_counts, "runs": a.runs, "seeds": a.seeds,
            "n_train_stage": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
            "train_scenes_stage": len(train_scenes), "segment_even_m": seg, "new_problems_drawn": len(problems),
@@ -420,7 +421,8 @@ def main(argv: list[str] | None = None) -> int:
                   "`reports/finetune_scaling.json`) against the new scenes' rows:", ""]  # fmt: skip
         for name, f in laws.items():
             if f:
-                pred = ", ".join(f"{f['floor'] + f['a'] * r['n_train'] ** -f['b']:.3f} at {r['n_train']}" for r in checks)
+                pred = ", ".join(f"{f['floor'] + f['a'] * r['n_train'] ** -f['b']:.3f} at {r['n_train']}"
+                                 for r in checks)  # fmt: skip
                 lines.append(f"* {name}: predicted {pred}; measured "
                              + ", ".join(f"{r['ratio']:.3f}" for r in checks))  # fmt: skip
         out["power_law_check"] = {name: [f["floor"] + f["a"] * r["n_train"] ** -f["b"] for r in checks]

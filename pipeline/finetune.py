@@ -10,7 +10,8 @@ BottleneckNet with frozen convolutions (``brrt.learning.finetune``); runs the ab
 
 * ``data/finetune/model.pt``: the checkpoint (config + weights; ``extra`` carries the label frame, the grid
   spec and the settings, so ``brrt predict`` needs nothing else);
-* ``reports/finetune.json``: ``test_error_m``, ``errors_by_split``, ``baselines``, ``ablations``, sizes, parameter counts, times;
+* ``reports/finetune.json``: ``test_error_m``, ``errors_by_split``, ``baselines``, ``ablations``, sizes, parameter
+  counts, times;
 * ``reports/finetune_history.csv`` (epoch, train_loss, val_loss, test_loss: the paper's Fig. 7) and
   ``reports/figures/finetune/learning_curve.png``.
 """
