@@ -72,20 +72,19 @@ def synth_settings(params: dict) -> Any:
 
 def draw_problems(job: dict) -> list[dict]:
     """``job["n"]`` new problems in one scene, by ``synth_scenes``' rules (runs in a worker process)."""
-    from brrt.geometry.octree import fcl_octree
+    from types import SimpleNamespace
+
     from brrt.geometry.scene_io import load_scene
-    from brrt.planning.collision import OctreeChecker, SceneChecker
-    from brrt.planning.pipeline import default_sensed_margin
+    from brrt.planning.collision import SceneChecker
     from brrt.scenes.problems import ProblemSamplingWarning, sample_problems
-    from brrt.synthesis import _context
+    from brrt.synthesis import _context, _sensed_valid
 
     settings = job["settings"]
     ctx = _context(settings)
     scene_dir = Path(job["scene_dir"])
     scene = load_scene(scene_dir / "scene.json")
     checker = SceneChecker(scene, settings.robot.tool_radius)
-    sensed = OctreeChecker(fcl_octree(scene_dir / "octree.bt"),
-                           settings.robot.tool_radius + default_sensed_margin(settings.octree.resolution))  # fmt: skip
+    sensed = SimpleNamespace(octree=scene_dir / "octree.bt")  # what _sensed_valid reads of a SensedScene
     rng = np.random.default_rng([settings.seed, STREAM, zlib.crc32(job["scene"].encode())])
     out: list[Any] = []
     for _ in range(4):  # a few rounds, as synth_scenes tops up the problems its sensed octree rejects
@@ -96,10 +95,7 @@ def draw_problems(job: dict) -> list[dict]:
                 tool_radius=settings.robot.tool_radius, min_distance=settings.scene.min_distance,
                 max_tries=settings.scene.max_tries, scene_id=job["scene"], require_passage=True,
             )  # fmt: skip
-        if more:
-            P = np.array([[p.start, p.goal] for p in more], dtype=np.float64).reshape(-1, 3)
-            ok = np.asarray(sensed.points_free(P), dtype=bool).reshape(-1, 2).all(axis=1)
-            out += [p for p, k in zip(more, ok) if k]
+        out += _sensed_valid(more, sensed, settings, {"sensed_endpoints": 0})
         if len(out) >= job["n"]:
             break
     return [{"id": f"{job['scene']}-x{k:03d}", "scene": job["scene"], "family": job["family"],
@@ -132,9 +128,9 @@ def new_problems(scenes: list[tuple[str, str]], n: int, params: dict, data: Path
 def augmented(ds: Any, problems: list[dict], rec: dict[str, dict], spec: Any,
               new_grids: dict[str, np.ndarray] | None = None) -> tuple[Any, list[dict]]:  # fmt: skip
     """``ds`` with the labelled new problems appended; returns it and the problems that got labels (a problem that
-    no run solved is left out, as the stage leaves it out). A problem's ``key`` (default its ``id``) and
-    ``key_scene`` (default its ``scene``) name it in the dataset; a scene of ``ds`` keeps its grid row, the others
-    take theirs from ``new_grids`` (appended)."""
+    no run solved is left out, as the stage leaves it out). A problem's ``key_scene`` (default its ``scene``)
+    names its scene in the dataset; a scene of ``ds`` keeps its grid row, the others take theirs from ``new_grids``
+    (appended)."""
     from brrt.labelling.dataset import LabelEntry, build_label_dataset
 
     new_grids = new_grids or {}
@@ -147,7 +143,7 @@ def augmented(ds: Any, problems: list[dict], rec: dict[str, dict], spec: Any,
             continue
         lab = np.asarray(r["raw"], dtype=float)
         chosen = next(x for x in r["runs"]["raw"] if np.allclose(x["labels"], lab))
-        entries.append(LabelEntry(problem_id=p.get("key", p["id"]), scene_id=p.get("key_scene", p["scene"]),
+        entries.append(LabelEntry(problem_id=p["id"], scene_id=p.get("key_scene", p["scene"]),
                                   family=p["family"], start=p["start"], goal=p["goal"], labels=lab,
                                   label_clearance=np.asarray(chosen["clearance"]),
                                   path_length=float(chosen["path_length"]), tree_size=0))  # fmt: skip
@@ -204,6 +200,11 @@ def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int
     return root, json.loads((synth / "problems.json").read_text())["train"], t_synth
 
 
+def _law(f: dict, n: Any) -> Any:
+    """A power law of ``finetune_scaling.power_law_n`` at ``n`` training problems."""
+    return f["floor"] + f["a"] * np.asarray(n, dtype=float) ** -f["b"]
+
+
 def _plot(rows: list[dict], target: float, path: Path, laws: dict | None = None) -> None:
     import matplotlib
 
@@ -222,7 +223,7 @@ def _plot(rows: list[dict], target: float, path: Path, laws: dict | None = None)
     xs = np.geomspace(min(r["n_train"] for r in rows), max(r["n_train"] for r in rows), 50)
     for name, f in (laws or {}).items():
         if f:
-            ax.plot(xs, f["floor"] + f["a"] * xs ** -f["b"], ":", lw=1, label=f"finetune_scaling's power law ({name})")
+            ax.plot(xs, _law(f, xs), ":", lw=1, label=f"finetune_scaling's power law ({name})")
     ax.axhline(target, color="tab:red", lw=1, label=f"target {target}")
     ax.set_xscale("log")
     ax.set_xlabel("training problems")
@@ -291,8 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     if scene_counts:
         root, sp, wall["synth_scenes"] = new_scenes(scene_counts[-1], params, a.data, work, a.workers)
         tag = f"s{NEW_SCENES_SEED}:"
-        for p in sp:
-            scene_problems.append({**p, "key": tag + p["id"], "key_scene": tag + p["scene"]})
+        # their ids and scene names repeat the stage's (the same synth_scenes naming): tagged in the dataset
+        scene_problems = [{**p, "id": tag + p["id"], "key_scene": tag + p["scene"]} for p in sp]
         # scenes in an order that keeps the families balanced in every prefix: index first, then family
         scene_order = sorted({p["scene"] for p in sp}, key=lambda sc: (int(sc.rsplit("-", 1)[1]), sc))
         for sc in scene_order:
@@ -302,8 +303,6 @@ def main(argv: list[str] | None = None) -> int:
                            a.workers, extra={"kinds": ["raw"]}, desc="new scenes' labels")  # fmt: skip
         wall["label_scenes"] = time.perf_counter() - t0
         rec.update({tag + k: v for k, v in rec_s.items()})
-        for p in scene_problems:
-            p["id"] = p["key"]
     big, kept = augmented(ds, problems + scene_problems, rec, spec, new_grids)
     idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
     rank = {p["id"]: k for sc in train_scenes for k, p in enumerate(drawn.get(sc, []))}
@@ -314,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         add = [idx_of[p["id"]] for p in kept if p["id"] in rank and rank[p["id"]] < e]
         plans.append(("problems", e, np.concatenate([split.train, np.asarray(add, dtype=int)])))
     for k in scene_counts:
-        add = [idx_of[p["key"]] for p in kept if "key_scene" in p and scene_rank[p["scene"]] < k]
+        add = [idx_of[p["id"]] for p in kept if "key_scene" in p and scene_rank[p["scene"]] < k]
         plans.append(("scenes", k, np.concatenate([split.train, np.asarray(add, dtype=int)])))
 
     fit_cache = work / "fits.jsonl"
@@ -377,6 +376,13 @@ def main(argv: list[str] | None = None) -> int:
            "train_scenes_stage": len(train_scenes), "segment_even_m": seg, "new_problems_drawn": len(problems),
            "new_scene_problems": len(scene_problems), "labelled": n_new, "scenes_short_of_problems": short,
            "new_scenes_train_seed": NEW_SCENES_SEED, "wall_s": wall, "rows": rows}  # fmt: skip
+    # the power laws that finetune_scaling.py fitted to whole-scene subsets of the stage's set, checked here beyond it
+    scaling = a.out / "finetune_scaling.json"
+    laws: dict = json.loads(scaling.read_text()).get("power_law", {}) if scaling.is_file() else {}
+    checks = [r for r in rows if r["lever"] == "scenes"]
+    if checks and any(laws.values()):
+        out["power_law_check"] = {name: [float(_law(f, r["n_train"])) for r in checks]
+                                  for name, f in laws.items() if f}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_problems.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     R = int(params["label_expert"]["runs_per_problem"])
@@ -412,22 +418,12 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["", f"Scenes that gave fewer than {extras[-1]} new problems in `synth_scenes`' tries: {len(short)} "
                   f"({', '.join(f'{f} {n}' for f, n in sorted(by_fam.items()))}; at least {min(short.values())}; "
                   "listed in the JSON)."]  # fmt: skip
-    # the power laws that finetune_scaling.py fitted to whole-scene subsets of the stage's set, checked here beyond it
-    scaling = a.out / "finetune_scaling.json"
-    laws: dict = json.loads(scaling.read_text()).get("power_law", {}) if scaling.is_file() else {}
-    checks = [r for r in rows if r["lever"] == "scenes"]
-    if checks and any(laws.values()):
+    if "power_law_check" in out:
         lines += ["", "`finetune_scaling.py`'s power laws (fitted on whole-scene subsets of the stage's training set, "
                   "`reports/finetune_scaling.json`) against the new scenes' rows:", ""]  # fmt: skip
-        for name, f in laws.items():
-            if f:
-                pred = ", ".join(f"{f['floor'] + f['a'] * r['n_train'] ** -f['b']:.3f} at {r['n_train']}"
-                                 for r in checks)  # fmt: skip
-                lines.append(f"* {name}: predicted {pred}; measured "
-                             + ", ".join(f"{r['ratio']:.3f}" for r in checks))  # fmt: skip
-        out["power_law_check"] = {name: [f["floor"] + f["a"] * r["n_train"] ** -f["b"] for r in checks]
-                                  for name, f in laws.items() if f}  # fmt: skip
-        (a.out / "finetune_problems.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+        for name, pred in out["power_law_check"].items():
+            lines.append(f"* {name}: predicted " + ", ".join(f"{v:.3f} at {r['n_train']}" for v, r in zip(pred, checks))
+                         + "; measured " + ", ".join(f"{r['ratio']:.3f}" for r in checks))  # fmt: skip
     _plot(rows, 0.5, a.out / "figures" / "finetune_problems.png", laws)
     (a.out / "finetune_problems.md").write_text("\n".join(lines) + "\n")
     return 0
