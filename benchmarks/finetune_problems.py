@@ -54,20 +54,10 @@ NEW_SCENES_SEED = 11  # scene.train_seed of the new training scenes (the stage's
 
 
 def synth_settings(params: dict) -> Any:
-    """``synth_scenes``' settings from ``params.yaml`` (as ``pipeline/synth_scenes.py`` builds them)."""
-    from brrt.config import from_mapping
-    from brrt.settings import (GridSettings, OctreeSettings, PreprocessSettings, RobotSettings, SceneSettings,
-                               SensorSettings)  # fmt: skip
+    """``synth_scenes``' settings from ``params.yaml``."""
     from brrt.synthesis import SynthSettings
 
-    return SynthSettings(
-        seed=int(params["seed"]), robot=from_mapping(RobotSettings, params["robot"], "robot"),
-        scene=from_mapping(SceneSettings, params["scene"], "scene"),
-        sensor=from_mapping(SensorSettings, params["sensor"], "sensor"),
-        preprocess=from_mapping(PreprocessSettings, params["preprocess"], "preprocess"),
-        grid=from_mapping(GridSettings, params["grid"], "grid"),
-        octree=from_mapping(OctreeSettings, params["octree"], "octree"),
-    )  # fmt: skip
+    return SynthSettings.from_config(params)
 
 
 def draw_problems(job: dict) -> list[dict]:

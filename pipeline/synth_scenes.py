@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from brrt.config import from_mapping
-from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, RobotSettings, SceneSettings, SensorSettings
 from brrt.synthesis import SynthSettings, synthesize
 
 try:
@@ -21,15 +19,7 @@ except ImportError:  # imported as pipeline.synth_scenes (tests)
 
 
 def run(cfg: dict, repo: Path) -> None:
-    settings = SynthSettings(
-        seed=int(cfg["seed"]),
-        robot=from_mapping(RobotSettings, cfg["robot"], "robot"),
-        scene=from_mapping(SceneSettings, cfg["scene"], "scene"),
-        sensor=from_mapping(SensorSettings, cfg["sensor"], "sensor"),
-        preprocess=from_mapping(PreprocessSettings, cfg["preprocess"], "preprocess"),
-        grid=from_mapping(GridSettings, cfg["grid"], "grid"),
-        octree=from_mapping(OctreeSettings, cfg["octree"], "octree"),
-    )
+    settings = SynthSettings.from_config(cfg)
     synthesize(
         settings,
         out_dir=repo / cfg["paths"]["data"] / "synth_scenes",

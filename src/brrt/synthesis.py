@@ -25,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -57,6 +57,22 @@ class SynthSettings:
     preprocess: PreprocessSettings
     grid: GridSettings
     octree: OctreeSettings
+
+    @classmethod
+    def from_config(cls, cfg: Mapping[str, Any]) -> "SynthSettings":
+        """The settings from a plain config mapping with the keys ``seed``, ``robot``, ``scene``, ``sensor``,
+        ``preprocess``, ``grid`` and ``octree`` (``params.yaml``'s layout); unknown keys inside a section raise."""
+        from brrt.config import from_mapping
+
+        return cls(
+            seed=int(cfg["seed"]),
+            robot=from_mapping(RobotSettings, cfg["robot"], "robot"),
+            scene=from_mapping(SceneSettings, cfg["scene"], "scene"),
+            sensor=from_mapping(SensorSettings, cfg["sensor"], "sensor"),
+            preprocess=from_mapping(PreprocessSettings, cfg["preprocess"], "preprocess"),
+            grid=from_mapping(GridSettings, cfg["grid"], "grid"),
+            octree=from_mapping(OctreeSettings, cfg["octree"], "octree"),
+        )
 
 
 @dataclass(frozen=True)

@@ -84,3 +84,19 @@ def test_stage_is_deterministic_and_independent_of_workers(tiny_cfg, tmp_path):
 def test_stage_on_the_tiny_profile(tiny_cfg):
     synth_scenes.run(tiny_cfg, Path(synth_scenes.__file__).parents[1])
     _check_dataset(tiny_cfg)
+
+
+def test_settings_come_from_every_section_and_reject_unknown_keys(tiny_cfg):
+    from brrt.config import ConfigError
+    from brrt.synthesis import SynthSettings
+
+    s = SynthSettings.from_config(tiny_cfg)
+    assert s.seed == tiny_cfg["seed"]
+    assert s.scene.n_train == tiny_cfg["scene"]["n_train"]
+    assert s.robot.tool_radius == pytest.approx(tiny_cfg["robot"]["tool_radius"])
+    assert s.grid.voxel_size == pytest.approx(tiny_cfg["grid"]["voxel_size"])
+    assert s.octree.resolution == pytest.approx(tiny_cfg["octree"]["resolution"])
+    bad = json.loads(json.dumps(tiny_cfg))
+    bad["sensor"]["widht"] = 1
+    with pytest.raises(ConfigError, match="sensor.widht"):
+        SynthSettings.from_config(bad)
