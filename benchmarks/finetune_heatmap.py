@@ -31,6 +31,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -95,6 +96,94 @@ def _family_ratios(err: np.ndarray, seg: np.ndarray, fam: np.ndarray) -> dict[st
     return out
 
 
+class Lattice:
+    """The frozen convolutions' features of every problem of a label dataset in its problem frame, and what a
+    heatmap fit needs beside them: conv2's output before the pool (standardized with the ``train`` rows'
+    statistics), its mirror image (``mirror``), the labels in the problem frame, half the start-goal distance,
+    and the cell centres."""
+
+    def __init__(self, ds: Any, voxnet: Any, train: np.ndarray, mirror: bool = False) -> None:
+        self.ds, self.k, self.mirror = ds, ds.n_labels, mirror
+        grids = torch.from_numpy(ds.grids[ds.grid_index]).float().unsqueeze(1)
+        cond = torch.from_numpy(ds.inputs).float()
+        target = torch.from_numpy(ds.targets).float().reshape(-1, self.k, 3)
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            self.origin, self.rot = problem_frame(cond)
+            feats, feats_m = [], []
+            for i in range(0, len(cond), 64):
+                pg = problem_grid(grids[i : i + 64], cond[i : i + 64], (self.origin[i : i + 64], self.rot[i : i + 64]))
+                feats.append(voxnet.features[:N_FEATURE_LAYERS](pg))
+                if mirror:
+                    feats_m.append(voxnet.features[:N_FEATURE_LAYERS](pg.flip(3)))
+            F = torch.cat(feats)
+            Fm = torch.cat(feats_m) if mirror else None
+            self.q = torch.einsum("nji,nkj->nki", self.rot, target - self.origin[:, None, :])  # R^T (t - o)
+        self.feature_s = time.perf_counter() - t0
+        n = F.shape[-1]
+        vc = voxnet.config  # the pretrained network's own kernel sizes and stride place the cells
+        u = cell_centres(n, grids.shape[-1], vc.conv1_kernel, vc.conv1_stride, vc.conv2_kernel)
+        self.coords = torch.stack(torch.meshgrid(u, u, u, indexing="ij"))
+        tr = torch.from_numpy(np.asarray(train))
+        mu, sd = F[tr].mean((0, 2, 3, 4), keepdim=True), F[tr].std((0, 2, 3, 4), keepdim=True) + 1e-3
+        self.Fn = (F - mu) / sd
+        self.Fmn = (Fm - mu) / sd if mirror else None
+        self.channels = int(F.shape[1])
+        self.half = 0.5 * (cond[:, 3:] - cond[:, :3]).norm(dim=1)
+
+    def run(self, head: "HeatmapHead", idx: torch.Tensor) -> torch.Tensor:
+        """The head's points (problem frame, normalized) for rows ``idx``."""
+        head.eval()
+        with torch.no_grad():
+            return torch.cat([head(self.Fn[idx[i : i + 64]], self.half[idx[i : i + 64]])
+                              for i in range(0, len(idx), 64)])  # fmt: skip
+
+    def to_metres(self, idx: torch.Tensor, p: torch.Tensor) -> np.ndarray:
+        """Problem-frame points of rows ``idx`` -> world points in metres, (len(idx), k, 3)."""
+        w = self.origin[idx][:, None, :] + torch.einsum("nij,nkj->nki", self.rot[idx], p)
+        return self.ds.denormalize(w.reshape(len(idx), -1).double().numpy()).reshape(len(idx), self.k, 3)
+
+
+def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epochs: int = 40, patience: int = 10,
+                width: int = 32) -> tuple[HeatmapHead, dict[str, Any]]:  # fmt: skip
+    """One heatmap head fitted on rows ``train`` (and their mirror images when ``lat.mirror``), early stopping on
+    ``val``'s loss; returns the best epoch's head and its record."""
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    tr, va_idx = torch.from_numpy(np.asarray(train)), torch.from_numpy(np.asarray(val))
+    flip = torch.tensor([1.0, -1.0, 1.0])
+    # training samples: (problem, mirrored?)
+    samples = torch.cat([torch.stack([tr, torch.zeros_like(tr)], 1)]
+                        + ([torch.stack([tr, torch.ones_like(tr)], 1)] if lat.mirror else []))  # fmt: skip
+    head = HeatmapHead(lat.channels, lat.coords, lat.k, width)
+    opt = torch.optim.Adam(head.parameters(), lr=1e-3, weight_decay=1e-4)
+    best, best_state, best_epoch, since, t1 = float("inf"), None, 0, 0, time.perf_counter()
+    for epoch in range(1, epochs + 1):
+        head.train()
+        for b in samples[torch.randperm(len(samples), generator=gen)].split(32):
+            i, m = b[:, 0], b[:, 1].bool()
+            feat = lat.Fn[i].clone()
+            tgt = lat.q[i].clone()
+            if m.any():
+                feat[m] = lat.Fmn[i[m]]
+                tgt[m] = tgt[m] * flip
+            loss = ((head(feat, lat.half[i]) - tgt) ** 2).mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        val_loss = float(((lat.run(head, va_idx) - lat.q[va_idx]) ** 2).mean())
+        if val_loss < best:
+            best, best_epoch, since = val_loss, epoch, 0
+            best_state = {key: v.clone() for key, v in head.state_dict().items()}
+        else:
+            since += 1
+            if since >= patience:
+                break
+    head.load_state_dict(best_state)
+    return head, {"seed": seed, "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
+                  "fit_time_s": time.perf_counter() - t1}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
@@ -116,87 +205,21 @@ def main(argv: list[str] | None = None) -> int:
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
     voxnet.eval()
     k = ds.n_labels
-    grids = torch.from_numpy(ds.grids[ds.grid_index]).float().unsqueeze(1)
-    cond = torch.from_numpy(ds.inputs).float()
-    target = torch.from_numpy(ds.targets).float().reshape(-1, k, 3)
-    t0 = time.perf_counter()
-    with torch.no_grad():
-        origin, rot = problem_frame(cond)
-        feats, feats_m = [], []
-        for i in range(0, len(cond), 64):
-            pg = problem_grid(grids[i : i + 64], cond[i : i + 64], (origin[i : i + 64], rot[i : i + 64]))
-            feats.append(voxnet.features[:N_FEATURE_LAYERS](pg))
-            if a.mirror:
-                feats_m.append(voxnet.features[:N_FEATURE_LAYERS](pg.flip(3)))
-        F = torch.cat(feats)
-        Fm = torch.cat(feats_m) if a.mirror else None
-        q = torch.einsum("nji,nkj->nki", rot, target - origin[:, None, :])  # problem frame: R^T (t - o)
-    feature_s = time.perf_counter() - t0
-    n = F.shape[-1]
-    vc = voxnet.config  # the pretrained network's own kernel sizes and stride place the cells
-    u = cell_centres(n, grids.shape[-1], vc.conv1_kernel, vc.conv1_stride, vc.conv2_kernel)
-    coords = torch.stack(torch.meshgrid(u, u, u, indexing="ij"))
-    tr = torch.from_numpy(split.train)
-    mu, sd = F[tr].mean((0, 2, 3, 4), keepdim=True), F[tr].std((0, 2, 3, 4), keepdim=True) + 1e-3
-    Fn = (F - mu) / sd
-    Fmn = (Fm - mu) / sd if a.mirror else None
-    half = 0.5 * (cond[:, 3:] - cond[:, :3]).norm(dim=1)
-    flip = torch.tensor([1.0, -1.0, 1.0])
-    # training samples: (problem, mirrored?)
-    samples = torch.cat([torch.stack([tr, torch.zeros_like(tr)], 1)]
-                        + ([torch.stack([tr, torch.ones_like(tr)], 1)] if a.mirror else []))  # fmt: skip
-    te_idx, va_idx = torch.from_numpy(split.test), torch.from_numpy(split.val)
+    lat = Lattice(ds, voxnet, split.train, a.mirror)
+    te_idx = torch.from_numpy(split.test)
     labels_te = ds.labels_m()[split.test]
     seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(k)), labels_te)
     fam = np.asarray(ds.families).astype(str)[split.test]
-
-    def run(head: HeatmapHead, idx: torch.Tensor) -> torch.Tensor:
-        head.eval()
-        with torch.no_grad():
-            return torch.cat([head(Fn[idx[i : i + 64]], half[idx[i : i + 64]]) for i in range(0, len(idx), 64)])
-
-    def to_metres(idx: torch.Tensor, p: torch.Tensor) -> np.ndarray:
-        w = origin[idx][:, None, :] + torch.einsum("nij,nkj->nki", rot[idx], p)
-        return ds.denormalize(w.reshape(len(idx), -1).double().numpy()).reshape(len(idx), k, 3)
-
     fits, preds = [], []
     for seed in range(a.seeds):
-        torch.manual_seed(seed)
-        gen = torch.Generator().manual_seed(seed)
-        head = HeatmapHead(F.shape[1], coords, k, a.width)
-        opt = torch.optim.Adam(head.parameters(), lr=1e-3, weight_decay=1e-4)
-        best, best_state, best_epoch, since, t1 = float("inf"), None, 0, 0, time.perf_counter()
-        for epoch in range(1, a.epochs + 1):
-            head.train()
-            for b in samples[torch.randperm(len(samples), generator=gen)].split(32):
-                i, m = b[:, 0], b[:, 1].bool()
-                feat = Fn[i].clone()
-                tgt = q[i].clone()
-                if m.any():
-                    feat[m] = Fmn[i[m]]
-                    tgt[m] = tgt[m] * flip
-                loss = ((head(feat, half[i]) - tgt) ** 2).mean()
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-            val = float(((run(head, va_idx) - q[va_idx]) ** 2).mean())
-            if val < best:
-                best, best_epoch, since = val, epoch, 0
-                best_state = {key: v.clone() for key, v in head.state_dict().items()}
-            else:
-                since += 1
-                if since >= a.patience:
-                    break
-        head.load_state_dict(best_state)
-        pred_m = to_metres(te_idx, run(head, te_idx))
+        head, fit = fit_heatmap(lat, split.train, split.val, seed, a.epochs, a.patience, a.width)
+        pred_m = lat.to_metres(te_idx, lat.run(head, te_idx))
         preds.append(pred_m)
         err = matched_error(pred_m, labels_te)
-        fit = {"seed": seed, "test_error_m": float(err.mean()), "ratios": _family_ratios(err, seg, fam),
-               "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
-               "fit_time_s": time.perf_counter() - t1}  # fmt: skip
+        fit = {**fit, "test_error_m": float(err.mean()), "ratios": _family_ratios(err, seg, fam)}
         fits.append(fit)
         print(f"seed {seed}: test {fit['test_error_m']:.4f} m, ratio {fit['ratios']['all']:.3f}, "
-              f"best epoch {best_epoch} of {epoch}, {fit['fit_time_s']:.0f} s", flush=True)  # fmt: skip
+              f"best epoch {fit['best_epoch']} of {fit['epochs_run']}, {fit['fit_time_s']:.0f} s", flush=True)  # fmt: skip
     stage_model = load_predictor(a.data / "finetune" / "model.pt").model
     stage_pred = ds.denormalize(predict_normalized(stage_model, ds, split.test)).reshape(-1, k, 3)
     stage_err = matched_error(stage_pred, labels_te)
@@ -216,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
            "stage_model": {"test_error_m": float(stage_err.mean()), "ratios": _family_ratios(stage_err, seg, fam)},
            "segment_even_m": float(seg.mean()), "n_test": len(split.test), "mirror": a.mirror, "width": a.width,
            "epochs": a.epochs, "patience": a.patience, "params": sum(p.numel() for p in head.parameters()),
-           "feature_time_s": feature_s, "ensembles": ens}  # fmt: skip
+           "feature_time_s": lat.feature_s, "ensembles": ens}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_heatmap.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     counts = {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}

@@ -190,6 +190,28 @@ def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int
     return root, json.loads((synth / "problems.json").read_text())["train"], t_synth
 
 
+def scene_lever(n_scenes: int, params: dict, data: Path, work: Path, runs: int,
+                workers: int) -> tuple[list[dict], dict[str, np.ndarray], list[str], dict[str, dict], float, float]:  # fmt: skip
+    """The new training scenes (:func:`new_scenes`) labelled by the stage's expert with ``runs`` runs (cached in
+    ``work``). Their problem ids and scene names repeat the stage's (the same ``synth_scenes`` naming), so both
+    are tagged ``s<NEW_SCENES_SEED>:``, the scene as the problem's ``key_scene``. Returns the problems, the grids
+    by tagged scene, the scene names in an order that keeps the families balanced in every prefix (index first,
+    then family), the labels by tagged problem id, and the seconds of synthesis and labelling."""
+    from brrt.geometry.voxel_grid import load_grid
+
+    root, sp, synth_s = new_scenes(n_scenes, params, data, work, workers)
+    tag = f"s{NEW_SCENES_SEED}:"
+    scene_problems = [{**p, "id": tag + p["id"], "key_scene": tag + p["scene"]} for p in sp]
+    scene_order = sorted({p["scene"] for p in sp}, key=lambda sc: (int(sc.rsplit("-", 1)[1]), sc))
+    grids = {tag + sc: load_grid(root / "synth_scenes" / "scenes" / sc)[0] for sc in scene_order}
+    t0 = time.perf_counter()
+    le = dict(params["label_expert"], runs_per_problem=runs)
+    rec = _label_all(sp, {**params, "label_expert": le}, root, work / f"labels_scenes_runs{runs}.jsonl", workers,
+                     extra={"kinds": ["raw"]}, desc="new scenes' labels")  # fmt: skip
+    label_s = time.perf_counter() - t0
+    return scene_problems, grids, scene_order, {tag + k: v for k, v in rec.items()}, synth_s, label_s
+
+
 def _law(f: dict, n: Any) -> Any:
     """A power law of ``finetune_scaling.power_law_n`` at ``n`` training problems."""
     return f["floor"] + f["a"] * np.asarray(n, dtype=float) ** -f["b"]
@@ -228,7 +250,7 @@ def _plot(rows: list[dict], target: float, path: Path, laws: dict | None = None)
 
 def main(argv: list[str] | None = None) -> int:
     from brrt.config import from_mapping
-    from brrt.geometry.voxel_grid import GridSpec, load_grid
+    from brrt.geometry.voxel_grid import GridSpec
     from brrt.labelling.dataset import load_label_dataset
     from brrt.learning.checkpoint import load_checkpoint
     from brrt.learning.finetune import (FinetuneSettings, SceneSplit, _baselines, _train_one, predict_normalized,
@@ -280,19 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     # -- lever 2: new training scenes ---------------------------------------------------------------------------------
     scene_problems, new_grids, scene_order = [], {}, []
     if scene_counts:
-        root, sp, wall["synth_scenes"] = new_scenes(scene_counts[-1], params, a.data, work, a.workers)
-        tag = f"s{NEW_SCENES_SEED}:"
-        # their ids and scene names repeat the stage's (the same synth_scenes naming): tagged in the dataset
-        scene_problems = [{**p, "id": tag + p["id"], "key_scene": tag + p["scene"]} for p in sp]
-        # scenes in an order that keeps the families balanced in every prefix: index first, then family
-        scene_order = sorted({p["scene"] for p in sp}, key=lambda sc: (int(sc.rsplit("-", 1)[1]), sc))
-        for sc in scene_order:
-            new_grids[tag + sc] = load_grid(root / "synth_scenes" / "scenes" / sc)[0]
-        t0 = time.perf_counter()
-        rec_s = _label_all(sp, {**params, "label_expert": le}, root, work / f"labels_scenes_runs{a.runs}.jsonl",
-                           a.workers, extra={"kinds": ["raw"]}, desc="new scenes' labels")  # fmt: skip
-        wall["label_scenes"] = time.perf_counter() - t0
-        rec.update({tag + k: v for k, v in rec_s.items()})
+        scene_problems, new_grids, scene_order, rec_s, wall["synth_scenes"], wall["label_scenes"] = scene_lever(
+            scene_counts[-1], params, a.data, work, a.runs, a.workers)  # fmt: skip
+        rec.update(rec_s)
     big, kept = augmented(ds, problems + scene_problems, rec, spec, new_grids)
     idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
     rank = {p["id"]: k for sc in train_scenes for k, p in enumerate(drawn.get(sc, []))}

@@ -71,3 +71,35 @@ def test_soft_argmax_follows_a_peaked_heatmap(hm):
     out = head(torch.zeros(2, 1, n, n, n), torch.tensor([0.2, 0.4]))
     assert out.shape == (2, 1, 3)
     assert torch.allclose(out[0, 0], coords[:, peak[0], peak[1], peak[2]], atol=1e-5)
+
+
+def test_lattice_frames_round_trip_and_a_fit_keeps_its_best_epoch(hm):
+    """The problem-frame labels map back to the world labels; the features are standardized on the training
+    rows; a fit returns the head of its best validation epoch."""
+    import numpy as np
+
+    from brrt.geometry.voxel_grid import GridSpec
+    from brrt.labelling.dataset import LabelEntry, build_label_dataset
+    from brrt.learning.voxnet import VoxNet
+
+    rng = np.random.default_rng(3)
+    spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
+    grids = {f"s{i}": rng.uniform(-1, 1, (32, 32, 32)).astype(np.float32) for i in range(3)}
+    entries = [LabelEntry(problem_id=f"{sid}-{j}", scene_id=sid, family="f", start=rng.uniform(-0.5, 0.5, 3).tolist(),
+                          goal=rng.uniform(-0.5, 0.5, 3).tolist(), labels=rng.uniform(-0.5, 0.9, (3, 3)),
+                          label_clearance=rng.uniform(0, 0.05, 3), path_length=1.0, tree_size=10)
+               for sid in grids for j in range(2)]  # fmt: skip
+    ds = build_label_dataset(entries, grids, spec, 3)
+    torch.manual_seed(0)
+    net = VoxNet().eval()
+    train, val = np.arange(4), np.arange(4, 6)
+    lat = hm.Lattice(ds, net, train)
+    idx = torch.arange(len(ds))
+    assert np.allclose(lat.to_metres(idx, lat.q), ds.labels_m(), atol=1e-5)
+    f = lat.Fn[torch.from_numpy(train)]
+    assert torch.allclose(f.mean((0, 2, 3, 4)), torch.zeros(lat.channels), atol=1e-4)
+    assert lat.Fn.shape == (len(ds), lat.channels, 12, 12, 12)
+    head, rec = hm.fit_heatmap(lat, train, val, seed=0, epochs=4, patience=4, width=4)
+    assert 1 <= rec["best_epoch"] <= rec["epochs_run"] <= 4
+    v = torch.from_numpy(val)
+    assert float(((lat.run(head, v) - lat.q[v]) ** 2).mean()) == pytest.approx(rec["best_val_loss"], rel=1e-6)
