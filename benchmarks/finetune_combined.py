@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
-from finetune_problems import augmented, scene_lever  # noqa: E402
+from finetune_problems import _law, augmented, scene_lever  # noqa: E402
 
 HEADS = ("dense", "heatmap")
 
@@ -102,7 +102,7 @@ def _plot(rows: list[dict], laws: dict[str, Any], path: Path) -> None:
     for head, law in laws.items():
         f = law.get("no floor")
         if f:
-            ax.plot(xs, f["a"] * xs ** -f["b"], ":", lw=1, color=colour[head], label=f"{head}: power law, no floor")
+            ax.plot(xs, _law(f, xs), ":", lw=1, color=colour[head], label=f"{head}: power law, no floor")
     ax.axhline(0.5, color="tab:red", lw=1, label="target 0.5")
     ax.set_xscale("log")
     ax.set_xlabel("training problems (the stage's 810, then new scenes added)")
