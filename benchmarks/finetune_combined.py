@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import sys
 import time
@@ -49,6 +50,15 @@ from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
 from finetune_problems import _law, augmented, scene_lever  # noqa: E402
 
 HEADS = ("dense", "heatmap")
+
+
+def _set_key(big: Any, train: np.ndarray, s: Any) -> str:
+    """What a fit depends on besides its head and seed: the training problems, their targets and the fine-tune
+    settings (a change of any of them, e.g. other ``--runs``, is a new fit)."""
+    h = hashlib.sha256("\n".join(str(big.problem_ids[i]) for i in train).encode())
+    h.update(np.ascontiguousarray(big.targets[train]).tobytes())
+    h.update(json.dumps(dataclasses.asdict(s), sort_keys=True, default=str).encode())
+    return h.hexdigest()[:16]
 
 
 def _fit_dense(big: Any, voxnet: Any, s: Any, train: np.ndarray, split: Any, seed: int) -> tuple[np.ndarray, dict]:
@@ -163,12 +173,12 @@ def main(argv: list[str] | None = None) -> int:
     seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(ds.n_labels)), labels_te)
     fam = np.asarray(ds.families).astype(str)[split.test]
 
-    # fits are keyed by their training set's size (the sets are nested prefixes), head and seed
+    # fits are keyed by what they train on (_set_key), head and seed
     cache_path = a.data / "benchmarks" / "finetune_combined" / "fits.jsonl"
     done: dict[tuple, dict] = {}
     if cache_path.is_file():
         for r in map(json.loads, cache_path.read_text().splitlines()):
-            done[(r["n_train"], r["head"], r["seed"])] = r
+            done[(r["set"], r["head"], r["seed"])] = r
     preds: dict[tuple[str, str], list[np.ndarray]] = {}
     fits: list[dict] = []
     lattice: dict[str, Any] = {}
@@ -176,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         for head in HEADS:
             for j in range(a.seeds):
                 seed = s.seed + j if head == "dense" else j
-                key = (int(len(train)), head, seed)
+                key = (_set_key(big, train, s), head, seed)
                 r = done.get(key)
                 if r is None:
                     if head == "dense":
@@ -184,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                     else:
                         pred, info = _fit_heatmap(ds if data_name == "stage" else big, voxnet, train, split, seed,
                                                   lattice)  # fmt: skip
-                    r = {"n_train": int(len(train)), "head": head, "seed": seed, **info,
+                    r = {"set": key[0], "n_train": int(len(train)), "head": head, "seed": seed, **info,
                          "pred": np.round(pred, 6).tolist()}  # fmt: skip
                     cache_path.parent.mkdir(parents=True, exist_ok=True)
                     with cache_path.open("a") as fh:
