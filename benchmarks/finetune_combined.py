@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
 import sys
 import time
@@ -40,35 +39,16 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
-from finetune_problems import _law, augmented, scene_lever  # noqa: E402
+from finetune_problems import (_law, augmented, fit_frozen, scene_lever, scene_rows, stage_context,  # noqa: E402
+                               train_key)  # fmt: skip
 
 HEADS = ("dense", "heatmap")
-
-
-def _set_key(big: Any, train: np.ndarray, s: Any) -> str:
-    """What a fit depends on besides its head and seed: the training problems, their targets and the fine-tune
-    settings (a change of any of them, e.g. other ``--runs``, is a new fit)."""
-    h = hashlib.sha256("\n".join(str(big.problem_ids[i]) for i in train).encode())
-    h.update(np.ascontiguousarray(big.targets[train]).tobytes())
-    h.update(json.dumps(dataclasses.asdict(s), sort_keys=True, default=str).encode())
-    return h.hexdigest()[:16]
-
-
-def _fit_dense(big: Any, voxnet: Any, s: Any, train: np.ndarray, split: Any, seed: int) -> tuple[np.ndarray, dict]:
-    from brrt.learning.finetune import SceneSplit, _train_one, predict_normalized
-
-    t0 = time.perf_counter()
-    model, hist = _train_one("frozen", big, voxnet, dataclasses.replace(s, seed=seed),
-                             SceneSplit(train, split.val, split.test), s.epochs, s.patience, progress=False)  # fmt: skip
-    pred = big.denormalize(predict_normalized(model, big, split.test)).reshape(len(split.test), -1, 3)
-    return pred, {"epochs_run": int(hist["epochs_run"]), "fit_s": time.perf_counter() - t0}
 
 
 def _fit_heatmap(big: Any, voxnet: Any, train: np.ndarray, split: Any, seed: int,
@@ -126,11 +106,6 @@ def _plot(rows: list[dict], laws: dict[str, Any], path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from brrt.config import from_mapping
-    from brrt.geometry.voxel_grid import GridSpec
-    from brrt.labelling.dataset import load_label_dataset
-    from brrt.learning.checkpoint import load_checkpoint
-    from brrt.learning.finetune import FinetuneSettings, scene_split
     from brrt.learning.metrics import even_fractions, matched_error, segment_baseline
     from finetune_scaling import power_law_n
 
@@ -148,32 +123,24 @@ def main(argv: list[str] | None = None) -> int:
     if not counts or min(counts) < 1 or min(a.runs, a.seeds, a.workers, a.threads) < 1:
         ap.error("--scenes: positive integers; --runs, --seeds, --workers and --threads must be >= 1")
     torch.set_num_threads(a.threads)
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
-    s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
-    ds = load_label_dataset(a.data / "labels" / "train")
-    spec = GridSpec.from_dict(json.loads((a.data / "synth_scenes" / "manifest.json").read_text())["grid"])
-    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
-    voxnet.eval()
-    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    params, s, ds, spec, voxnet, split = stage_context(a.data)
     work = a.data / "benchmarks" / "finetune_problems"
     t0 = time.perf_counter()
     sp, grids, order, rec, _, _ = scene_lever(counts[-1], params, a.data, work, a.runs, a.workers)
     first = set(order[: counts[-1]])
     big, kept = augmented(ds, [p for p in sp if p["scene"] in first], rec, spec, grids)
     prep_s = time.perf_counter() - t0
-    idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
-    rank = {sc: k for k, sc in enumerate(order)}
     sets = {"stage": split.train}
     for k in counts:
-        add = sorted(idx_of[p["id"]] for p in kept if rank[p["scene"]] < k)
-        sets[f"+{k} scenes"] = np.concatenate([split.train, np.asarray(add, dtype=int)])
+        sets[f"+{k} scenes"] = np.concatenate([split.train, np.asarray(scene_rows(big, kept, order, k), dtype=int)])
     n_scenes = {k: len({int(big.grid_index[i]) for i in v}) for k, v in sets.items()}
     labels_te = ds.labels_m()[split.test]
     seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(ds.n_labels)), labels_te)
     fam = np.asarray(ds.families).astype(str)[split.test]
 
-    # fits are keyed by what they train on (_set_key), head and seed
+    # fits are keyed by what they train on and the fine-tune settings (a change of either, e.g. other --runs,
+    # is a new fit), head and seed
+    settings_bytes = json.dumps(dataclasses.asdict(s), sort_keys=True, default=str).encode()
     cache_path = a.data / "benchmarks" / "finetune_combined" / "fits.jsonl"
     done: dict[tuple, dict] = {}
     if cache_path.is_file():
@@ -183,14 +150,15 @@ def main(argv: list[str] | None = None) -> int:
     fits: list[dict] = []
     lattice: dict[str, Any] = {}
     for data_name, train in sets.items():
+        set_key = train_key(big, train, settings_bytes)
         for head in HEADS:
             for j in range(a.seeds):
                 seed = s.seed + j if head == "dense" else j
-                key = (_set_key(big, train, s), head, seed)
+                key = (set_key, head, seed)
                 r = done.get(key)
                 if r is None:
                     if head == "dense":
-                        pred, info = _fit_dense(big, voxnet, s, train, split, seed)
+                        pred, info = fit_frozen(big, voxnet, s, train, split, seed)
                     else:
                         pred, info = _fit_heatmap(ds if data_name == "stage" else big, voxnet, train, split, seed,
                                                   lattice)  # fmt: skip

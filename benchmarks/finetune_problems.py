@@ -212,6 +212,56 @@ def scene_lever(n_scenes: int, params: dict, data: Path, work: Path, runs: int,
     return scene_problems, grids, scene_order, {tag + k: v for k, v in rec.items()}, synth_s, label_s
 
 
+def stage_context(data: Path) -> tuple[dict, Any, Any, Any, Any, Any]:
+    """What a fit of the stage's head needs: ``params.yaml``, the stage's fine-tune settings
+    (``conf/finetune/default.yaml``, no ablations), its training label dataset, the grid spec, the pretrained
+    VoxNet (in eval mode) and the stage's split."""
+    from brrt.config import from_mapping
+    from brrt.geometry.voxel_grid import GridSpec
+    from brrt.labelling.dataset import load_label_dataset
+    from brrt.learning.checkpoint import load_checkpoint
+    from brrt.learning.finetune import FinetuneSettings, scene_split
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
+    s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
+    ds = load_label_dataset(data / "labels" / "train")
+    spec = GridSpec.from_dict(json.loads((data / "synth_scenes" / "manifest.json").read_text())["grid"])
+    voxnet, _, _ = load_checkpoint(data / "pretrain" / "voxnet.pt")
+    voxnet.eval()
+    return params, s, ds, spec, voxnet, scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+
+
+def scene_rows(big: Any, kept: list[dict], order: list[str], k: int) -> list[int]:
+    """The rows of ``big`` (from :func:`augmented`) of the new scenes' problems among the first ``k`` scenes of
+    ``order`` (:func:`scene_lever`'s)."""
+    rank = {sc: j for j, sc in enumerate(order)}
+    idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
+    return [idx_of[p["id"]] for p in kept if "key_scene" in p and rank[p["scene"]] < k]
+
+
+def train_key(big: Any, train: np.ndarray, *extra: bytes) -> str:
+    """A fit's cache key: what it trains on (the rows' problem ids and targets) and ``extra``."""
+    h = hashlib.sha256("\n".join(str(big.problem_ids[i]) for i in train).encode())
+    h.update(np.ascontiguousarray(big.targets[train]).tobytes())
+    for e in extra:
+        h.update(e)
+    return h.hexdigest()[:16]
+
+
+def fit_frozen(big: Any, voxnet: Any, s: Any, train: np.ndarray, split: Any, seed: int) -> tuple[np.ndarray, dict]:
+    """The stage's frozen-feature fit (settings ``s``, the new layers' ``seed``) on rows ``train`` of ``big``,
+    early stopping on ``split.val``; its predictions for ``split.test`` in metres, (n, k, 3), and a record
+    (``epochs_run``, ``fit_s``)."""
+    from brrt.learning.finetune import SceneSplit, _train_one, predict_normalized
+
+    t0 = time.perf_counter()
+    model, hist = _train_one("frozen", big, voxnet, dataclasses.replace(s, seed=seed),
+                             SceneSplit(train, split.val, split.test), s.epochs, s.patience, progress=False)  # fmt: skip
+    pred = big.denormalize(predict_normalized(model, big, split.test)).reshape(len(split.test), -1, 3)
+    return pred, {"epochs_run": int(hist["epochs_run"]), "fit_s": time.perf_counter() - t0}
+
+
 def _law(f: dict, n: Any) -> Any:
     """A power law of ``finetune_scaling.power_law_n`` at ``n`` training problems."""
     return f["floor"] + f["a"] * np.asarray(n, dtype=float) ** -f["b"]
@@ -249,12 +299,7 @@ def _plot(rows: list[dict], target: float, path: Path, laws: dict | None = None)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from brrt.config import from_mapping
-    from brrt.geometry.voxel_grid import GridSpec
-    from brrt.labelling.dataset import load_label_dataset
-    from brrt.learning.checkpoint import load_checkpoint
-    from brrt.learning.finetune import (FinetuneSettings, SceneSplit, _baselines, _train_one, predict_normalized,
-                                        scene_split)  # fmt: skip
+    from brrt.learning.finetune import _baselines
     from brrt.learning.metrics import even_fractions, matched_error, segment_baseline
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -270,17 +315,10 @@ def main(argv: list[str] | None = None) -> int:
     scene_counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
     if any(v < 1 for v in extras + scene_counts) or a.runs < 1 or a.seeds < 1 or a.workers < 1:
         ap.error("--extra and --scenes: positive integers; --runs, --seeds and --workers >= 1")
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
-    s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
-    ds = load_label_dataset(a.data / "labels" / "train")
-    spec = GridSpec.from_dict(json.loads((a.data / "synth_scenes" / "manifest.json").read_text())["grid"])
-    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
-    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    params, s, ds, spec, voxnet, split = stage_context(a.data)
     seg = _baselines(ds, split.train, split.test)["segment_even"]
     fam_of = {str(ds.scene_ids[ds.grid_index[i]]): str(ds.families[i]) for i in range(len(ds))}
     train_scenes = sorted({str(ds.scene_ids[ds.grid_index[i]]) for i in split.train})
-    per_scene_stage = len(split.train) / len(train_scenes)
     le = dict(params["label_expert"], runs_per_problem=a.runs)
     work = a.data / "benchmarks" / "finetune_problems"
     wall: dict[str, float] = {}
@@ -308,14 +346,13 @@ def main(argv: list[str] | None = None) -> int:
     big, kept = augmented(ds, problems + scene_problems, rec, spec, new_grids)
     idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
     rank = {p["id"]: k for sc in train_scenes for k, p in enumerate(drawn.get(sc, []))}
-    scene_rank = {sc: k for k, sc in enumerate(scene_order)}
 
     plans: list[tuple[str, int, np.ndarray]] = [("stage", 0, split.train)]
     for e in extras:
         add = [idx_of[p["id"]] for p in kept if p["id"] in rank and rank[p["id"]] < e]
         plans.append(("problems", e, np.concatenate([split.train, np.asarray(add, dtype=int)])))
     for k in scene_counts:
-        add = [idx_of[p["id"]] for p in kept if "key_scene" in p and scene_rank[p["scene"]] < k]
+        add = scene_rows(big, kept, scene_order, k)
         plans.append(("scenes", k, np.concatenate([split.train, np.asarray(add, dtype=int)])))
 
     fit_cache = work / "fits.jsonl"
@@ -329,22 +366,15 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for lever, amount, train in plans:
         # a fit is keyed by what it trains on (problem ids and targets), so a rerun with other rows reuses it
-        h = hashlib.sha256("\n".join(str(big.problem_ids[i]) for i in train).encode())
-        h.update(np.ascontiguousarray(big.targets[train]).tobytes())
-        key = h.hexdigest()[:16]
+        key = train_key(big, train)
         errs, fam_errs, epochs, secs = [], {f: [] for f in fams}, [], []
         for j in range(a.seeds):
             seed = s.seed + j
             r = done.get((key, seed))
             if r is None:
-                t1 = time.perf_counter()
-                model, hist = _train_one("frozen", big, voxnet, dataclasses.replace(s, seed=seed),
-                                         SceneSplit(train, split.val, split.test), s.epochs, s.patience,
-                                         progress=False)  # fmt: skip
-                pred = big.denormalize(predict_normalized(model, big, split.test)).reshape(len(split.test), -1, 3)
+                pred, info = fit_frozen(big, voxnet, s, train, split, seed)
                 each = matched_error(pred, ds.labels_m()[split.test])
-                r = {"key": key, "seed": seed, "errors": each.tolist(), "epochs_run": int(hist["epochs_run"]),
-                     "fit_s": time.perf_counter() - t1}  # fmt: skip
+                r = {"key": key, "seed": seed, "errors": each.tolist(), **info}
                 fit_cache.parent.mkdir(parents=True, exist_ok=True)
                 with fit_cache.open("a") as fh:
                     fh.write(json.dumps(r) + "\n")
