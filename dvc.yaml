@@ -155,6 +155,7 @@ stages:
       - src/brrt/learning/objects.py
       - src/brrt/learning/train.py
       - src/brrt/learning/checkpoint.py
+      - src/brrt/learning/heatmap.py
       - src/brrt/geometry/voxel_grid.py
       - src/brrt/geometry/meshing.py
       - src/brrt/sensing/camera.py
@@ -206,6 +207,7 @@ stages:
       - src/brrt/learning/_warpcore.c
       - src/brrt/learning/train.py
       - src/brrt/learning/checkpoint.py
+      - src/brrt/learning/heatmap.py
       - data/labels
       - data/pretrain
       - src/brrt/__init__.py
@@ -253,6 +255,8 @@ stages:
       - finetune.feature_norm
       - finetune.mirror_augment
       - finetune.frame
+      - finetune.head
+      - finetune.heatmap_width
       - finetune.small_n
       - paths.data
       - paths.reports
@@ -289,6 +293,7 @@ stages:
       - src/brrt/labelling
       - src/brrt/learning/__init__.py
       - src/brrt/learning/checkpoint.py
+      - src/brrt/learning/heatmap.py
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/_warpcore.c
       - src/brrt/reachability
@@ -374,6 +379,7 @@ stages:
       - src/brrt/labelling
       - src/brrt/learning/__init__.py
       - src/brrt/learning/checkpoint.py
+      - src/brrt/learning/heatmap.py
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/_warpcore.c
       - src/brrt/reachability

@@ -146,6 +146,8 @@ finetune:
   feature_norm: true
   mirror_augment: true
   frame: problem
+  head: dense
+  heatmap_width: 32
 evaluate:
   families:
   - elongated_human

@@ -5,13 +5,14 @@
 
 Reads ``data/labels/train`` (and ``data/labels/eval`` when present) and ``data/pretrain/voxnet.pt``; splits the
 training problems by scene into test (1/10 of the scenes), validation (early stopping) and training; trains the
-BottleneckNet with frozen convolutions (``brrt.learning.finetune``); runs the ablations when
-``finetune.ablations``. Writes
+network with frozen convolutions (``brrt.learning.finetune``; ``finetune.head``: the paper's dense layers or
+the heatmap head, ``python pipeline/finetune.py finetune.head=heatmap ...`` or ``dvc exp run -S finetune=heatmap``);
+runs the ablations when ``finetune.ablations``. Writes
 
 * ``data/finetune/model.pt``: the checkpoint (config + weights; ``extra`` carries the label frame, the grid
   spec and the settings, so ``brrt predict`` needs nothing else);
 * ``reports/finetune.json``: ``test_error_m``, ``errors_by_split``, ``baselines``, ``ablations``, sizes, parameter
-  counts, times;
+  counts, times, ``head``;
 * ``reports/finetune_history.csv`` (epoch, train_loss, val_loss, test_loss: the paper's Fig. 7) and
   ``reports/figures/finetune/learning_curve.png``.
 """
@@ -126,6 +127,7 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         "stopped_early": res["stopped_early"],
         "feature_cache": res["feature_cache"],
         "device": s.device,
+        "head": s.head,
         "n_labels": ds.n_labels,
     }
     if "eval" in res:
@@ -145,7 +147,7 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         save_checkpoint(tmp / "model.pt", model, model.config, extra)
     atomic_write_json(reports / "finetune.json", report)
     atomic_write_text(reports / "finetune_history.csv", history_csv(res["history"]))
-    title = (f"fine-tune (frozen convs): test {res['test_error_m'] * 100:.1f} cm, best baseline "
+    title = (f"fine-tune ({s.head} head, frozen convs): test {res['test_error_m'] * 100:.1f} cm, best baseline "
              f"{best_baseline} {res['baselines'][best_baseline] * 100:.1f} cm")  # fmt: skip
     atomic_write_bytes(reports / "figures" / "finetune" / "learning_curve.png",
                        learning_curve_png(res["history"], res["best_epoch"], title))  # fmt: skip

@@ -27,3 +27,7 @@ mirror_augment: true       # also train on every problem mirrored in the x-z pla
                            # chosen on the validation loss (benchmarks/finetune_heads.py, 2026-12-17)
 frame: problem             # world | problem: the convolutions see the grid resampled along each problem's frame
                            # (origin the start-goal midpoint, x toward the goal, z up), outputs rotated back
+head: dense                # dense | heatmap: the paper's dense layers (BottleneckNet), or a head that localizes the
+                           # points on the frozen convolutions' lattice (HeatmapNet; `-S finetune=heatmap` selects
+                           # conf/finetune/heatmap.yaml, its settings). fc_hidden, dropout, output_offset: dense only
+heatmap_width: 32          # channels of the heatmap head's three convolutions (heatmap only)

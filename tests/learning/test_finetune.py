@@ -244,7 +244,7 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
 
 
 def test_ablations_reuse_the_main_fit_only_with_the_same_augmentation(ds):
-    from brrt.learning.finetune import ABLATION_KEYS, finetune, fit_settings, run_ablations
+    from brrt.learning.finetune import ABLATION_KEYS, HEAD_KEYS, finetune, fit_settings, run_ablations
 
     voxnet = tiny_voxnet()
     s = tiny_settings(epochs=10, patience=5, small_n=40, ablation_epochs=2, ablation_patience=2)
@@ -256,9 +256,9 @@ def test_ablations_reuse_the_main_fit_only_with_the_same_augmentation(ds):
                           modes=("frozen",))  # fmt: skip
     assert other["frozen_full"]["mirror_augment"] is True and same["frozen_full"]["mirror_augment"] is False
     assert other["frozen_full"]["test_error_m"] != main["test_error_m"]  # trained again, on the mirrored pool
-    # the checkpoint's settings: every field of the fit, none of the ablations'
+    # the checkpoint's settings: every field of the fit, none of the ablations' nor the other head's
     fs = fit_settings(s)
-    assert set(fs) | set(ABLATION_KEYS) == {f.name for f in dataclasses.fields(FinetuneSettings)}
+    assert set(fs) | set(ABLATION_KEYS) | set(HEAD_KEYS["heatmap"]) == {f.name for f in dataclasses.fields(FinetuneSettings)}
     assert not set(fs) & set(ABLATION_KEYS) and fs["epochs"] == 10
 
 

@@ -14,6 +14,8 @@ _EXPORTS = {
     "VoxNet": "voxnet",
     "BottleneckNetConfig": "voxnet",
     "BottleneckNet": "voxnet",
+    "HeatmapNetConfig": "heatmap",
+    "HeatmapNet": "heatmap",
     "param_count": "voxnet",
     "CLASS_NAMES": "objects",
     "ObjectScanConfig": "objects",

@@ -2,7 +2,7 @@
 
 A checkpoint is a plain dict::
 
-    {"format": 1, "model_type": "VoxNet" | "BottleneckNet", "model_config": asdict(config),
+    {"format": 1, "model_type": "VoxNet" | "BottleneckNet" | "HeatmapNet", "model_config": asdict(config),
      "state_dict": {name: tensor}, "extra": {...}}
 
 holding only tensors and plain Python values (dict, list, tuple, str, int, float, bool, None), so that the
@@ -26,6 +26,7 @@ from torch import nn
 from brrt.atomic import atomic_write_bytes
 from brrt.config import from_mapping
 from brrt.errors import BrrtInputError
+from brrt.learning.heatmap import HeatmapNet, HeatmapNetConfig
 from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNet, VoxNetConfig
 
 __all__ = ["save_checkpoint", "load_checkpoint", "MODEL_TYPES", "CHECKPOINT_FORMAT"]
@@ -35,6 +36,7 @@ CHECKPOINT_FORMAT = 1
 MODEL_TYPES: dict[str, tuple[type[nn.Module], type]] = {
     "VoxNet": (VoxNet, VoxNetConfig),
     "BottleneckNet": (BottleneckNet, BottleneckNetConfig),
+    "HeatmapNet": (HeatmapNet, HeatmapNetConfig),
 }
 """model_type -> (module class, config dataclass)."""
 

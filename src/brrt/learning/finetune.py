@@ -18,6 +18,10 @@ The procedure (:func:`finetune`):
    of :mod:`brrt.learning.metrics`; the same on the label dataset's ``eval`` split (held-out scenes of the
    evaluation families) when given.
 
+``head`` "heatmap" replaces step 2's dense layers by :class:`~brrt.learning.heatmap.HeatmapNet`'s localizing
+head (same inputs, outputs, frozen convolutions, loss and procedure; its cached features are conv2's lattice
+before the pool).
+
 Ablations (:func:`run_ablations`): ``scratch`` (random convolutions, all layers trained), ``frozen`` (the paper)
 and ``tune_all`` (pretrained, then every layer trained), each on the whole training pool and on a subset of
 ``small_n`` problems (whole scenes), all scored on the same test split, all with the same augmentation
@@ -46,12 +50,14 @@ from brrt.errors import BrrtInputError, ConfigError
 from brrt.labelling.dataset import LabelDataset
 from brrt.learning.metrics import baseline_errors, matched_error
 from brrt.learning.train import deterministic, resolve_device
+from brrt.learning.heatmap import BottleneckModel, HeatmapNet, HeatmapNetConfig, lattice_size
 from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNet, VoxNetConfig
 
 __all__ = [
     "FinetuneSettings",
     "Mode",
     "MODES",
+    "HEADS",
     "SceneSplit",
     "scene_split",
     "subset_by_scene",
@@ -74,6 +80,9 @@ PAPER_PARAMS = 921_736
 
 Mode = Literal["scratch", "frozen", "tune_all"]
 MODES: tuple[str, ...] = ("scratch", "frozen", "tune_all")
+HEADS: tuple[str, ...] = ("dense", "heatmap")
+"""``finetune.head``: ``dense`` (the paper's dense layers, :class:`~brrt.learning.voxnet.BottleneckNet`) or
+``heatmap`` (:class:`~brrt.learning.heatmap.HeatmapNet`)."""
 
 
 @dataclass(frozen=True)
@@ -103,14 +112,21 @@ class FinetuneSettings:
     mirror_augment: bool = False
     ablation_mirror_augment: bool = False
     frame: str = "world"
+    head: str = "dense"
+    heatmap_width: int = 32
 
     def __post_init__(self) -> None:
         if self.frame not in ("world", "problem"):
             raise ConfigError(f"config key 'finetune.frame': 'world' or 'problem', got {self.frame!r}")
+        if self.head not in HEADS:
+            raise ConfigError(f"config key 'finetune.head': one of {', '.join(HEADS)}, got {self.head!r}")
+        if self.head == "heatmap" and self.frame != "problem":
+            raise ConfigError(f"config key 'finetune.head' heatmap needs 'finetune.frame' problem, got {self.frame!r} "
+                              "(conf/finetune/heatmap.yaml sets both)")  # fmt: skip
         if self.output_offset not in ("none", "segment"):
             raise ConfigError(f"config key 'finetune.output_offset': 'none' or 'segment', got {self.output_offset!r}")
         for name in ("epochs", "patience", "batch_size", "fc_hidden", "threads", "ablation_epochs",
-                     "ablation_patience", "small_n"):  # fmt: skip
+                     "ablation_patience", "small_n", "heatmap_width"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"config key 'finetune.{name}' must be an integer >= 1, got {v!r}")
@@ -211,46 +227,58 @@ def tensor_dataset(ds: LabelDataset, idx: Sequence[int] | np.ndarray, mirror: bo
 
 # ------------------------------------------------------------------------------------------------ model
 def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_outputs: int = 9,
-                backbone: Optional[VoxNetConfig] = None, seed: int = 0) -> BottleneckNet:  # fmt: skip
-    """A BottleneckNet for an ablation ``mode`` ("scratch", "frozen", "tune_all"); new layers seeded.
+                backbone: Optional[VoxNetConfig] = None, seed: int = 0) -> BottleneckModel:  # fmt: skip
+    """The network of ``s.head`` for an ablation ``mode`` ("scratch", "frozen", "tune_all"); new layers seeded.
 
-    ``frozen`` and ``tune_all`` copy ``voxnet``'s convolutions; ``scratch`` initialises them at random (its
-    ``backbone`` config is ``voxnet.config`` when given, else ``backbone`` or VoxNet's defaults).
+    ``head`` "dense" is a BottleneckNet, "heatmap" a :class:`~brrt.learning.heatmap.HeatmapNet`. ``frozen``
+    and ``tune_all`` copy ``voxnet``'s convolutions; ``scratch`` initialises them at random (its ``backbone``
+    config is ``voxnet.config`` when given, else ``backbone`` or VoxNet's defaults).
     """
     if mode not in MODES:
         raise BrrtInputError(f"finetune mode {mode!r}: expected one of {', '.join(MODES)}")
-    cfg = BottleneckNetConfig(
-        backbone=voxnet.config if voxnet is not None else (backbone or VoxNetConfig()),
-        fc_hidden=s.fc_hidden, cond_dim=6, n_outputs=int(n_outputs), dropout=float(s.dropout),
-        freeze_features=(mode == "frozen"), output_offset=s.output_offset, feature_norm=bool(s.feature_norm),
-        frame=s.frame,
-    )  # fmt: skip
+    bb = voxnet.config if voxnet is not None else (backbone or VoxNetConfig())
+    cls: type[BottleneckNet] | type[HeatmapNet]
+    if s.head == "heatmap":
+        cls, cfg = HeatmapNet, HeatmapNetConfig(backbone=bb, cond_dim=6, n_outputs=int(n_outputs), width=s.heatmap_width,
+                                                freeze_features=(mode == "frozen"), feature_norm=bool(s.feature_norm))  # fmt: skip
+    else:
+        cls, cfg = BottleneckNet, BottleneckNetConfig(
+            backbone=bb,
+            fc_hidden=s.fc_hidden, cond_dim=6, n_outputs=int(n_outputs), dropout=float(s.dropout),
+            freeze_features=(mode == "frozen"), output_offset=s.output_offset, feature_norm=bool(s.feature_norm),
+            frame=s.frame,
+        )  # fmt: skip
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
         if mode == "scratch":
-            return BottleneckNet(cfg)
+            return cls(cfg)
         if voxnet is None:
             raise BrrtInputError(f"finetune mode {mode!r} needs the pretrained VoxNet")
-        return BottleneckNet.from_voxnet(voxnet, cfg)
+        return cls.from_voxnet(voxnet, cfg)
 
 
-def _frozen(model: BottleneckNet) -> bool:
+def _frozen(model: BottleneckModel) -> bool:
     return not any(p.requires_grad for p in model.features.parameters())
 
 
 @torch.no_grad()
-def _features_of(model: BottleneckNet, grids: torch.Tensor, cond: torch.Tensor, device: torch.device,
+def _features_of(model: BottleneckModel, grids: torch.Tensor, cond: torch.Tensor, device: torch.device,
                  batch: int = 64) -> torch.Tensor:  # fmt: skip
     model.features.eval()
     out = [model.features_of(grids[i : i + batch].to(device), cond[i : i + batch].to(device))
            for i in range(0, len(grids), batch)]  # fmt: skip
-    return torch.cat(out) if out else torch.zeros(0, model.config.backbone.feature_dim, device=device)
+    if out:
+        return torch.cat(out)
+    b = model.config.backbone
+    shape = (b.conv2_filters, *lattice_size(b)) if isinstance(model, HeatmapNet) else (b.feature_dim,)
+    return torch.zeros(0, *shape, device=device)
 
 
 class _Head(nn.Module):
-    """The dense layers of a BottleneckNet on precomputed (flattened) features: shares its parameters."""
+    """The head of a bottleneck model (the dense layers, or the heatmap head) on precomputed features: shares its
+    parameters."""
 
-    def __init__(self, net: BottleneckNet) -> None:
+    def __init__(self, net: BottleneckModel) -> None:
         super().__init__()
         self.net = net
 
@@ -271,7 +299,7 @@ def _mse(model: nn.Module, ds: TensorDataset, batch: int = 256) -> float:
 
 
 def fit(
-    model: BottleneckNet,
+    model: BottleneckModel,
     train: TensorDataset,
     val: TensorDataset,
     test: Optional[TensorDataset] = None,
@@ -312,7 +340,8 @@ def fit(
         model.to(dev)
         if model.config.feature_norm:  # fixed standardization from the training grids' features (eval mode)
             f = _features_of(model, train.tensors[0], train.tensors[1], dev)
-            model.set_feature_stats(f.mean(dim=0), f.std(dim=0))
+            # per feature for the dense head's flat features, per channel for the heatmap head's lattice
+            model.set_feature_stats(*(model.feature_stats(f) if isinstance(model, HeatmapNet) else (f.mean(dim=0), f.std(dim=0))))
             model.features.train()
         if cached:
             # features once per distinct grid row would be leaner; per problem is simple and small (27 kB each)
@@ -372,7 +401,7 @@ def fit(
 
 
 @torch.no_grad()
-def predict_normalized(model: BottleneckNet, ds: TensorDataset | LabelDataset, idx: Any = None,
+def predict_normalized(model: BottleneckModel, ds: TensorDataset | LabelDataset, idx: Any = None,
                        batch: int = 128) -> np.ndarray:  # fmt: skip
     """Network outputs (normalized frame), ``(M, 9)`` float64, for a tensor dataset or label-dataset rows."""
     if isinstance(ds, LabelDataset):
@@ -408,7 +437,7 @@ def _baselines(ds: LabelDataset, train_idx: np.ndarray, idx: np.ndarray, eval_ds
 
 def _train_one(mode: str, ds: LabelDataset, voxnet: Optional[VoxNet], s: FinetuneSettings, split: SceneSplit,
                epochs: int, patience: int, backbone: Optional[VoxNetConfig] = None,
-               progress: Optional[bool] = None) -> tuple[BottleneckNet, dict[str, Any]]:  # fmt: skip
+               progress: Optional[bool] = None) -> tuple[BottleneckModel, dict[str, Any]]:  # fmt: skip
     model = build_model(mode, voxnet, s, n_outputs=int(ds.targets.shape[1]), backbone=backbone, seed=s.seed)
     hist = fit(
         model, tensor_dataset(ds, split.train, mirror=s.mirror_augment), tensor_dataset(ds, split.val),
@@ -430,7 +459,7 @@ def finetune(
     mode: str = "frozen",
     backbone: Optional[VoxNetConfig] = None,
     progress: Optional[bool] = None,
-) -> tuple[BottleneckNet, dict[str, Any]]:
+) -> tuple[BottleneckModel, dict[str, Any]]:
     """The main fine-tune (``mode`` "frozen": the paper) on ``ds`` (the label dataset's training split).
 
     Returns the trained network and a result dict: ``test_error_m``, ``errors_by_split`` (train / val / test:
@@ -550,9 +579,17 @@ def settings_dict(s: FinetuneSettings) -> dict[str, Any]:
 
 
 ABLATION_KEYS = ("ablations", "ablation_epochs", "ablation_patience", "ablation_mirror_augment", "small_n")
+HEAD_KEYS = {"dense": ("fc_hidden", "dropout", "output_offset"), "heatmap": ("head", "heatmap_width")}
+"""The settings only one head uses; ``head`` itself is recorded for the heatmap head only (see fit_settings)."""
 
 
 def fit_settings(s: FinetuneSettings) -> dict[str, Any]:
-    """The settings of the main fit, without those of the ablations: what a checkpoint records (the ablations'
-    settings do not change the model, so changing them leaves the checkpoint, and what depends on it, as is)."""
-    return {k: v for k, v in dataclasses.asdict(s).items() if k not in ABLATION_KEYS}
+    """The settings of the main fit, without those of the ablations and of the other head: what a checkpoint records.
+
+    The ablations' settings do not change the model, nor do the other head's, so changing them leaves the
+    checkpoint, and what depends on it, as is. A dense head's record has no ``head`` key: it is what checkpoints
+    recorded before the heatmap head existed (their model type says which head they hold), so the same dense fit
+    writes the same bytes as before.
+    """
+    other = HEAD_KEYS["heatmap" if s.head == "dense" else "dense"]
+    return {k: v for k, v in dataclasses.asdict(s).items() if k not in ABLATION_KEYS and k not in other}

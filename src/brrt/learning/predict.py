@@ -1,8 +1,9 @@
 """Bottleneck points from a fine-tuned checkpoint: grid + start + goal (metres) -> k points (metres, base frame).
 
 The checkpoint (``data/finetune/model.pt``, written by the finetune stage) carries everything needed: the
-BottleneckNet config and weights, and in ``extra`` the label frame (``label_frame``: how start, goal and
-labels were normalized) and the grid the network was trained on (``grid``: a GridSpec dict). So::
+network's config and weights (a BottleneckNet, the dense head, or a HeatmapNet, the heatmap head), and in
+``extra`` the label frame (``label_frame``: how start, goal and labels were normalized) and the grid the network
+was trained on (``grid``: a GridSpec dict). So::
 
     p = load_predictor("data/finetune/model.pt")
     points = p.predict(grid, start, goal)            # (3, 3) metres
@@ -27,7 +28,7 @@ from brrt.errors import BrrtInputError
 from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import load_checkpoint
-from brrt.learning.voxnet import BottleneckNet
+from brrt.learning.heatmap import BOTTLENECK_MODELS, BottleneckModel
 
 __all__ = ["Predictor", "load_predictor", "predictor_extra", "sense_grid", "predict_scene"]
 
@@ -52,9 +53,9 @@ def predictor_extra(frame: LabelFrame, spec: Optional[GridSpec], n_labels: int =
 
 @dataclass(frozen=True, eq=False)
 class Predictor:
-    """A fine-tuned BottleneckNet with its label frame and training grid spec."""
+    """A fine-tuned bottleneck model (either head) with its label frame and training grid spec."""
 
-    model: BottleneckNet
+    model: BottleneckModel
     frame: LabelFrame
     spec: Optional[GridSpec]
     n_labels: int
@@ -112,7 +113,7 @@ def load_predictor(path: str | os.PathLike) -> Predictor:
     except BrrtInputError as exc:  # torch's unpickling errors run over several lines: keep the first
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else str(exc)
         raise BrrtInputError(first if first.endswith(")") else first + " ...)") from exc
-    if not isinstance(model, BottleneckNet):
+    if not isinstance(model, BOTTLENECK_MODELS):
         raise BrrtInputError(f"{path}: a {type(model).__name__} checkpoint, not a fine-tuned bottleneck model "
                              "(data/finetune/model.pt)")  # fmt: skip
     if "label_frame" not in extra:

@@ -1,0 +1,159 @@
+"""The heatmap head (finetune.head: heatmap): its points lie on the problem-frame lattice and turn with the scene,
+it fine-tunes with the convolutions frozen and finds a wall's hole, its checkpoint predicts by itself, and its
+settings are checked and recorded apart from the dense head's."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from brrt.config import from_mapping
+from brrt.errors import ConfigError
+from brrt.learning.checkpoint import load_checkpoint, save_checkpoint
+from brrt.learning.finetune import (
+    FinetuneSettings,
+    build_model,
+    finetune,
+    fit,
+    fit_settings,
+    predict_normalized,
+    scene_split,
+    tensor_dataset,
+)
+from brrt.learning.heatmap import HeatmapNet, HeatmapNetConfig, cell_centres, lattice_size
+from brrt.learning.metrics import matched_error, midpoint_baseline, segment_baseline
+from brrt.learning.predict import load_predictor
+from brrt.learning.voxnet import BottleneckNet, VoxNetConfig, problem_frame
+from tests.conftest import REPO
+from tests.learning.test_finetune import SPEC, tiny_settings, tiny_voxnet, wall_scene_dataset
+
+
+def heatmap_settings(**kw) -> FinetuneSettings:
+    return tiny_settings(**{"head": "heatmap", "frame": "problem", "feature_norm": True, "heatmap_width": 8,
+                            "epochs": 40, "patience": 10, **kw})  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return wall_scene_dataset()
+
+
+def test_lattice_cells_are_the_second_convolutions_receptive_field_centres():
+    b = VoxNetConfig()
+    assert lattice_size(b) == (12, 12, 12)  # 32 -> 14 (5³, stride 2) -> 12 (3³)
+    u = cell_centres(12, 32)
+    # cell 0 of conv2 covers conv1 cells 0..2, centred on conv1 cell 1, centred on voxels 2..6 -> voxel 4
+    assert u[0].item() == pytest.approx((2 * 4 + 1) / 32 - 1)
+    assert torch.allclose(u[1:] - u[:-1], torch.full((11,), 2 * 2 / 32))  # one cell per conv1 stride (2 voxels)
+    # the stride leaves voxel 31 out: the last cell is centred on voxel 26, not the mirror of voxel 4
+    assert u[-1].item() == pytest.approx((2 * 26 + 1) / 32 - 1)
+
+
+def test_points_lie_among_the_cells_and_turn_with_the_scene():
+    """The heatmap head sees the start and goal only through the problem frame, so a quarter turn of the scene
+    about the base z axis (grid, start, goal) turns its predictions exactly (to rounding)."""
+    torch.manual_seed(2)
+    net = HeatmapNet(HeatmapNetConfig(width=8)).eval()
+    grid = torch.rand(3, 1, 32, 32, 32) * 2 - 1
+    cond = torch.rand(3, 6) * 1.2 - 0.6
+
+    def turn(p):  # (x, y, z) -> (-y, x, z), on every xyz triple
+        q = p.reshape(len(p), -1, 3)
+        return torch.stack([-q[..., 1], q[..., 0], q[..., 2]], dim=-1).reshape(p.shape)
+
+    with torch.no_grad():
+        out = net(grid, cond)
+        out_t = net(grid.flip(3).transpose(2, 3), turn(cond))
+        q = net.points(net.features_of(grid, cond), cond)
+    assert out.shape == (3, 9)
+    assert torch.allclose(out_t, turn(out), atol=1e-4)
+    lim = float(net.coords.abs().max())
+    assert float(q.abs().max()) <= lim + 1e-6  # a weighted mean of cell centres
+    origin, rot = problem_frame(cond)
+    assert torch.allclose(out.reshape(3, 3, 3), origin[:, None] + q @ rot.transpose(1, 2), atol=1e-6)
+    with torch.enable_grad():  # the training path (autograd, torch's convolutions) computes the same
+        assert torch.allclose(net(grid, cond).detach(), out, atol=1e-5)
+
+
+def test_heatmap_fine_tune_keeps_the_convolutions_frozen_finds_the_hole_and_round_trips(ds, tmp_path):
+    s = heatmap_settings()
+    vox = tiny_voxnet()
+    model, res = finetune(ds, vox, s)
+    assert isinstance(model, HeatmapNet) and res["feature_cache"]
+    assert all(torch.equal(a, b) for a, b in zip(model.features.state_dict().values(), vox.features.state_dict().values()))
+    assert not torch.equal(model.feat_std, torch.ones_like(model.feat_std))  # standardization set from training
+    assert res["trainable_params"] < res["params"]
+    sp = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    sg = ds.starts_goals_m()[sp.test]
+    labels = ds.labels_m()[sp.test]
+    mid = float(matched_error(midpoint_baseline(sg), labels).mean())
+    seg = float(matched_error(segment_baseline(sg, [0.25, 0.5, 0.75]), labels).mean())
+    assert res["test_error_m"] < 0.6 * min(mid, seg)
+    # cached-feature head == whole network; the checkpoint rebuilds it and the predictor serves it
+    t = tensor_dataset(ds, sp.test[:4])
+    with torch.no_grad():
+        assert torch.allclose(model(t.tensors[0], t.tensors[1]),
+                              model.head(model.features_of(t.tensors[0], t.tensors[1]), t.tensors[1]))  # fmt: skip
+    path = tmp_path / "m.pt"
+    extra = {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3, "finetune": fit_settings(s)}
+    save_checkpoint(path, model, model.config, extra)
+    assert torch.load(path, weights_only=True)["model_type"] == "HeatmapNet"
+    loaded, config, got_extra = load_checkpoint(path)
+    assert type(loaded) is HeatmapNet and config == model.config and got_extra["finetune"]["head"] == "heatmap"
+    assert all(not p.requires_grad for p in loaded.features.parameters())
+    p = load_predictor(path)
+    i = int(sp.test[0])
+    got = p.predict(ds.grid(i), ds.starts_goals_m()[i, 0], ds.starts_goals_m()[i, 1])
+    assert np.allclose(got, ds.denormalize(predict_normalized(model, ds, [i])).reshape(3, 3), atol=1e-5)
+    _, again = finetune(ds, tiny_voxnet(), s)  # deterministic for a seed
+    assert again["test_error_m"] == res["test_error_m"]
+
+
+def test_heatmap_ablation_modes_train_the_convolutions_and_the_dense_head_is_unchanged(ds):
+    vox = tiny_voxnet(seed=5)
+    s = heatmap_settings()
+    tuned = build_model("tune_all", vox, s)
+    scratch = build_model("scratch", vox, s)
+    assert isinstance(tuned, HeatmapNet) and isinstance(scratch, HeatmapNet)
+    assert torch.equal(tuned.features[0].weight, vox.features[0].weight)
+    assert not torch.equal(scratch.features[0].weight, vox.features[0].weight)
+    sp = scene_split(ds)
+    hist = fit(tuned, tensor_dataset(ds, sp.train), tensor_dataset(ds, sp.val), epochs=1, batch_size=16, threads=1)
+    assert not hist["cached"] and not torch.equal(tuned.features[0].weight, vox.features[0].weight)
+    assert isinstance(build_model("frozen", vox, dataclasses.replace(s, head="dense")), BottleneckNet)
+
+
+def test_settings_check_the_head_and_record_only_the_heads_own_keys():
+    with pytest.raises(ConfigError, match="finetune.head"):
+        FinetuneSettings(head="conv")
+    with pytest.raises(ConfigError, match="frame"):
+        FinetuneSettings(head="heatmap", frame="world")
+    with pytest.raises(ConfigError, match="heatmap_width"):
+        FinetuneSettings(head="heatmap", frame="problem", heatmap_width=0)
+    with pytest.raises(ConfigError, match="problem frame"):
+        HeatmapNetConfig(frame="world")
+    with pytest.raises(ConfigError, match="cond_dim"):
+        HeatmapNetConfig(cond_dim=3)
+    with pytest.raises(ConfigError, match="cubic"):
+        HeatmapNetConfig(backbone=VoxNetConfig(in_shape=(32, 32, 24)))
+    dense = fit_settings(FinetuneSettings(frame="problem"))
+    heat = fit_settings(FinetuneSettings(head="heatmap", frame="problem"))
+    # a dense record is what checkpoints held before the heatmap head existed: no keys of the other head
+    assert not {"head", "heatmap_width"} & set(dense) and {"fc_hidden", "dropout", "output_offset"} <= set(dense)
+    assert heat["head"] == "heatmap" and heat["heatmap_width"] == 32
+    assert not {"fc_hidden", "dropout", "output_offset", "ablations"} & set(heat)
+
+
+def test_the_heatmap_conf_group_composes_into_valid_settings():
+    """conf/finetune/heatmap.yaml extends default.yaml (what `-S finetune=heatmap` selects)."""
+    base = yaml.safe_load((REPO / "conf" / "finetune" / "default.yaml").read_text())
+    over = yaml.safe_load((REPO / "conf" / "finetune" / "heatmap.yaml").read_text())
+    assert over.pop("defaults") == ["default", "_self_"]
+    assert set(over) <= set(base)  # only keys the default defines
+    s = from_mapping(FinetuneSettings, {**base, **over}, "finetune")
+    assert s.head == "heatmap" and s.frame == "problem" and s.heatmap_width == base["heatmap_width"]
+    assert from_mapping(FinetuneSettings, base, "finetune").head == "dense"  # the default stays the paper's
