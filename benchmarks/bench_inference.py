@@ -1,13 +1,14 @@
 """Time one bottleneck prediction (grid + start + goal -> 3 points) on the CPU; writes ``reports/bench_inference.json``.
 
     python benchmarks/bench_inference.py [--model data/finetune/model.pt] [--threads 1,2] [--repeats 200]
-                                         [--out reports/bench_inference.json]
+                                         [--head dense|heatmap] [--out reports/bench_inference.json]
 
 Times :meth:`brrt.learning.predict.Predictor.predict` (normalization, the network forward pass in inference
 mode, denormalization) for a single query, the way ``brrt plan --model`` calls it; sensing the scene is not
 included (that is ``brrt sense``'s cost). Without ``--model`` (or when the file is missing) a randomly
-initialised BottleneckNet of the same architecture is timed: the cost does not depend on the weights.
-Target: under 5 ms per query.
+initialised network of the default config of ``--head`` is timed (``dense``, the stage's default, a BottleneckNet;
+``heatmap``, a HeatmapNet): the cost does not depend on the weights. The model's head is in the JSON (``head``).
+Target: under 5 ms per query (the issue's, for the stage's default network).
 
 ``--threads`` is a comma-separated list of torch intra-op thread counts, each timed in turn; the default is one
 thread and every core of the machine. ``brrt plan`` and ``brrt predict`` run with torch's default, every core,
@@ -30,11 +31,12 @@ import numpy as np
 TARGET_MS = 5.0
 
 
-def _predictor(model: Path | None):
+def _predictor(model: Path | None, head: str = "dense"):
     import torch
 
     from brrt.geometry.voxel_grid import GridSpec
     from brrt.labelling.dataset import LabelFrame
+    from brrt.learning.heatmap import HeatmapNet
     from brrt.learning.predict import Predictor, load_predictor
     from brrt.learning.voxnet import BottleneckNet
 
@@ -42,8 +44,9 @@ def _predictor(model: Path | None):
         return load_predictor(model), str(model)
     torch.manual_seed(0)
     spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
-    net = BottleneckNet().eval()
-    return Predictor(net, LabelFrame.from_grid_spec(spec), spec, 3, "random"), "random BottleneckNet (default config)"
+    net = (HeatmapNet() if head == "heatmap" else BottleneckNet()).eval()
+    name = type(net).__name__
+    return Predictor(net, LabelFrame.from_grid_spec(spec), spec, 3, "random"), f"random {name} (default config)"
 
 
 def _thread_counts(text: str) -> list[int]:
@@ -82,6 +85,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--threads", default=f"1,{os.cpu_count() or 1}",
                     help="comma-separated torch intra-op thread counts (default: 1 and every core)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--head", choices=("dense", "heatmap"), default="dense",
+                    help="the random network's head when there is no --model file (default dense)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("reports/bench_inference.json"))
     args = ap.parse_args(argv)
     counts = list(dict.fromkeys(_thread_counts(args.threads)))
@@ -92,7 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     from brrt.atomic import atomic_write_json
 
-    predictor, source = _predictor(args.model)
+    predictor, source = _predictor(args.model, args.head)
     runs = []
     for n in counts:
         runs.append(_time(predictor, n, args.repeats))
@@ -102,8 +107,9 @@ def main(argv: list[str] | None = None) -> dict:
     last = runs[-1]
     cpu_name, avx512 = _cpu()
     result = {
-        "what": "Predictor.predict: one query (normalize, BottleneckNet forward, denormalize), CPU",
+        "what": "Predictor.predict: one query (normalize, the network's forward pass, denormalize), CPU",
         "model": source,
+        "head": "heatmap" if type(predictor.model).__name__ == "HeatmapNet" else "dense",
         "params": predictor.model.param_count(),
         "threads": last["threads"],
         "repeats": args.repeats,

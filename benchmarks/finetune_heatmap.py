@@ -20,8 +20,9 @@ Reports, per fit (``--seeds``: the new layers' initialization and batch order) a
 (matched, order-free) and its ratio to ``segment_even``, overall and by family, next to the stage's model
 (``data/finetune/model.pt``) on the same problems, and two averages of predictions: the heatmap fits', and that
 with the stage's model (half each). About 6-9 min per fit on 2 cores (13 s per epoch, twice that
-with ``--mirror``). Writes ``reports/finetune_heatmap.{json,md}``; nothing is asserted. A one-off study, not
-wired into the stage.
+with ``--mirror``). Writes ``reports/finetune_heatmap.{json,md}``; nothing is asserted. The head is the library's
+(``brrt.learning.heatmap.HeatmapHead``, the stage's ``finetune.head: heatmap``); this study fits it on its own
+feature cache (``Lattice``) with its own batch order and early stopping, so its fits are not the stage's.
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn as nn
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,49 +45,12 @@ from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
 from brrt.learning.finetune import FinetuneSettings, predict_normalized, scene_split  # noqa: E402
+from brrt.learning.heatmap import HeatmapHead, cell_centres  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.predict import load_predictor  # noqa: E402
 from brrt.learning.voxnet import problem_frame, problem_grid  # noqa: E402
 
 N_FEATURE_LAYERS = 5  # conv1, LeakyReLU, dropout, conv2, LeakyReLU: conv2's output before the pool
-
-
-def cell_centres(n: int, grid_n: int, conv1_kernel: int = 5, conv1_stride: int = 2, conv2_kernel: int = 3) -> torch.Tensor:
-    """Normalized coordinates of the n cells of conv2's output along one axis (no padding): cell j of conv2
-    covers conv1 cells j .. j + k2 - 1, centred on conv1 cell j + (k2 - 1) / 2, which is centred on input voxel
-    stride * that + (k1 - 1) / 2; voxel i's centre is (2 i + 1) / grid_n - 1."""
-    j = torch.arange(n, dtype=torch.float32)
-    voxel = conv1_stride * (j + (conv2_kernel - 1) / 2) + (conv1_kernel - 1) / 2
-    return (2 * voxel + 1) / grid_n - 1
-
-
-class HeatmapHead(nn.Module):
-    """Feature lattice (B, C, n, n, n) + geometry channels -> k points (B, k, 3) in the problem frame."""
-
-    def __init__(self, c_in: int, coords: torch.Tensor, k: int = 3, width: int = 32) -> None:
-        super().__init__()
-        self.net = nn.Sequential(
-            nn.Conv3d(c_in + 5, width, 3, padding=1), nn.ReLU(),
-            nn.Conv3d(width, width, 3, padding=2, dilation=2), nn.ReLU(),
-            nn.Conv3d(width, width, 3, padding=4, dilation=4), nn.ReLU(),
-            nn.Conv3d(width, k, 1),
-        )  # fmt: skip
-        self.log_temperature = nn.Parameter(torch.zeros(()))
-        self.register_buffer("coords", coords)  # (3, n, n, n)
-
-    def geometry(self, half: torch.Tensor) -> torch.Tensor:
-        """(B, 5, n, n, n): x, y, z of each cell, its distance to the segment from (-half, 0, 0) to (half, 0, 0),
-        and x / half (clipped to +-3); ``half`` (B,) is half the start-goal distance (normalized units)."""
-        x, y, z = (self.coords[i][None] for i in range(3))
-        h = half[:, None, None, None]
-        on = torch.maximum(torch.minimum(x, h), -h)
-        dist = torch.sqrt((x - on) ** 2 + y**2 + z**2)
-        along = (x / h).clamp(-3, 3)
-        return torch.cat([self.coords[None].expand(len(half), -1, -1, -1, -1), dist[:, None], along[:, None]], 1)
-
-    def forward(self, feat: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
-        logits = self.net(torch.cat([feat, self.geometry(half)], 1)).flatten(2) * torch.exp(self.log_temperature)
-        return torch.einsum("bkm,cm->bkc", torch.softmax(logits, -1), self.coords.flatten(1))
 
 
 def _family_ratios(err: np.ndarray, seg: np.ndarray, fam: np.ndarray) -> dict[str, float]:
