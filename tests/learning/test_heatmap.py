@@ -157,3 +157,25 @@ def test_the_heatmap_conf_group_composes_into_valid_settings():
     s = from_mapping(FinetuneSettings, {**base, **over}, "finetune")
     assert s.head == "heatmap" and s.frame == "problem" and s.heatmap_width == base["heatmap_width"]
     assert from_mapping(FinetuneSettings, base, "finetune").head == "dense"  # the default stays the paper's
+
+
+def test_the_stage_with_the_heatmap_head_reports_it_and_writes_a_heatmap_checkpoint(ds, tmp_path):
+    from pipeline.finetune import run
+    from tests.learning.test_finetune import stage_cfg, write_stage_inputs
+
+    write_stage_inputs(tmp_path, ds, tiny_voxnet())
+    cfg = stage_cfg(tmp_path, head="heatmap", heatmap_width=8, mirror_augment=False, ablations=False)
+    report = run(cfg, tmp_path)
+    assert report["head"] == "heatmap" and report["ablations"] == {}
+    assert report["trainable_params"] < report["params"]
+    path = tmp_path / "data" / "finetune" / "model.pt"
+    assert torch.load(path, weights_only=True)["model_type"] == "HeatmapNet"
+    _, _, extra = load_checkpoint(path)
+    assert extra["finetune"]["head"] == "heatmap" and "fc_hidden" not in extra["finetune"]
+    p = load_predictor(path)
+    assert isinstance(p.model, HeatmapNet)
+    sg = ds.starts_goals_m()[:2]
+    pts = p.predict_batch(ds.grids[ds.grid_index[:2]], sg[:, 0], sg[:, 1])
+    assert pts.shape == (2, 3, 3) and np.all(np.isfinite(pts))
+    with pytest.raises(ConfigError, match="frame"):
+        run(stage_cfg(tmp_path, head="heatmap", frame="world", ablations=False), tmp_path)
