@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
 
     from brrt.atomic import atomic_write_json
+    from brrt.learning.heatmap import HeatmapNet
 
     predictor, source = _predictor(args.model, args.head)
     runs = []
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> dict:
     result = {
         "what": "Predictor.predict: one query (normalize, the network's forward pass, denormalize), CPU",
         "model": source,
-        "head": "heatmap" if type(predictor.model).__name__ == "HeatmapNet" else "dense",
+        "head": "heatmap" if isinstance(predictor.model, HeatmapNet) else "dense",
         "params": predictor.model.param_count(),
         "threads": last["threads"],
         "repeats": args.repeats,
