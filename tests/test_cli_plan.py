@@ -109,9 +109,13 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     outs = []
     for i, seed in enumerate(("4", "4", "5")):
         out = tmp_path / f"r{i}.json"
-        rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--seed", seed, "--out", str(out))
+        rc, said, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--seed", seed, "--out", str(out))
         assert rc == 0, err
         outs.append(json.loads(out.read_text()))
+        # the summary line gives the search time in the unit that shows it (ms below a second)
+        t = outs[-1]["planning_time_s"]
+        assert f"solved in {t * 1e3:.2f} ms" in said if t < 1 else f"solved in {t:.2f} s" in said
+        assert f"tree {outs[-1]['tree_size']}," in said
     assert outs[0]["waypoints"] == outs[1]["waypoints"] and outs[0]["smoothed"] == outs[1]["smoothed"]
     assert outs[0]["waypoints"] != outs[2]["waypoints"]
 

@@ -268,13 +268,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         _write_plan_logs(args, result, robot, world, sensed, tree)
     if not result["solved"]:
         print(f"brrt plan: no path found ({result['message']}, {result['iterations']} iterations, "
-              f"{result['planning_time_s']:.2f} s); wrote {out}", file=sys.stderr)  # fmt: skip
+              f"{_duration(result['planning_time_s'])}); wrote {out}", file=sys.stderr)  # fmt: skip
         return EXIT_NO_PLAN
     arm = result["arm_collision_free"]
     arm_text = {True: "arm collision-free", False: "ARM COLLIDES", None: "no joint path"}[arm]
-    print(f"{out}: solved in {result['planning_time_s']:.3f} s, tree {result['tree_size']}, "
+    print(f"{out}: solved in {_duration(result['planning_time_s'])}, tree {result['tree_size']}, "
           f"length {result['path_length']:.3f} m, {len(result['waypoints'])} waypoints, {arm_text}")  # fmt: skip
     return EXIT_OK
+
+
+def _duration(seconds: float) -> str:
+    """A planning time for people: milliseconds below a second (the C search often takes well under one)."""
+    return f"{seconds * 1e3:.2f} ms" if seconds < 1 else f"{seconds:.2f} s"
 
 
 def _check_log_paths(args: argparse.Namespace) -> None:
