@@ -90,3 +90,13 @@ def test_the_report_has_a_row_per_training_set_and_scoring(fr):
     assert "| + reversed | + TTA | 0.01250 | 0.100 | 0.700 [0.600, 0.800] | 0.700 [0.600, 0.800] |" in md
     assert "| 16 | 100 | 0.375 | 0.536 |" in md and "narrow_circular (35)" in md
     assert "expert runs" not in "\n".join(fr.render({**out, "expert": None}))
+
+
+def test_settings_are_the_conf_groups(fr):
+    import yaml
+
+    dense, heat = fr.settings("dense"), fr.settings("heatmap")
+    over = yaml.safe_load((fr.ROOT / "conf" / "finetune" / "heatmap.yaml").read_text())
+    assert dense.head == "dense" and heat.head == "heatmap" and not dense.ablations and not heat.ablations
+    assert heat.weight_decay == over["weight_decay"] and heat.epochs == over["epochs"]
+    assert heat.mirror_augment is over["mirror_augment"] and heat.lr == dense.lr  # the rest from default.yaml
