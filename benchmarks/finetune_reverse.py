@@ -25,8 +25,11 @@ planned again R times forward and R times reversed by the stage's expert (``labe
 ``--seed``, not the stage's), and the medoid labels of the first 1 and of all R runs of each direction scored
 against the stage's labels like a prediction (on the problems both directions solved). If the reversed plans
 predict the labels as well as the forward ones, the label distribution is reversal-symmetric and reversal is a
-fair augmentation. Runs are cached in ``data/benchmarks/finetune_reverse/``. About 2-5 min per dense fit on 2 cores (twice that with the reversed problems); the heatmap head
-takes about 4x as long. Writes ``reports/finetune_reverse.{json,md}``; nothing is asserted.
+fair augmentation. Runs are cached in ``data/benchmarks/finetune_reverse/``.
+
+Cost on 2 cores without AVX-512: the expert part 2.6 min; a dense fit 4-5.5 min beside ``evaluate``; a heatmap fit
+6 min, 10 min with the reversed problems, alone. Writes ``reports/finetune_reverse.{json,md}`` (``finetune_reverse_heatmap.*`` with
+``--head heatmap``); nothing is asserted.
 """
 
 from __future__ import annotations
@@ -223,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
            "expert": expert, "families": groups, "sets": list(sets),
            "n_test_by_family": {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_reverse.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
-    (a.out / "finetune_reverse.md").write_text("\n".join(render(out)) + "\n")
+    stem = "finetune_reverse" if a.head == "dense" else f"finetune_reverse_{a.head}"
+    (a.out / f"{stem}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    (a.out / f"{stem}.md").write_text("\n".join(render(out)) + "\n")
     print("\n".join(render(out)))
     return 0
 
