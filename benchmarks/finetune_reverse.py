@@ -28,8 +28,8 @@ predict the labels as well as the forward ones, the label distribution is revers
 fair augmentation. Runs are cached in ``data/benchmarks/finetune_reverse/``.
 
 Cost on 2 cores without AVX-512: the expert part 2.6 min; a dense fit 4-5.5 min beside ``evaluate``; a heatmap fit
-6 min, 10 min with the reversed problems, alone. Writes ``reports/finetune_reverse.{json,md}`` (``finetune_reverse_heatmap.*`` with
-``--head heatmap``); nothing is asserted.
+6 min, 10 min with the reversed problems, alone. Writes ``reports/finetune_reverse.{json,md}``
+(``finetune_reverse_heatmap.*`` with ``--head heatmap``); nothing is asserted.
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -57,6 +58,9 @@ from brrt.learning.finetune import (  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "pipeline"))
+from compose_params import compose  # noqa: E402
+from finetune_heatmap import _family_ratios  # noqa: E402
 from label_shortcut import _label_all, _medoid_labels  # noqa: E402
 
 
@@ -77,12 +81,12 @@ def unreverse(pred: np.ndarray, k: int) -> np.ndarray:
 
 
 def settings(head: str) -> FinetuneSettings:
-    """The stage's settings for ``head``: ``conf/finetune/default.yaml``, with ``heatmap.yaml`` over it for the
-    heatmap head (the conf group's own defaults list), no ablations."""
-    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
-    if head == "heatmap":
-        over = yaml.safe_load((ROOT / "conf" / "finetune" / "heatmap.yaml").read_text())
-        conf.update({key: v for key, v in over.items() if key != "defaults"})
+    """The stage's settings for ``head``, no ablations: ``conf/`` composed by DVC's own Hydra composer, with the
+    conf group ``finetune=heatmap`` for the heatmap head (what ``dvc exp run -S finetune=heatmap`` runs)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "params.yaml"
+        compose([] if head == "dense" else [f"finetune={head}"], out)
+        conf = yaml.safe_load(out.read_text())["finetune"]
     return dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
 
 
@@ -117,12 +121,6 @@ def expert_symmetry(ds, idx: np.ndarray, data: Path, runs: int, workers: int, se
             err = matched_error(np.asarray([x for x, ok in zip(p, both) if ok]), labels[both])
             row[d] = float(err.mean() / seg[both].mean())
         out[f"medoid_of_{n}"] = row
-    return out
-
-
-def _ratios(err: np.ndarray, seg: np.ndarray, fam: np.ndarray) -> dict[str, float]:
-    out = {"all": float(err.mean() / seg.mean())}
-    out.update({str(f): float(err[fam == f].mean() / seg[fam == f].mean()) for f in sorted(set(fam.tolist()))})
     return out
 
 
@@ -206,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
                                                          ds.denormalize(back).reshape(-1, k, 3)).mean())}  # fmt: skip
             for how, p in (("forward", fwd), ("tta", 0.5 * (fwd + back))):
                 err = matched_error(ds.denormalize(p).reshape(-1, k, 3), labels_te)
-                row[how] = {"test_error_m": float(err.mean()), "ratios": _ratios(err, seg, fam)}
+                row[how] = {"test_error_m": float(err.mean()), "ratios": _family_ratios(err, seg, fam)}
             fits.append(row)
             print(f"{name:11s} seed {seed}: val {row['best_val_loss']:.5f}  ratio {row['forward']['ratios']['all']:.3f}"
                   f"  with TTA {row['tta']['ratios']['all']:.3f}  gap {row['reversal_gap_m']:.3f} m  "
@@ -228,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     stem = "finetune_reverse" if a.head == "dense" else f"finetune_reverse_{a.head}"
     (a.out / f"{stem}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
-    (a.out / f"{stem}.md").write_text("\n".join(render(out)) + "\n")
-    print("\n".join(render(out)))
+    md = "\n".join(render(out))
+    (a.out / f"{stem}.md").write_text(md + "\n")
+    print(md)
     return 0
 
 
