@@ -251,9 +251,11 @@ stages:
       - finetune.ablation_epochs
       - finetune.ablation_patience
       - finetune.ablation_mirror_augment
+      - finetune.ablation_reverse_augment
       - finetune.output_offset
       - finetune.feature_norm
       - finetune.mirror_augment
+      - finetune.reverse_augment
       - finetune.frame
       - finetune.head
       - finetune.heatmap_width

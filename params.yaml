@@ -145,6 +145,8 @@ finetune:
   output_offset: segment
   feature_norm: true
   mirror_augment: true
+  reverse_augment: true
+  ablation_reverse_augment: false
   frame: problem
   head: dense
   heatmap_width: 32

@@ -34,7 +34,8 @@ from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
 from brrt.learning.finetune import (  # noqa: E402
     FinetuneSettings, SceneSplit, _baselines, _train_one, linear_reference, scene_split)
 
-BASE = {"frame": "world", "output_offset": "none", "feature_norm": False, "weight_decay": 0.0, "mirror_augment": False}
+BASE = {"frame": "world", "output_offset": "none", "feature_norm": False, "weight_decay": 0.0, "mirror_augment": False,
+        "reverse_augment": False}
 VARIANTS: dict[str, dict] = {
     "world (the paper)": {},
     "world + feature_norm": {"feature_norm": True},

@@ -9,8 +9,10 @@ reversed problem is the same scene turned half a turn about z, so reversal is to
 (``mirror_augment``) is: a second view of every problem, for free. This study fits the stage's head (its
 ``conf/finetune`` settings, no ablations, frozen convolutions) on the stage's split three ways per seed:
 
-* ``stage``: the stage's training set (with the mirror images where the settings say so);
-* ``+ reversed``: that set plus every problem of it reversed (start and goal swapped, labels in reverse order);
+* ``forward only``: the stage's training set without the reversed problems (with the mirror images where the
+  settings say so; ``stage`` in the reports of 2026-12-21, when reversal was not yet a stage option);
+* ``+ reversed``: that set plus every problem of it reversed (start and goal swapped, labels in reverse order:
+  ``brrt.learning.finetune.reverse_problems``), what the stage trains on with ``finetune.reverse_augment``;
 
 and scores each fit on the stage's test split twice: as it predicts (``forward``) and with test-time reversal
 (``+ TTA``: the mean of its prediction of the problem and, reordered, of the reversed problem). Reported: the best
@@ -54,7 +56,7 @@ from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
 from brrt.learning.finetune import (  # noqa: E402
-    FinetuneSettings, build_model, fit, predict_normalized, scene_split, tensor_dataset)
+    FinetuneSettings, build_model, fit, predict_normalized, reverse_problems, scene_split, tensor_dataset)
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -62,17 +64,6 @@ sys.path.insert(0, str(ROOT / "pipeline"))
 from compose_params import compose  # noqa: E402
 from finetune_heatmap import _family_ratios  # noqa: E402
 from label_shortcut import _label_all, _medoid_labels  # noqa: E402
-
-
-def reverse(td: TensorDataset, k: int) -> TensorDataset:
-    """Every problem of ``td`` from its goal to its start: inputs ``(goal, start)``, the ``k`` labels reversed."""
-    g, x, y = td.tensors
-    return TensorDataset(g, torch.cat([x[:, 3:6], x[:, 0:3]], 1), y.reshape(len(y), k, 3).flip(1).reshape(len(y), -1))
-
-
-def join(a: TensorDataset, b: TensorDataset) -> TensorDataset:
-    """The problems of ``a`` then those of ``b``, one tensor dataset."""
-    return TensorDataset(*(torch.cat([x, y]) for x, y in zip(a.tensors, b.tensors)))
 
 
 def unreverse(pred: np.ndarray, k: int) -> np.ndarray:
@@ -175,10 +166,11 @@ def main(argv: list[str] | None = None) -> int:
     voxnet.eval()
     k = ds.n_labels
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)  # the stage's split
-    train = tensor_dataset(ds, split.train, mirror=s.mirror_augment)
-    sets = {"stage": train, "+ reversed": join(train, reverse(train, k))}
+    # the stage's training set without and with the reversed problems (finetune.reverse_augment)
+    sets = {"forward only": tensor_dataset(ds, split.train, mirror=s.mirror_augment),
+            "+ reversed": tensor_dataset(ds, split.train, mirror=s.mirror_augment, reverse=True)}
     val, test = tensor_dataset(ds, split.val), tensor_dataset(ds, split.test)
-    test_rev = reverse(test, k)
+    test_rev = reverse_problems(test)
     labels_te = ds.labels_m()[split.test]
     seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(k)), labels_te)
     fam = np.asarray(ds.families).astype(str)[split.test]

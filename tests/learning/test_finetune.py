@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from torch.utils.data import TensorDataset
 
 from brrt.config import from_mapping
 from brrt.errors import BrrtInputError, ConfigError
@@ -212,8 +213,8 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
     assert report["n_train"] + report["n_val"] + report["n_test"] == len(ds)
     ab = report["ablations"]
     assert set(ab) == {f"{m}_{n}" for m in ("scratch", "frozen", "tune_all") for n in ("full", "40")}
-    # the conf's main fit is mirror-augmented and its ablations are not: frozen_full is a fit of its own
-    assert all(v["mirror_augment"] is False for v in ab.values())
+    # the conf's main fit is mirror- and reverse-augmented and its ablations are not: frozen_full is a fit of its own
+    assert all(v["mirror_augment"] is False and v["reverse_augment"] is False for v in ab.values())
     assert ab["frozen_full"]["n_train"] == report["n_train"]
     assert ab["frozen_full"]["test_error_m"] != report["test_error_m"]
     assert ab["frozen_40"]["n_train"] + ab["frozen_40"]["n_val"] == 40
@@ -229,6 +230,7 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
     p = load_predictor(tmp_path / "data" / "finetune" / "model.pt")
     _, _, extra = load_checkpoint(tmp_path / "data" / "finetune" / "model.pt")
     assert extra["finetune"]["mirror_augment"] is True and "ablation_epochs" not in extra["finetune"]
+    assert extra["finetune"]["reverse_augment"] is True and "ablation_reverse_augment" not in extra["finetune"]
     assert p.frame == ds.frame and p.spec == SPEC and p.n_labels == 3
     test = np.arange(len(ds))[:5]
     sg = ds.starts_goals_m()[test]
@@ -256,6 +258,16 @@ def test_ablations_reuse_the_main_fit_only_with_the_same_augmentation(ds):
                           modes=("frozen",))  # fmt: skip
     assert other["frozen_full"]["mirror_augment"] is True and same["frozen_full"]["mirror_augment"] is False
     assert other["frozen_full"]["test_error_m"] != main["test_error_m"]  # trained again, on the mirrored pool
+    rev = run_ablations(ds, voxnet, dataclasses.replace(s, ablation_reverse_augment=True), main=main,
+                        modes=("frozen",))  # fmt: skip
+    assert rev["frozen_full"]["reverse_augment"] is True and same["frozen_full"]["reverse_augment"] is False
+    assert rev["frozen_full"]["test_error_m"] != main["test_error_m"]  # trained again, on the reversed pool
+    # a main fit with the reversed problems is reused by ablations with them, and only by those
+    s_rev = dataclasses.replace(s, reverse_augment=True, ablation_reverse_augment=True)
+    _, main_rev = finetune(ds, voxnet, s_rev)
+    assert main_rev["test_error_m"] != main["test_error_m"]
+    reused = run_ablations(ds, voxnet, s_rev, main=main_rev, modes=("frozen",))
+    assert reused["frozen_full"]["test_error_m"] == main_rev["test_error_m"]
     # the checkpoint's settings: every field of the fit, none of the ablations' nor the other head's
     fs = fit_settings(s)
     assert set(fs) | set(ABLATION_KEYS) | set(HEAD_KEYS["heatmap"]) == {f.name for f in dataclasses.fields(FinetuneSettings)}
@@ -289,6 +301,28 @@ def test_mirror_augmentation_flips_the_grid_along_y_and_negates_y(ds):
     hole = np.argwhere(g[3, 0, wall_i].numpy() < 0).mean(axis=0)  # (j, k) voxel centre of the open hole
     y_hole = SPEC.origin[1] + (hole[0] + 0.5) * SPEC.voxel_size
     assert ds.denormalize(t[3].double().numpy()).reshape(3, 3)[1, 1] == pytest.approx(y_hole, abs=1e-6)
+
+
+def test_reverse_augmentation_swaps_start_and_goal_and_reverses_the_labels(ds):
+    from brrt.learning.finetune import reverse_problems
+
+    fwd = tensor_dataset(ds, [0, 5, 9])
+    td = tensor_dataset(ds, [0, 5, 9], reverse=True)
+    g, c, t = td.tensors
+    assert g.shape == (6, 1, 32, 32, 32) and c.shape == (6, 6) and t.shape == (6, 9)
+    assert all(torch.equal(a[:3], b) for a, b in zip(td.tensors, fwd.tensors))  # the forward problems first
+    assert torch.equal(g[3:], g[:3])  # the same scenes
+    assert torch.equal(c[3:, :3], c[:3, 3:]) and torch.equal(c[3:, 3:], c[:3, :3])  # goal -> start
+    assert torch.equal(t[3:, 0:3], t[:3, 6:9]) and torch.equal(t[3:, 3:6], t[:3, 3:6])  # last label first
+    assert torch.equal(t[3:, 6:9], t[:3, 0:3])
+    assert all(torch.equal(a, b) for a, b in zip(reverse_problems(reverse_problems(fwd)).tensors, fwd.tensors))
+    # with the mirror images: problems, mirrors, then both reversed, in that order
+    both = tensor_dataset(ds, [0, 5, 9], mirror=True, reverse=True)
+    mirrored = tensor_dataset(ds, [0, 5, 9], mirror=True)
+    assert len(both) == 12 and all(torch.equal(a[:6], b) for a, b in zip(both.tensors, mirrored.tensors))
+    assert all(torch.equal(a[6:], b) for a, b in zip(both.tensors, reverse_problems(mirrored).tensors))
+    with pytest.raises(BrrtInputError, match="reverse_problems"):
+        reverse_problems(TensorDataset(g, c[:, :3], t))
 
 
 def test_segment_offset_and_feature_norm_are_part_of_the_network():

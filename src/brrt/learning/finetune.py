@@ -25,7 +25,11 @@ before the pool).
 Ablations (:func:`run_ablations`): ``scratch`` (random convolutions, all layers trained), ``frozen`` (the paper)
 and ``tune_all`` (pretrained, then every layer trained), each on the whole training pool and on a subset of
 ``small_n`` problems (whole scenes), all scored on the same test split, all with the same augmentation
-(``ablation_mirror_augment``), so the three modes are compared like with like.
+(``ablation_mirror_augment``, ``ablation_reverse_augment``), so the three modes are compared like with like.
+
+Augmentation (:func:`tensor_dataset`): ``mirror_augment`` adds every training problem's mirror image in the x-z
+plane; ``reverse_augment`` adds every training problem (mirror images included) from its goal to its start, with
+its labels in reverse order (:func:`reverse_problems`). Validation and test problems are never augmented.
 
 Everything is deterministic for a seed on the CPU (:func:`brrt.learning.train.deterministic`).
 """
@@ -62,6 +66,7 @@ __all__ = [
     "scene_split",
     "subset_by_scene",
     "tensor_dataset",
+    "reverse_problems",
     "build_model",
     "fit",
     "predict_normalized",
@@ -111,6 +116,8 @@ class FinetuneSettings:
     feature_norm: bool = False
     mirror_augment: bool = False
     ablation_mirror_augment: bool = False
+    reverse_augment: bool = False
+    ablation_reverse_augment: bool = False
     frame: str = "world"
     head: str = "dense"
     heatmap_width: int = 32
@@ -203,12 +210,15 @@ def subset_by_scene(ds: LabelDataset, pool: np.ndarray, n: int, seed: int = 0) -
     return np.sort(np.concatenate(chosen))
 
 
-def tensor_dataset(ds: LabelDataset, idx: Sequence[int] | np.ndarray, mirror: bool = False) -> TensorDataset:
+def tensor_dataset(ds: LabelDataset, idx: Sequence[int] | np.ndarray, mirror: bool = False,
+                   reverse: bool = False) -> TensorDataset:  # fmt: skip
     """``TensorDataset(grid (M, 1, 32, 32, 32), inputs (M, 6), targets (M, 9))``, float32, normalized.
 
     ``mirror``: append the mirror image of every problem in the x-z plane of the base frame (grid flipped along
     y; start, goal and labels with y negated): the robot, gravity and the scene families are symmetric in it.
     Needs a frame centred at y = 0 (the grid box symmetric about the x-z plane).
+    ``reverse``: then append every problem so far (mirror images included) reversed (:func:`reverse_problems`).
+    Rows: the problems, [their mirror images], [the reversed problems, [the reversed mirror images]].
     """
     idx = np.asarray(idx, dtype=np.int64)
     g = np.ascontiguousarray(ds.grids[ds.grid_index[idx]], dtype=np.float32)
@@ -222,7 +232,28 @@ def tensor_dataset(ds: LabelDataset, idx: Sequence[int] | np.ndarray, mirror: bo
         flip_y = np.tile(np.array([1.0, -1.0, 1.0], dtype=np.float32), y.shape[1] // 3)
         x, y = np.concatenate([x, x * flip_x]), np.concatenate([y, y * flip_y])
     grids = torch.from_numpy(np.ascontiguousarray(g)).unsqueeze(1)
-    return TensorDataset(grids, torch.from_numpy(x), torch.from_numpy(y))
+    td = TensorDataset(grids, torch.from_numpy(x), torch.from_numpy(y))
+    if reverse:
+        rev = reverse_problems(td)
+        td = TensorDataset(*(torch.cat([a, b]) for a, b in zip(td.tensors, rev.tensors)))
+    return td
+
+
+def reverse_problems(td: TensorDataset) -> TensorDataset:
+    """Every problem of ``td`` from its goal to its start: inputs ``(goal, start)``, the labels in reverse order.
+
+    A path from s to g traversed backwards is a path from g to s through the same bottlenecks, so the reversed
+    problem's targets are the forward labels, last first. (The expert itself is not quite symmetric: RRT* grows
+    its tree from the start; ``benchmarks/finetune_reverse.py`` measures by how much.) The grid is shared: in the
+    problem frame the network sees it turned half a turn about z. Inputs must be ``(start, goal)`` (6 numbers)
+    and targets whole xyz points.
+    """
+    g, x, y = td.tensors
+    if x.shape[1] != 6 or y.shape[1] % 3:
+        raise BrrtInputError(f"reverse_problems: inputs (M, 6) and targets (M, 3k), got {tuple(x.shape)} and "
+                             f"{tuple(y.shape)}")  # fmt: skip
+    k = y.shape[1] // 3
+    return TensorDataset(g, torch.cat([x[:, 3:6], x[:, 0:3]], 1), y.reshape(len(y), k, 3).flip(1).reshape(len(y), -1))
 
 
 # ------------------------------------------------------------------------------------------------ model
@@ -440,7 +471,8 @@ def _train_one(mode: str, ds: LabelDataset, voxnet: Optional[VoxNet], s: Finetun
                progress: Optional[bool] = None) -> tuple[BottleneckModel, dict[str, Any]]:  # fmt: skip
     model = build_model(mode, voxnet, s, n_outputs=int(ds.targets.shape[1]), backbone=backbone, seed=s.seed)
     hist = fit(
-        model, tensor_dataset(ds, split.train, mirror=s.mirror_augment), tensor_dataset(ds, split.val),
+        model, tensor_dataset(ds, split.train, mirror=s.mirror_augment, reverse=s.reverse_augment),
+        tensor_dataset(ds, split.val),
         tensor_dataset(ds, split.test),
         epochs=epochs, patience=patience, min_delta=s.min_delta, lr=s.lr, batch_size=s.batch_size,
         weight_decay=s.weight_decay, cache_features=s.cache_features, seed=s.seed, threads=s.threads,
@@ -472,18 +504,19 @@ def finetune(
     model, hist = _train_one(mode, ds, voxnet, s, split, s.epochs, s.patience, backbone, progress)
     # the same matched error on every split, each against segment_even on its own problems: how far the fit's
     # training error lies below its validation and test errors (over-fitting, or a head that cannot fit at all)
+    baselines = _baselines(ds, split.train, split.test)
     by_split: dict[str, dict[str, float]] = {}
     for name, idx in (("train", split.train), ("val", split.val), ("test", split.test)):
         if len(idx) == 0:
             continue
         err = hist["test_error_m"] if name == "test" else evaluate_m(ds, idx, predict_normalized(model, ds, idx))
-        seg = float(_baselines(ds, split.train, idx)["segment_even"])
+        seg = float((baselines if name == "test" else _baselines(ds, split.train, idx))["segment_even"])
         by_split[name] = {"n": int(len(idx)), "error_m": float(err), "segment_even_m": seg,
                           "ratio": float(err / seg) if seg > 0 else float("nan")}  # fmt: skip
     result: dict[str, Any] = {
         "test_error_m": hist["test_error_m"],
         "errors_by_split": by_split,
-        "baselines": _baselines(ds, split.train, split.test),
+        "baselines": baselines,
         "reference": {"linear_start_goal": linear_reference(ds, split.train, split.test)},
         "split": {**split.sizes(), "by": "scene",
                   "n_train_scenes": int(len(np.unique(ds.grid_index[split.train]))),
@@ -526,15 +559,15 @@ def run_ablations(
     All runs use the test split of :func:`scene_split`; the small runs take whole scenes of the training +
     validation pool and split their own validation scenes. ``ablation_epochs`` / ``ablation_patience`` cap
     the runs that train the convolutions (``scratch``, ``tune_all``); ``frozen`` runs get ``epochs`` /
-    ``patience`` like the main run. Every run trains with mirror augmentation iff ``ablation_mirror_augment``
-    (off by default: it doubles the cost of the runs that train the convolutions); ``main`` (the
-    :func:`finetune` result of mode "frozen") is reused as ``frozen_full`` instead of training again when its
-    augmentation is the same. Each entry: ``test_error_m``, ``n_train``, ``n_val``, ``epochs_run``,
-    ``best_epoch``, ``epoch_cap``, ``train_time_s``, ``trainable_params``, ``pretrained``, ``frozen``,
-    ``mirror_augment``.
+    ``patience`` like the main run. Every run trains with mirror augmentation iff ``ablation_mirror_augment`` and
+    with the reversed problems iff ``ablation_reverse_augment`` (both off by default: each doubles the cost of
+    the runs that train the convolutions); ``main`` (the :func:`finetune` result of mode "frozen") is reused as
+    ``frozen_full`` instead of training again when its augmentation is the same. Each entry: ``test_error_m``,
+    ``n_train``, ``n_val``, ``epochs_run``, ``best_epoch``, ``epoch_cap``, ``train_time_s``,
+    ``trainable_params``, ``pretrained``, ``frozen``, ``mirror_augment``, ``reverse_augment``.
     """
-    main_ok = s.mirror_augment == s.ablation_mirror_augment
-    s = dataclasses.replace(s, mirror_augment=s.ablation_mirror_augment)
+    main_ok = s.mirror_augment == s.ablation_mirror_augment and s.reverse_augment == s.ablation_reverse_augment
+    s = dataclasses.replace(s, mirror_augment=s.ablation_mirror_augment, reverse_augment=s.ablation_reverse_augment)
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     pool = np.sort(np.concatenate([split.train, split.val]))
     small = subset_by_scene(ds, pool, s.small_n, s.seed)
@@ -568,6 +601,7 @@ def run_ablations(
                 "pretrained": mode != "scratch",
                 "frozen": mode == "frozen",
                 "mirror_augment": bool(s.mirror_augment),
+                "reverse_augment": bool(s.reverse_augment),
             }
             log.info("ablation %s: test error %.4f m (%d problems, %d epochs, %.0f s)", name,
                      out[name]["test_error_m"], len(sp.train), out[name]["epochs_run"], out[name]["train_time_s"])  # fmt: skip
@@ -578,7 +612,8 @@ def settings_dict(s: FinetuneSettings) -> dict[str, Any]:
     return dataclasses.asdict(s)
 
 
-ABLATION_KEYS = ("ablations", "ablation_epochs", "ablation_patience", "ablation_mirror_augment", "small_n")
+ABLATION_KEYS = ("ablations", "ablation_epochs", "ablation_patience", "ablation_mirror_augment",
+                 "ablation_reverse_augment", "small_n")
 HEAD_KEYS = {"dense": ("fc_hidden", "dropout", "output_offset"), "heatmap": ("head", "heatmap_width")}
 """The settings only one head uses; ``head`` itself is recorded for the heatmap head only (see fit_settings)."""
 
