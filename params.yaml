@@ -145,7 +145,7 @@ finetune:
   output_offset: segment
   feature_norm: true
   mirror_augment: true
-  reverse_augment: true
+  reverse_augment: false
   ablation_reverse_augment: false
   frame: problem
   head: dense

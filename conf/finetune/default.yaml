@@ -25,8 +25,10 @@ output_offset: segment     # none | segment: the 9 outputs are offsets from the 
 feature_norm: true         # standardize the flattened conv features with training-set statistics (stored buffers)
 mirror_augment: true       # also train on every problem mirrored in the x-z plane (grid flipped along y);
                            # chosen on the validation loss (benchmarks/finetune_heads.py, 2026-12-17)
-reverse_augment: true      # also train on every problem (mirror images included) from its goal to its start, labels
-                           # in reverse order; chosen on the validation loss (benchmarks/finetune_reverse.py, 2026-12-21)
+reverse_augment: false     # also train on every problem (mirror images included) from its goal to its start, labels
+                           # in reverse order. Off: it lowers the validation loss and the test ratio (0.80 -> 0.76,
+                           # benchmarks/finetune_reverse.py) but raises the evaluation problems' (0.65 -> 0.67) and
+                           # makes b-RRT*'s trees larger (benchmarks/finetune_planning.py, 3 fits each, 2026-12-21)
 ablation_reverse_augment: false  # the ablations train without the reversed problems: half the cost
 frame: problem             # world | problem: the convolutions see the grid resampled along each problem's frame
                            # (origin the start-goal midpoint, x toward the goal, z up), outputs rotated back

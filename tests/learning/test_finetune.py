@@ -213,7 +213,7 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
     assert report["n_train"] + report["n_val"] + report["n_test"] == len(ds)
     ab = report["ablations"]
     assert set(ab) == {f"{m}_{n}" for m in ("scratch", "frozen", "tune_all") for n in ("full", "40")}
-    # the conf's main fit is mirror- and reverse-augmented and its ablations are not: frozen_full is a fit of its own
+    # the conf's main fit is mirror-augmented and its ablations are not: frozen_full is a fit of its own
     assert all(v["mirror_augment"] is False and v["reverse_augment"] is False for v in ab.values())
     assert ab["frozen_full"]["n_train"] == report["n_train"]
     assert ab["frozen_full"]["test_error_m"] != report["test_error_m"]
@@ -230,7 +230,9 @@ def test_stage_writes_model_report_history_and_figure_and_the_checkpoint_predict
     p = load_predictor(tmp_path / "data" / "finetune" / "model.pt")
     _, _, extra = load_checkpoint(tmp_path / "data" / "finetune" / "model.pt")
     assert extra["finetune"]["mirror_augment"] is True and "ablation_epochs" not in extra["finetune"]
-    assert extra["finetune"]["reverse_augment"] is True and "ablation_reverse_augment" not in extra["finetune"]
+    # reverse_augment is off in the conf, and recorded only when on (a fit without it writes the bytes it wrote
+    # before the option existed)
+    assert "reverse_augment" not in extra["finetune"] and "ablation_reverse_augment" not in extra["finetune"]
     assert p.frame == ds.frame and p.spec == SPEC and p.n_labels == 3
     test = np.arange(len(ds))[:5]
     sg = ds.starts_goals_m()[test]
@@ -270,7 +272,9 @@ def test_ablations_reuse_the_main_fit_only_with_the_same_augmentation(ds):
     assert reused["frozen_full"]["test_error_m"] == main_rev["test_error_m"]
     # the checkpoint's settings: every field of the fit, none of the ablations' nor the other head's
     fs = fit_settings(s)
-    assert set(fs) | set(ABLATION_KEYS) | set(HEAD_KEYS["heatmap"]) == {f.name for f in dataclasses.fields(FinetuneSettings)}
+    assert set(fs) | set(ABLATION_KEYS) | set(HEAD_KEYS["heatmap"]) | {"reverse_augment"} == {
+        f.name for f in dataclasses.fields(FinetuneSettings)}
+    assert "reverse_augment" not in fs and fit_settings(s_rev)["reverse_augment"] is True
     assert not set(fs) & set(ABLATION_KEYS) and fs["epochs"] == 10
 
 

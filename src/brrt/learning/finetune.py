@@ -624,7 +624,10 @@ def fit_settings(s: FinetuneSettings) -> dict[str, Any]:
     The ablations' settings do not change the model, nor do the other head's, so changing them leaves the
     checkpoint, and what depends on it, as is. A dense head's record has no ``head`` key: it is what checkpoints
     recorded before the heatmap head existed (their model type says which head they hold), so the same dense fit
-    writes the same bytes as before.
+    writes the same bytes as before; for the same reason ``reverse_augment`` is recorded only when it is on.
     """
     other = HEAD_KEYS["heatmap" if s.head == "dense" else "dense"]
-    return {k: v for k, v in dataclasses.asdict(s).items() if k not in ABLATION_KEYS and k not in other}
+    out = {k: v for k, v in dataclasses.asdict(s).items() if k not in ABLATION_KEYS and k not in other}
+    if not s.reverse_augment:  # recorded only when on: a fit without it writes the bytes it wrote before the option
+        del out["reverse_augment"]
+    return out
