@@ -51,9 +51,10 @@ from brrt.evaluation.metrics import summarize  # noqa: E402
 from brrt.geometry.voxel_grid import GridSpec  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
-from brrt.learning.finetune import build_model, fit, predict_normalized, scene_split, tensor_dataset  # noqa: E402
+from brrt.learning.finetune import predict_normalized, scene_split, tensor_dataset  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.predict import Predictor  # noqa: E402
+from finetune_reverse import fit_frozen  # noqa: E402
 from finetune_reverse import settings as stage_settings  # noqa: E402
 
 SETS = {"forward only": False, "+ reversed": True}
@@ -197,10 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         train = tensor_dataset(ds, split.train, mirror=s.mirror_augment, reverse=rev)
         for seed in range(a.seeds):
             t1 = time.perf_counter()
-            model = build_model("frozen", voxnet, s, n_outputs=3 * k, seed=s.seed + seed)
-            h = fit(model, train, val, epochs=s.epochs, patience=s.patience, min_delta=s.min_delta, lr=s.lr,
-                    batch_size=s.batch_size, weight_decay=s.weight_decay, cache_features=s.cache_features,
-                    seed=s.seed + seed, threads=s.threads, device=s.device, progress=False)  # fmt: skip
+            model, h = fit_frozen(s, voxnet, train, val, seed)
             fit_s = time.perf_counter() - t1
             pred = Predictor(model=model, frame=ds.frame, spec=spec, n_labels=k)
             learned = learned_bottlenecks(problems, synth, _predict(pred))

@@ -45,7 +45,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 import yaml
 from torch.utils.data import TensorDataset
 
@@ -69,6 +68,16 @@ from label_shortcut import _label_all, _medoid_labels  # noqa: E402
 def unreverse(pred: np.ndarray, k: int) -> np.ndarray:
     """Predictions of reversed problems, ``(M, 3k)``, back in the forward problems' start-to-goal order."""
     return pred.reshape(len(pred), k, 3)[:, ::-1].reshape(len(pred), -1)
+
+
+def fit_frozen(s: FinetuneSettings, voxnet, train: TensorDataset, val: TensorDataset, seed: int):
+    """The stage's head on ``voxnet``'s frozen convolutions, fitted with the stage's settings ``s`` and the new
+    layers' seed ``s.seed + seed``: ``(model, fit history)``."""
+    model = build_model("frozen", voxnet, s, n_outputs=int(train.tensors[2].shape[1]), seed=s.seed + seed)
+    h = fit(model, train, val, epochs=s.epochs, patience=s.patience, min_delta=s.min_delta, lr=s.lr,
+            batch_size=s.batch_size, weight_decay=s.weight_decay, cache_features=s.cache_features,
+            seed=s.seed + seed, threads=s.threads, device=s.device, progress=False)  # fmt: skip
+    return model, h
 
 
 def settings(head: str) -> FinetuneSettings:
@@ -182,11 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     fits = []
     for name, tr in sets.items():
         for seed in range(a.seeds):
-            model = build_model("frozen", voxnet, s, n_outputs=3 * k, seed=s.seed + seed)
             t0 = time.perf_counter()
-            h = fit(model, tr, val, epochs=s.epochs, patience=s.patience, min_delta=s.min_delta, lr=s.lr,
-                    batch_size=s.batch_size, weight_decay=s.weight_decay, cache_features=s.cache_features,
-                    seed=s.seed + seed, threads=s.threads, device=s.device, progress=False)  # fmt: skip
+            model, h = fit_frozen(s, voxnet, tr, val, seed)
             fwd = predict_normalized(model, test)
             back = unreverse(predict_normalized(model, test_rev), k)
             row = {"set": name, "seed": seed, "n_train": len(tr), "best_val_loss": float(h["best_val_loss"]),
