@@ -50,11 +50,10 @@ from brrt.evaluation.benchmark import (  # noqa: E402
 from brrt.evaluation.metrics import summarize  # noqa: E402
 from brrt.geometry.voxel_grid import GridSpec  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
-from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
-from brrt.learning.finetune import predict_normalized, scene_split, tensor_dataset  # noqa: E402
+from brrt.learning.finetune import evaluate_m, predict_normalized, tensor_dataset  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.predict import Predictor  # noqa: E402
-from finetune_reverse import fit_frozen  # noqa: E402
+from finetune_reverse import fit_frozen, stage_inputs  # noqa: E402
 from finetune_reverse import settings as stage_settings  # noqa: E402
 
 SETS = {"forward only": False, "+ reversed": True}
@@ -72,11 +71,8 @@ def _predict(pred: Predictor):
 
 def ratio(ds, idx: np.ndarray, pred_normalized: np.ndarray) -> float:
     """Matched error of normalized predictions for problems ``idx`` of ``ds`` over ``segment_even``'s."""
-    k = ds.n_labels
-    labels = ds.labels_m()[idx]
-    err = matched_error(ds.denormalize(pred_normalized).reshape(-1, k, 3), labels)
-    seg = matched_error(segment_baseline(ds.starts_goals_m()[idx], even_fractions(k)), labels)
-    return float(err.mean() / seg.mean())
+    seg = matched_error(segment_baseline(ds.starts_goals_m()[idx], even_fractions(ds.n_labels)), ds.labels_m()[idx])
+    return evaluate_m(ds, idx, pred_normalized) / float(seg.mean())
 
 
 def spearman(x, y) -> float:
@@ -173,13 +169,10 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # a ConfigError names the bad key (an unknown family, for one)
         ap.error(str(exc))
     s = stage_settings("dense")
-    ds = load_label_dataset(a.data / "labels" / "train")
+    ds, voxnet, split = stage_inputs(a.data, s)
     eval_ds = load_label_dataset(a.data / "labels" / "eval")
-    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
-    voxnet.eval()
     k = ds.n_labels
     spec = GridSpec.from_dict(ds.meta["grid"]) if ds.meta.get("grid") else None  # checked against each scene's
-    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)  # the stage's split
     val, test = tensor_dataset(ds, split.val), tensor_dataset(ds, split.test)
     synth = a.data / "synth_scenes"
     problems = load_eval_problems(synth, families, ev.n_problems_per_family)

@@ -80,6 +80,15 @@ def fit_frozen(s: FinetuneSettings, voxnet, train: TensorDataset, val: TensorDat
     return model, h
 
 
+def stage_inputs(data: Path, s: FinetuneSettings):
+    """The stage's inputs under ``data``: the training label dataset, the pretrained VoxNet (eval mode) and the
+    stage's split of ``s``: ``(ds, voxnet, split)``."""
+    ds = load_label_dataset(data / "labels" / "train")
+    voxnet, _, _ = load_checkpoint(data / "pretrain" / "voxnet.pt")
+    voxnet.eval()
+    return ds, voxnet, scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+
+
 def settings(head: str) -> FinetuneSettings:
     """The stage's settings for ``head``, no ablations: ``conf/`` composed by DVC's own Hydra composer, with the
     conf group ``finetune=heatmap`` for the heatmap head (what ``dvc exp run -S finetune=heatmap`` runs)."""
@@ -170,11 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.seeds < 1 or a.expert_runs < 0 or a.workers < 1:
         ap.error("--seeds and --workers must be >= 1, --expert-runs >= 0")
     s = settings(a.head)
-    ds = load_label_dataset(a.data / "labels" / "train")
-    voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
-    voxnet.eval()
+    ds, voxnet, split = stage_inputs(a.data, s)
     k = ds.n_labels
-    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)  # the stage's split
     # the stage's training set without and with the reversed problems (finetune.reverse_augment)
     sets = {"forward only": tensor_dataset(ds, split.train, mirror=s.mirror_augment),
             "+ reversed": tensor_dataset(ds, split.train, mirror=s.mirror_augment, reverse=True)}
