@@ -62,10 +62,12 @@ def _family_ratios(err: np.ndarray, seg: np.ndarray, fam: np.ndarray) -> dict[st
 class Lattice:
     """The frozen convolutions' features of every problem of a label dataset in its problem frame, and what a
     heatmap fit needs beside them: conv2's output before the pool (standardized with the ``train`` rows'
-    statistics), its mirror image (``mirror``), the labels in the problem frame, half the start-goal distance,
+    statistics, or with ``stats``, another lattice's ``stats``: a held-out dataset standardized like the
+    training one), its mirror image (``mirror``), the labels in the problem frame, half the start-goal distance,
     and the cell centres."""
 
-    def __init__(self, ds: Any, voxnet: Any, train: np.ndarray, mirror: bool = False) -> None:
+    def __init__(self, ds: Any, voxnet: Any, train: np.ndarray, mirror: bool = False,
+                 stats: tuple[torch.Tensor, torch.Tensor] | None = None) -> None:  # fmt: skip
         self.ds, self.k, self.mirror = ds, ds.n_labels, mirror
         grids = torch.from_numpy(ds.grids[ds.grid_index]).float().unsqueeze(1)
         cond = torch.from_numpy(ds.inputs).float()
@@ -87,8 +89,11 @@ class Lattice:
         vc = voxnet.config  # the pretrained network's own kernel sizes and stride place the cells
         u = cell_centres(n, grids.shape[-1], vc.conv1_kernel, vc.conv1_stride, vc.conv2_kernel)
         self.coords = torch.stack(torch.meshgrid(u, u, u, indexing="ij"))
-        tr = torch.from_numpy(np.asarray(train))
-        mu, sd = F[tr].mean((0, 2, 3, 4), keepdim=True), F[tr].std((0, 2, 3, 4), keepdim=True) + 1e-3
+        if stats is None:
+            tr = torch.from_numpy(np.asarray(train))
+            stats = F[tr].mean((0, 2, 3, 4), keepdim=True), F[tr].std((0, 2, 3, 4), keepdim=True) + 1e-3
+        self.stats = stats
+        mu, sd = stats
         self.Fn = (F - mu) / sd
         self.Fmn = (Fm - mu) / sd if mirror else None
         self.channels = int(F.shape[1])
