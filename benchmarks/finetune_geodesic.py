@@ -118,12 +118,13 @@ class GeodesicFields:
         return out
 
 
-def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64) -> tuple[torch.Tensor, dict]:
+def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, tau: float = TAU
+                   ) -> tuple[torch.Tensor, dict]:  # fmt: skip
     """The fields of every problem of ``ds`` on ``lat``'s problem-frame lattice, ``(n, 4, m, m, m)`` unstandardized,
     and their cost on the world grid: ``grid_ms`` per scene (distance transform and graph, shared by the scene's
     problems), ``query_ms`` per problem (two Dijkstra searches and the fields)."""
     g = ds.meta["grid"]
-    gf = GeodesicFields(np.asarray(g["origin"]), float(g["voxel_size"]), tool_radius)
+    gf = GeodesicFields(np.asarray(g["origin"]), float(g["voxel_size"]), tool_radius, tau)
     sg = ds.starts_goals_m()
     m = lat.coords.shape[-1]
     cond = torch.from_numpy(ds.inputs).float()
@@ -206,7 +207,8 @@ def render(out: dict) -> list[str]:
     groups = list(out["test_groups"])
     eval_groups = list(out["eval_groups"])
     flags = f"--seeds {out['seeds']}" + (" --reverse" if out.get("reverse") else "") + (
-        f" --epochs {out['epochs']}" if out.get("epochs", 40) != 40 else "")
+        f" --epochs {out['epochs']}" if out.get("epochs", 40) != 40 else "") + (
+        f" --tau {out['tau']}" if out.get("tau", TAU) != TAU else "")
     lines = [
         f"# Geodesic fields for the heatmap head ({out['n_train']} train / {out['n_val']} val / {out['n_test']} test "
         f"problems; {out['n_eval']} evaluation problems)", "",
@@ -246,12 +248,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reverse", action="store_true",
                     help="also train on every training problem reversed, and score with test-time reversal too")
     ap.add_argument("--epochs", type=int, help="epoch cap (default: the heatmap head's, conf/finetune/heatmap.yaml)")
+    ap.add_argument("--tau", type=float, default=TAU, help=f"the fields' length scale in m (default {TAU})")
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
-    if a.seeds < 1 or a.threads < 1 or (a.epochs is not None and a.epochs < 1) or not heads or any(
+    if a.seeds < 1 or a.threads < 1 or not a.tau > 0 or (a.epochs is not None and a.epochs < 1) or not heads or any(
             h not in HEADS for h in heads):  # fmt: skip
-        ap.error(f"--seeds, --epochs and --threads must be >= 1, --heads a list of {', '.join(HEADS)}")
+        ap.error(f"--seeds, --epochs and --threads must be >= 1, --tau > 0, --heads a list of {', '.join(HEADS)}")
     torch.set_num_threads(a.threads)
     s = settings("heatmap")
     epochs = s.epochs if a.epochs is None else a.epochs
@@ -261,8 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     lat = Lattice(ds, voxnet, split.train)
     lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
-    f_tr, cost_tr = lattice_fields(ds, lat, tool_radius)
-    f_ev, cost_ev = lattice_fields(ev, lat_ev, tool_radius)
+    f_tr, cost_tr = lattice_fields(ds, lat, tool_radius, tau=a.tau)
+    f_ev, cost_ev = lattice_fields(ev, lat_ev, tool_radius, tau=a.tau)
     f_tr, stats = standardize(f_tr, split.train)
     f_ev, _ = standardize(f_ev, stats=stats)
     n, n_ev, k = len(ds), len(ev), ds.n_labels
@@ -270,8 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.reverse:  # the reversed problems as rows n.. of the same lattices, standardized like the forward ones
         ds_r, ev_r = reversed_dataset(ds), reversed_dataset(ev)
         lr, lr_ev = Lattice(ds_r, voxnet, split.train, stats=lat.stats), Lattice(ev_r, voxnet, np.arange(n_ev), stats=lat.stats)
-        fr, _ = lattice_fields(ds_r, lr, tool_radius)
-        fr_ev, _ = lattice_fields(ev_r, lr_ev, tool_radius)
+        fr, _ = lattice_fields(ds_r, lr, tool_radius, tau=a.tau)
+        fr_ev, _ = lattice_fields(ev_r, lr_ev, tool_radius, tau=a.tau)
         lat, lat_ev = stack(lat, lr), stack(lat_ev, lr_ev)
         f_tr = torch.cat([f_tr, standardize(fr, stats=stats)[0]])
         f_ev = torch.cat([f_ev, standardize(fr_ev, stats=stats)[0]])
@@ -292,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
                 key + "eval_ratios": _family_ratios(e_ev, seg_ev, fam_ev)}  # fmt: skip
 
     out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
-                           "n_test": len(split.test), "n_eval": n_ev, "tau": TAU, "fields": list(FIELDS),
+                           "n_test": len(split.test), "n_eval": n_ev, "tau": a.tau, "fields": list(FIELDS),
                            "tool_radius": tool_radius, "field_cost": {"train": cost_tr, "eval": cost_ev},
                            "segment_even_m": {"test": float(seg_te.mean()), "eval": float(seg_ev.mean())},
                            "test_groups": ["all", *sorted(set(fam_te.tolist()))],
