@@ -40,6 +40,7 @@ Writes ``reports/finetune_geodesic.{json,md}``; nothing is asserted.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import json
 import sys
@@ -60,7 +61,7 @@ from brrt.learning.metrics import even_fractions, matched_error, segment_baselin
 from brrt.learning.voxnet import problem_grid  # noqa: E402
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
 from finetune_reverse import settings, stage_inputs  # noqa: E402
-from label_predictors import voxel_graph  # noqa: E402
+from label_predictors import nearest_free, voxel_graph  # noqa: E402
 
 FIELDS = ("through", "near", "along", "through * near")
 TAU = 0.12  # m: the length scale of the through and near fields (two 6 cm voxels)
@@ -101,9 +102,7 @@ class GeodesicFields:
         out[1] = np.exp(-edt / self.tau)
         if len(fi) == 0:  # nothing free: no path anywhere
             return out
-        centres = self.origin + (fi + 0.5) * self.voxel
-        ends = [int(np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - p, axis=1))]), shape))
-                for p in (np.asarray(start), np.asarray(goal))]  # fmt: skip
+        ends = nearest_free(fi, shape, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
         d = dijkstra(graph, indices=ends)
         d_s, d_g = d[0].reshape(shape), d[1].reshape(shape)
         shortest = float(d_s.flat[ends[1]])
@@ -159,8 +158,7 @@ def standardize(x: torch.Tensor, rows: np.ndarray | None = None,
 def with_channels(lat: Lattice, conv: bool, fields: torch.Tensor | None) -> Lattice:
     """A shallow copy of ``lat`` whose features are its convolutions' (``conv``), the standardized ``fields``, or
     both (in that order)."""
-    out = object.__new__(Lattice)
-    out.__dict__.update(lat.__dict__)
+    out = copy.copy(lat)
     parts = ([lat.Fn] if conv else []) + ([fields] if fields is not None else [])
     if not parts:
         raise ValueError("with_channels: neither the convolutions nor fields")
@@ -183,8 +181,7 @@ def reversed_dataset(ds: Any) -> Any:
 def stack(a: Lattice, b: Lattice) -> Lattice:
     """One lattice of ``a``'s rows then ``b``'s (row ``i`` of ``b`` becomes ``len(a) + i``); ``a``'s dataset
     places them (the two must share its normalized frame)."""
-    out = object.__new__(Lattice)
-    out.__dict__.update(a.__dict__)
+    out = copy.copy(a)
     for name in ("Fn", "q", "half", "origin", "rot"):
         setattr(out, name, torch.cat([getattr(a, name), getattr(b, name)]))
     return out

@@ -70,6 +70,15 @@ def voxel_graph(free: np.ndarray, voxel: float) -> Any:
                              shape=(free.size, free.size))  # fmt: skip
 
 
+def nearest_free(fi: np.ndarray, shape: tuple[int, ...], origin: np.ndarray, voxel: float,
+                 points: Any) -> list[int]:  # fmt: skip
+    """Flat indices (in a grid of ``shape``) of the free voxels ``fi`` (``np.argwhere(free)``, not empty) nearest
+    to each of ``points``, by voxel centre."""
+    centres = origin + (fi + 0.5) * voxel
+    return [int(np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - p, axis=1))]), shape))
+            for p in points]  # fmt: skip
+
+
 def shortest_path(free: np.ndarray, graph: Any, origin: np.ndarray, voxel: float, start: np.ndarray,
                   goal: np.ndarray) -> tuple[np.ndarray, bool]:  # fmt: skip
     """Polyline start -> voxel centres -> goal along the shortest free path (start and goal joined to their
@@ -79,9 +88,7 @@ def shortest_path(free: np.ndarray, graph: Any, origin: np.ndarray, voxel: float
     fi = np.argwhere(free)
     if len(fi) == 0:
         return np.stack([start, goal]), False
-    centres = origin + (fi + 0.5) * voxel
-    s = np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - start, axis=1))]), free.shape)
-    g = np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - goal, axis=1))]), free.shape)
+    s, g = nearest_free(fi, free.shape, origin, voxel, (start, goal))
     dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return np.stack([start, goal]), False
