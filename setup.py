@@ -1,5 +1,6 @@
-"""The compiled parts of brrt (everything else is in pyproject.toml): the RRT* loop, brrt.planning._rrtcore, and
-the problem-frame resampling of the bottleneck network, brrt.learning._warpcore.
+"""The compiled parts of brrt (everything else is in pyproject.toml): the RRT* loop (brrt.planning._rrtcore), the
+problem-frame resampling of the bottleneck network (brrt.learning._warpcore) and the voxel geodesics of
+brrt.learning.geodesic (brrt.learning._geodesiccore).
 
 Built by ``pip install -e .`` (``make install``) with the system C compiler and Python's headers. Floating-point
 contraction is off so that the same seed gives the same tree on machines with and without FMA (and, for the
@@ -13,6 +14,11 @@ setup(
         Extension(
             "brrt.planning._rrtcore",
             sources=["src/brrt/planning/_rrtcore.c"],
+            extra_compile_args=["-O2", "-ffp-contract=off", "-std=c11", "-Wall", "-Wextra", "-Wno-unused-parameter"],
+        ),
+        Extension(
+            "brrt.learning._geodesiccore",
+            sources=["src/brrt/learning/_geodesiccore.c"],
             extra_compile_args=["-O2", "-ffp-contract=off", "-std=c11", "-Wall", "-Wextra", "-Wno-unused-parameter"],
         ),
         Extension(

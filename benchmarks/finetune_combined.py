@@ -11,7 +11,7 @@ add up. This benchmark stacks them, on the stage's validation and test splits an
 * *data*: the stage's 810 training problems, and those plus the problems of the first k new training scenes for
   each k of ``--scenes`` (``finetune_problems.scene_lever``: ``synth_scenes``' code and settings with another
   ``train_seed``, labels of 4 expert runs, families balanced in every prefix; synthesized and labelled once by
-  ``finetune_problems.py``, read from its cache here, which holds when the largest k is its largest, 486);
+  ``finetune_problems.py``, read from its cache here: the first k of its 486 new scenes, so k <= 486);
 * *heads*: the stage's dense head on the frozen convolutions (``conf/finetune/default.yaml``, its problem frame and
   mirror images; seeds ``finetune.seed`` + j, as ``finetune_problems.py``), and ``finetune_heatmap.py``'s heatmap
   head (no mirror images; seeds 0, 1, ...);
@@ -45,8 +45,8 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
-from finetune_problems import (_law, augmented, fit_frozen, scene_lever, scene_rows, stage_context,  # noqa: E402
-                               train_key)  # fmt: skip
+from finetune_problems import (CACHED_SCENES, _law, augmented, fit_frozen, scene_lever, scene_rows,  # noqa: E402
+                               stage_context, train_key)  # fmt: skip
 
 HEADS = ("dense", "heatmap")
 
@@ -113,20 +113,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--scenes", default="162,486", help="new training scenes added, one data set each (default "
-                    "162,486; the largest is synthesized, so keep it finetune_problems.py's largest)")  # fmt: skip
+                    f"162,486; at most {CACHED_SCENES}: the first k of finetune_problems.py's cached new scenes)")  # fmt: skip
     ap.add_argument("--runs", type=int, default=4, help="expert runs per new problem (finetune_problems' default 4)")
     ap.add_argument("--seeds", type=int, default=3, help="fits per data and head (default 3)")
     ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling if not cached")
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
     counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
-    if not counts or min(counts) < 1 or min(a.runs, a.seeds, a.workers, a.threads) < 1:
-        ap.error("--scenes: positive integers; --runs, --seeds, --workers and --threads must be >= 1")
+    if not counts or min(counts) < 1 or counts[-1] > CACHED_SCENES or min(a.runs, a.seeds, a.workers, a.threads) < 1:
+        ap.error(f"--scenes: positive integers up to {CACHED_SCENES}; --runs, --seeds, --workers and --threads must "
+                 "be >= 1")
     torch.set_num_threads(a.threads)
     params, s, ds, spec, voxnet, split = stage_context(a.data)
     work = a.data / "benchmarks" / "finetune_problems"
     t0 = time.perf_counter()
-    sp, grids, order, rec, _, _ = scene_lever(counts[-1], params, a.data, work, a.runs, a.workers)
+    # finetune_problems.py's cached new scenes (made here if missing), of which each data set takes the first k
+    sp, grids, order, rec, _, _ = scene_lever(CACHED_SCENES, params, a.data, work, a.runs, a.workers)
     first = set(order[: counts[-1]])
     big, kept = augmented(ds, [p for p in sp if p["scene"] in first], rec, spec, grids)
     prep_s = time.perf_counter() - t0

@@ -18,8 +18,9 @@ channels computed from the sensed grid, the start and the goal, nothing else:
 * ``through * near``: short paths close to an obstacle.
 
 Free voxels are those farther than the tool radius from every occupied one (a voxel above 0 is occupied; unknown
-space counts as free), as in ``label_predictors.py``; the start and the goal join their nearest free voxel. The
-fields are computed on the world grid, resampled along the problem frame with the convolutions' own warp
+space counts as free), as in ``label_predictors.py``; the start and the goal join their nearest free voxel (the
+fields are ``brrt.learning.geodesic``'s, the library's, so that a stage can use them). They are computed on the
+world grid, resampled along the problem frame with the convolutions' own warp
 (``problem_grid``), averaged over each lattice cell's 3³ voxels around its centre, and standardized with the
 training rows' statistics, like the convolutions' features.
 
@@ -29,7 +30,14 @@ only`` (the four fields without the convolutions). Each is scored by its best va
 what early stopping sees), its test ratio (the stage's test split, matched error over ``segment_even``'s, by
 family) and its ratio on the 60 evaluation problems (``data/labels/eval``, the paper's three families, other
 scenes), the mean of the fits with the range in brackets. The fields' cost is reported per scene (the grid's
-distance transform and graph) and per problem (two Dijkstra searches), on one core, on top of the network's.
+distance transform; and its voxel graph where the compiled kernel is not built) and per problem (two Dijkstra
+searches), on one core, on top of the network's (``bench_geodesic.py`` times the two kernels alone).
+
+``--scenes K`` adds to the training rows the problems of the first ``K`` of ``finetune_problems.py``'s 486 new
+training scenes (``synth_scenes``' code with another ``train_seed``, labels of 4 expert runs, families balanced in
+every prefix; synthesized and labelled once and cached under ``data/benchmarks/finetune_problems/``, which takes
+about 35 min on 2 cores the first time). The validation and test splits, their labels and the evaluation problems
+stay the stage's; the standardization uses all the training rows. Its reports are named ``..._scenesK``.
 
 Cost on 2 cores without AVX-512: the features and fields 36 s for the 1060 problems (70 s with ``--reverse``); a fit
 4-5 min alone on 2 threads, 6-9 min on one thread beside another run, 16-17 min so with ``--reverse`` (24-48
@@ -57,71 +65,22 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
+from brrt.learning.geodesic import FIELDS, TAU, GeodesicFields, pool_to_lattice  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.voxnet import problem_grid  # noqa: E402
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
+from finetune_problems import CACHED_SCENES as NEW_SCENES, augmented, scene_lever, scene_rows  # noqa: E402
 from finetune_reverse import settings, stage_inputs  # noqa: E402
-from label_predictors import nearest_free, voxel_graph  # noqa: E402
 
-FIELDS = ("through", "near", "along", "through * near")
-TAU = 0.12  # m: the length scale of the through and near fields (two 6 cm voxels)
-
-
-class GeodesicFields:
-    """``fields(grid, start, goal)`` -> ``(4, X, Y, Z)`` float32: :data:`FIELDS` of one problem on its world grid.
-
-    ``origin`` and ``voxel`` place the grid (voxel centres at ``origin + (i + 0.5) * voxel``); free voxels lie
-    farther than ``tool_radius`` from every occupied one (value > 0). The last grid's graph is cached, so the
-    problems of one scene, asked in a row, share it.
-    """
-
-    def __init__(self, origin: np.ndarray, voxel: float, tool_radius: float, tau: float = TAU) -> None:
-        self.origin, self.voxel, self.r, self.tau = np.asarray(origin, dtype=np.float64), float(voxel), tool_radius, tau
-        self._key: bytes | None = None
-        self.prepare_s, self.n_prepare, self.query_s, self.n_query = 0.0, 0, 0.0, 0  # cost counters
-
-    def _prepare(self, grid: np.ndarray) -> tuple[np.ndarray, Any, np.ndarray]:
-        from scipy import ndimage
-
-        key = grid.tobytes()
-        if key != self._key:
-            t0 = time.perf_counter()
-            edt = ndimage.distance_transform_edt(grid <= 0) * self.voxel
-            free = edt > self.r
-            self._key, self._cache = key, (edt, voxel_graph(free, self.voxel), np.argwhere(free))
-            self.prepare_s, self.n_prepare = self.prepare_s + time.perf_counter() - t0, self.n_prepare + 1
-        return self._cache
-
-    def fields(self, grid: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        from scipy.sparse.csgraph import dijkstra
-
-        edt, graph, fi = self._prepare(np.asarray(grid))
-        t0 = time.perf_counter()
-        shape = edt.shape
-        out = np.zeros((len(FIELDS), *shape), np.float32)
-        out[1] = np.exp(-edt / self.tau)
-        if len(fi) == 0:  # nothing free: no path anywhere
-            return out
-        ends = nearest_free(fi, shape, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
-        d = dijkstra(graph, indices=ends)
-        d_s, d_g = d[0].reshape(shape), d[1].reshape(shape)
-        shortest = float(d_s.flat[ends[1]])
-        if np.isfinite(shortest):  # else no free path joins the start and the goal: no through or along field
-            total = d_s + d_g
-            ok = np.isfinite(total)
-            excess = np.where(ok, total - shortest, 0.0)
-            out[0] = np.where(ok, np.exp(-np.maximum(excess, 0.0) / self.tau), 0.0)
-            out[2] = np.where(ok, d_s / np.where(ok & (total > 0), total, 1.0), 0.0)
-            out[3] = out[0] * out[1]
-        self.query_s, self.n_query = self.query_s + time.perf_counter() - t0, self.n_query + 1
-        return out
+NEW_RUNS = 4  # expert runs per new problem, finetune_problems.py's default
 
 
 def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, tau: float = TAU
                    ) -> tuple[torch.Tensor, dict]:  # fmt: skip
     """The fields of every problem of ``ds`` on ``lat``'s problem-frame lattice, ``(n, 4, m, m, m)`` unstandardized,
-    and their cost on the world grid: ``grid_ms`` per scene (distance transform and graph, shared by the scene's
-    problems), ``query_ms`` per problem (two Dijkstra searches and the fields)."""
+    and their cost on the world grid: ``grid_ms`` per scene (distance transform, and graph with scipy's kernel;
+    shared by the scene's problems), ``query_ms`` per problem (two Dijkstra searches and the fields), and
+    ``kernel`` (``native`` or ``scipy``, :func:`brrt.learning.geodesic.geodesic_distances`)."""
     g = ds.meta["grid"]
     gf = GeodesicFields(np.asarray(g["origin"]), float(g["voxel_size"]), tool_radius, tau)
     sg = ds.starts_goals_m()
@@ -136,14 +95,8 @@ def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, t
                               (lat.origin[i0 : i0 + len(rows)], lat.rot[i0 : i0 + len(rows)]))  # fmt: skip
         out.append(pool_to_lattice(pg, m))
     cost = {"grid_ms": 1000.0 * gf.prepare_s / max(gf.n_prepare, 1), "query_ms": 1000.0 * gf.query_s / max(gf.n_query, 1),
-            "n_grids": gf.n_prepare, "n_queries": gf.n_query}  # fmt: skip
+            "n_grids": gf.n_prepare, "n_queries": gf.n_query, "kernel": "native" if gf.native else "scipy"}  # fmt: skip
     return torch.cat(out), cost
-
-
-def pool_to_lattice(x: torch.Tensor, m: int) -> torch.Tensor:
-    """``(B, C, 32, 32, 32)`` voxels -> ``(B, C, m, m, m)``: the mean of the 3³ voxels around each conv2 cell's
-    centre (voxel 2 j + 4 for VoxNet's 5³ stride-2 and 3³ kernels, ``finetune_heatmap.cell_centres``)."""
-    return torch.nn.functional.avg_pool3d(x[..., 3:, 3:, 3:], 3, stride=2)[..., :m, :m, :m].contiguous()
 
 
 def standardize(x: torch.Tensor, rows: np.ndarray | None = None,
@@ -165,6 +118,23 @@ def with_channels(lat: Lattice, conv: bool, fields: torch.Tensor | None) -> Latt
     out.Fn = torch.cat(parts, 1) if len(parts) > 1 else parts[0]
     out.channels = int(out.Fn.shape[1])
     return out
+
+
+def with_new_scenes(ds: Any, data: Path, k: int, workers: int = 2) -> tuple[Any, np.ndarray]:
+    """``ds`` with the labelled problems of the first ``k`` of ``finetune_problems.py``'s new training scenes
+    appended (``finetune_problems.augmented``; made and cached by ``finetune_problems.scene_lever`` if not yet
+    there), and the indices of the appended rows."""
+    from brrt.geometry.voxel_grid import GridSpec
+
+    if not 1 <= k <= NEW_SCENES:
+        raise ValueError(f"--scenes must lie in 1..{NEW_SCENES} (finetune_problems.py's new scenes), not {k}")
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    spec = GridSpec.from_dict(json.loads((data / "synth_scenes" / "manifest.json").read_text())["grid"])
+    sp, grids, order, rec, _, _ = scene_lever(NEW_SCENES, params, data, data / "benchmarks" / "finetune_problems",
+                                              NEW_RUNS, workers)  # fmt: skip
+    first = set(order[:k])
+    big, kept = augmented(ds, [p for p in sp if p["scene"] in first], rec, spec, grids)
+    return big, np.asarray(scene_rows(big, kept, order, k), dtype=int)
 
 
 HEADS = {"lattice": (True, False), "lattice + geodesic": (True, True), "geodesic only": (False, True)}
@@ -205,9 +175,12 @@ def render(out: dict) -> list[str]:
     eval_groups = list(out["eval_groups"])
     flags = f"--seeds {out['seeds']}" + (" --reverse" if out.get("reverse") else "") + (
         f" --epochs {out['epochs']}" if out.get("epochs", 40) != 40 else "") + (
-        f" --tau {out['tau']}" if out.get("tau", TAU) != TAU else "")
+        f" --tau {out['tau']}" if out.get("tau", TAU) != TAU else "") + (
+        f" --scenes {out['scenes']}" if out.get("scenes") else "")
+    more = (f", of them {out['n_train_new']} in {out['scenes']} new training scenes (4-run labels)"
+            if out.get("scenes") else "")
     lines = [
-        f"# Geodesic fields for the heatmap head ({out['n_train']} train / {out['n_val']} val / {out['n_test']} test "
+        f"# Geodesic fields for the heatmap head ({out['n_train']} train{more} / {out['n_val']} val / {out['n_test']} test "
         f"problems; {out['n_eval']} evaluation problems)", "",
         f"Written by `benchmarks/finetune_geodesic.py {flags}`: per head the mean of {out['seeds']} fit(s), the "
         f"range in brackets, each fit early-stopped (patience {out.get('patience', 10)}) within {out.get('epochs', 40)} "
@@ -228,9 +201,10 @@ def render(out: dict) -> list[str]:
     for r in out["rows"]:
         lines.append(f"| {r['name']} | " + " | ".join(_cell(r["eval"][g], False) for g in eval_groups) + " |")
     c = out["field_cost"]["train"]
-    lines += ["", f"Fields, on one core: {c['grid_ms']:.0f} ms per scene (distance transform and graph, "
+    graph = " and graph" if c.get("kernel", "scipy") == "scipy" else ""
+    lines += ["", f"Fields, on one core: {c['grid_ms']:.0f} ms per scene (distance transform{graph}, "
               f"{c['n_grids']} scenes) and {c['query_ms']:.0f} ms per problem (two Dijkstra searches, "
-              f"{c['n_queries']} problems), on top of the network's inference; tau = {out['tau']} m. Fit times: "
+              f"{c['n_queries']} problems; the {c.get('kernel', 'scipy')} kernel), on top of the network's inference; tau = {out['tau']} m. Fit times: "
               + ", ".join(f"{n} {np.mean([f['fit_time_s'] for f in r['fits']]):.0f} s"
                           for n, r in out["heads"].items()) + "."]  # fmt: skip
     return lines
@@ -246,36 +220,43 @@ def main(argv: list[str] | None = None) -> int:
                     help="also train on every training problem reversed, and score with test-time reversal too")
     ap.add_argument("--epochs", type=int, help="epoch cap (default: the heatmap head's, conf/finetune/heatmap.yaml)")
     ap.add_argument("--tau", type=float, default=TAU, help=f"the fields' length scale in m (default {TAU})")
+    ap.add_argument("--scenes", type=int, default=0,
+                    help=f"also train on the first N of finetune_problems.py's {NEW_SCENES} new scenes (default 0)")
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
     if a.seeds < 1 or a.threads < 1 or not a.tau > 0 or (a.epochs is not None and a.epochs < 1) or not heads or any(
-            h not in HEADS for h in heads):  # fmt: skip
-        ap.error(f"--seeds, --epochs and --threads must be >= 1, --tau > 0, --heads a list of {', '.join(HEADS)}")
+            h not in HEADS for h in heads) or not 0 <= a.scenes <= NEW_SCENES:  # fmt: skip
+        ap.error(f"--seeds, --epochs and --threads must be >= 1, --tau > 0, --scenes in 0..{NEW_SCENES}, --heads a "
+                 f"list of {', '.join(HEADS)}")
     torch.set_num_threads(a.threads)
     s = settings("heatmap")
     epochs = s.epochs if a.epochs is None else a.epochs
     ds, voxnet, split = stage_inputs(a.data, s)
+    train = split.train
+    n_new = 0
+    if a.scenes:  # rows after the stage's: the split's indices keep their problems
+        ds, new_rows = with_new_scenes(ds, a.data, a.scenes)
+        train, n_new = np.concatenate([split.train, new_rows]), len(new_rows)
     ev = load_label_dataset(a.data / "labels" / "eval")
     tool_radius = float(yaml.safe_load((ROOT / "params.yaml").read_text())["robot"]["tool_radius"])
     t0 = time.perf_counter()
-    lat = Lattice(ds, voxnet, split.train)
+    lat = Lattice(ds, voxnet, train)
     lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
     f_tr, cost_tr = lattice_fields(ds, lat, tool_radius, tau=a.tau)
     f_ev, cost_ev = lattice_fields(ev, lat_ev, tool_radius, tau=a.tau)
-    f_tr, stats = standardize(f_tr, split.train)
+    f_tr, stats = standardize(f_tr, train)
     f_ev, _ = standardize(f_ev, stats=stats)
     n, n_ev, k = len(ds), len(ev), ds.n_labels
-    train = split.train
     if a.reverse:  # the reversed problems as rows n.. of the same lattices, standardized like the forward ones
         ds_r, ev_r = reversed_dataset(ds), reversed_dataset(ev)
-        lr, lr_ev = Lattice(ds_r, voxnet, split.train, stats=lat.stats), Lattice(ev_r, voxnet, np.arange(n_ev), stats=lat.stats)
+        lr, lr_ev = Lattice(ds_r, voxnet, train, stats=lat.stats), Lattice(ev_r, voxnet, np.arange(n_ev), stats=lat.stats)
         fr, _ = lattice_fields(ds_r, lr, tool_radius, tau=a.tau)
         fr_ev, _ = lattice_fields(ev_r, lr_ev, tool_radius, tau=a.tau)
         lat, lat_ev = stack(lat, lr), stack(lat_ev, lr_ev)
         f_tr = torch.cat([f_tr, standardize(fr, stats=stats)[0]])
         f_ev = torch.cat([f_ev, standardize(fr_ev, stats=stats)[0]])
-        train = np.concatenate([split.train, split.train + n])
+        train = np.concatenate([train, train + n])
     print(f"features and fields: {time.perf_counter() - t0:.0f} s; train {cost_tr}, eval {cost_ev}", flush=True)
 
     te, ev_idx = torch.from_numpy(split.test), torch.arange(n_ev)
@@ -292,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
                 key + "eval_ratios": _family_ratios(e_ev, seg_ev, fam_ev)}  # fmt: skip
 
     out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
+                           "scenes": a.scenes, "n_train_new": n_new * (2 if a.reverse else 1),
                            "n_test": len(split.test), "n_eval": n_ev, "tau": a.tau, "fields": list(FIELDS),
                            "tool_radius": tool_radius, "field_cost": {"train": cost_tr, "eval": cost_ev},
                            "segment_even_m": {"test": float(seg_te.mean()), "eval": float(seg_ev.mean())},
@@ -329,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
             out["rows"].append(_row(label, fits, key))
             if a.seeds > 1:
                 out["rows"].append(_row(f"{label}, {a.seeds} fits averaged", [ens], key))
-    suffix = "_reverse" if a.reverse else ""
+    suffix = ("_reverse" if a.reverse else "") + (f"_scenes{a.scenes}" if a.scenes else "")
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / f"finetune_geodesic{suffix}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)

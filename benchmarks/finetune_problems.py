@@ -51,6 +51,8 @@ from label_shortcut import _label_all  # noqa: E402
 
 STREAM = 7331  # the new problems' seed stream (synth_scenes uses its train_seed / eval_seed streams)
 NEW_SCENES_SEED = 11  # scene.train_seed of the new training scenes (the stage's: 1 for training, 2 for evaluation)
+CACHED_SCENES = 486  # the default --scenes' largest: the new scenes that finetune_combined.py and finetune_geodesic.py
+# read from this benchmark's cache, taking the first k of them (another largest --scenes here remakes the cache)
 
 
 def synth_settings(params: dict) -> Any:

@@ -46,39 +46,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from brrt.learning.geodesic import nearest_free, voxel_graph  # noqa: E402
 from label_shortcut import _label_all, _medoid_labels  # noqa: E402
 
-_OFFSETS = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)]
-
-
 # ------------------------------------------------------------------------------------------- grid shortest paths
-def voxel_graph(free: np.ndarray, voxel: float) -> Any:
-    """Sparse graph of the 26-connected free voxels of ``free`` (X, Y, Z), edge weights their centre distance."""
-    from scipy import sparse
-
-    shape = free.shape
-    idx = np.arange(free.size).reshape(shape)
-    rows, cols, w = [], [], []
-    for o in _OFFSETS:
-        a = tuple(slice(max(0, -k), n - max(0, k)) for k, n in zip(o, shape))
-        b = tuple(slice(max(0, k), n - max(0, -k)) for k, n in zip(o, shape))
-        m = free[a] & free[b]
-        rows.append(idx[a][m])
-        cols.append(idx[b][m])
-        w.append(np.full(int(m.sum()), voxel * float(np.sqrt(np.dot(o, o)))))
-    return sparse.csr_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(free.size, free.size))  # fmt: skip
-
-
-def nearest_free(fi: np.ndarray, shape: tuple[int, ...], origin: np.ndarray, voxel: float,
-                 points: Any) -> list[int]:  # fmt: skip
-    """Flat indices (in a grid of ``shape``) of the free voxels ``fi`` (``np.argwhere(free)``, not empty) nearest
-    to each of ``points``, by voxel centre."""
-    centres = origin + (fi + 0.5) * voxel
-    return [int(np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - p, axis=1))]), shape))
-            for p in points]  # fmt: skip
-
-
 def shortest_path(free: np.ndarray, graph: Any, origin: np.ndarray, voxel: float, start: np.ndarray,
                   goal: np.ndarray) -> tuple[np.ndarray, bool]:  # fmt: skip
     """Polyline start -> voxel centres -> goal along the shortest free path (start and goal joined to their

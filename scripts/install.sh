@@ -33,7 +33,7 @@ command -v "${CC:-gcc}" >/dev/null 2>&1 || command -v cc >/dev/null 2>&1 || {
   exit 1
 }
 "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e .
-"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra, brrt.planning._rrtcore, brrt.learning._warpcore" \
+"$VENV/bin/python" -c "import open3d, fcl, pinocchio, torch, ompl, rerun, mcap, dvc, hydra, brrt.planning._rrtcore, brrt.learning._warpcore, brrt.learning._geodesiccore" \
   || { echo "install: an installed package fails to import (see above)" >&2; exit 1; }
 echo "$want" > "$STAMP"
 echo "install: .venv ready" >&2

@@ -1,6 +1,5 @@
-"""benchmarks/finetune_geodesic.py: its fields follow the free space's geodesics (through a hole in a wall, none
-through a closed wall, symmetric under swapping start and goal), and its pooling reads each lattice cell's
-centre voxel."""
+"""benchmarks/finetune_geodesic.py: standardization, channels, stacking, the reversed problems, the new scenes'
+range and the report (the fields themselves: tests/learning/test_geodesic.py)."""
 
 from __future__ import annotations
 
@@ -12,70 +11,6 @@ import torch
 @pytest.fixture(scope="module")
 def geo(benchmark_module):
     return benchmark_module("finetune_geodesic")
-
-
-VOXEL = 0.06
-
-
-def _wall(hole: bool) -> np.ndarray:
-    """16³ grid, free (-1) but a wall (+1) at x = 8 with a 3 x 3 hole around (y, z) = (3, 3) when ``hole``."""
-    g = -np.ones((16, 16, 16), np.float32)
-    g[8] = 1.0
-    if hole:
-        g[8, 2:5, 2:5] = -1.0
-    return g
-
-
-def _centre(i: tuple[int, int, int]) -> np.ndarray:
-    return (np.asarray(i) + 0.5) * VOXEL
-
-
-def test_fields_pass_through_the_hole_and_order_start_to_goal(geo):
-    gf = geo.GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03)
-    start, goal = _centre((2, 12, 12)), _centre((13, 12, 12))
-    f = gf.fields(_wall(True), start, goal)
-    through, near, along = f[0], f[1], f[2]
-    assert f.shape == (4, 16, 16, 16)
-    assert np.all(through[8][_wall(True)[8] > 0] == 0)  # no path through the wall itself
-    assert through[8, 2:5, 2:5].max() == pytest.approx(1.0)  # the shortest path passes the hole ...
-    assert through[8, 3, 3] > 0.1  # 2.8 voxels longer through the hole's far corner: exp(-0.17 / 0.12)
-    assert through[8, 12, 12] == 0  # ... not the wall straight ahead
-    assert through[0, 15, 0] < 0.01  # a corner far from the start, the goal and the hole: a long detour
-    assert through[2, 12, 12] == pytest.approx(1.0) and through[13, 12, 12] == pytest.approx(1.0)
-    assert along[2, 12, 12] == pytest.approx(0.0) and along[13, 12, 12] == pytest.approx(1.0)
-    assert 0.3 < along[8, 3, 3] < 0.7
-    assert np.all(near[_wall(True) > 0] == pytest.approx(1.0))  # distance 0 to an occupied voxel
-    assert np.allclose(f[3], through * near)
-    assert gf.n_prepare == 1 and gf.n_query == 1
-
-    r = gf.fields(_wall(True), goal, start)  # the same grid: its graph is reused
-    assert gf.n_prepare == 1 and gf.n_query == 2
-    assert np.allclose(r[0], through, atol=1e-6)
-    ok = through > 0
-    assert np.allclose(r[2][ok], 1 - along[ok], atol=1e-6)
-
-
-def test_a_closed_wall_has_no_path(geo):
-    gf = geo.GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03)
-    f = gf.fields(_wall(False), _centre((2, 12, 12)), _centre((13, 12, 12)))
-    assert np.all(f[0] == 0) and np.all(f[2] == 0) and np.all(f[3] == 0)
-    assert f[1].max() == pytest.approx(1.0)  # the clearance field does not need a path
-
-
-def test_tool_radius_closes_a_narrow_hole(geo):
-    # the hole's centre voxel is two voxels (12 cm) from the rim: free for a small tool, blocked for a 13 cm one
-    start, goal = _centre((2, 12, 12)), _centre((13, 12, 12))
-    small = geo.GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03).fields(_wall(True), start, goal)
-    large = geo.GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.13).fields(_wall(True), start, goal)
-    assert small[0].max() == pytest.approx(1.0) and large[0].max() == 0
-
-
-def test_pool_reads_the_cell_centres(geo):
-    n = 32
-    x = torch.arange(n, dtype=torch.float32)[:, None, None].expand(n, n, n)[None, None].contiguous()
-    p = geo.pool_to_lattice(x, 12)
-    assert p.shape == (1, 1, 12, 12, 12)
-    assert torch.allclose(p[0, 0, :, 0, 0], 2 * torch.arange(12, dtype=torch.float32) + 4)
 
 
 def test_standardize_and_channels(geo):
@@ -109,7 +44,21 @@ def test_report_lists_every_head_with_its_mean(geo):
     assert "| lattice | 0.02000 | 0.800 [0.700, 0.900] | 0.700 | 0.500 [0.500, 0.500] |" in text
     assert "| lattice, 2 fits averaged |  | 0.650 | 0.550 | 0.450 |" in text  # one prediction: no val loss, no range
     assert "| lattice, 2 fits averaged | 0.450 | 0.350 |" in text  # by evaluation family
-    assert "20 ms per scene" in text and "30 ms per problem" in text
+    assert "20 ms per scene (distance transform and graph" in text and "30 ms per problem" in text
+    assert "the scipy kernel" in text  # reports written before the compiled kernel: scipy's
+    assert "new training scenes" not in text and "--scenes" not in text
+
+    out["field_cost"]["train"]["kernel"] = "native"
+    text = "\n".join(geo.render({**out, "scenes": 12, "n_train_new": 5}))
+    assert "20 ms per scene (distance transform, 2 scenes)" in text and "the native kernel" in text
+    assert "(8 train, of them 5 in 12 new training scenes (4-run labels) / 1 val" in text
+    assert "`benchmarks/finetune_geodesic.py --seeds 2 --scenes 12`" in text
+
+
+@pytest.mark.parametrize("k", [0, 487])
+def test_new_scenes_out_of_range_are_refused_before_any_work(geo, tmp_path, k):
+    with pytest.raises(ValueError, match=r"--scenes must lie in 1\.\.486"):
+        geo.with_new_scenes(None, tmp_path, k)
 
 
 def test_reversed_dataset_swaps_start_and_goal_and_reverses_the_labels(geo):
