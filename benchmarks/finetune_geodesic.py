@@ -41,7 +41,9 @@ stay the stage's; the standardization uses all the training rows. Its reports ar
 
 Cost on 2 cores without AVX-512: the features and fields 36 s for the 1060 problems (70 s with ``--reverse``); a fit
 4-5 min alone on 2 threads, 6-9 min on one thread beside another run, 16-17 min so with ``--reverse`` (24-48
-epochs). The defaults, ``--seeds 2``, take 45 min beside another run of the same size.
+epochs). The defaults, ``--seeds 2``, take 45 min beside another run of the same size. With ``--scenes 486`` (3,207
+training problems) the features and fields take 70 s alone, a fit of the fields alone 14-15 min alone (20 min beside
+tests), 28 min with ``--reverse``.
 Writes ``reports/finetune_geodesic.{json,md}``; nothing is asserted.
 """
 
