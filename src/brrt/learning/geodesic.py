@@ -106,8 +106,8 @@ class GeodesicFields:
     """``fields(grid, start, goal)`` -> ``(4, X, Y, Z)`` float32: :data:`FIELDS` of one problem on its world grid.
 
     ``origin`` and ``voxel`` place the grid (voxel centres at ``origin + (i + 0.5) * voxel``); free voxels lie
-    farther than ``tool_radius`` from every occupied one (value > 0). The last grid's graph is cached, so the
-    problems of one scene, asked in a row, share it. ``prepare_s`` / ``n_prepare`` and ``query_s`` / ``n_query``
+    farther than ``tool_radius`` from every occupied one (value > 0). The last grid's distance transform (and, with
+    scipy's kernel, its graph) is cached, so the problems of one scene, asked in a row, share it. ``prepare_s`` / ``n_prepare`` and ``query_s`` / ``n_query``
     count the time spent on grids and on problems. ``native`` as :func:`geodesic_distances`'s.
     """
 
