@@ -156,6 +156,8 @@ stages:
       - src/brrt/learning/train.py
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/heatmap.py
+      - src/brrt/learning/geodesic.py
+      - src/brrt/learning/_geodesiccore.c
       - src/brrt/geometry/voxel_grid.py
       - src/brrt/geometry/meshing.py
       - src/brrt/sensing/camera.py
@@ -208,6 +210,8 @@ stages:
       - src/brrt/learning/train.py
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/heatmap.py
+      - src/brrt/learning/geodesic.py
+      - src/brrt/learning/_geodesiccore.c
       - data/labels
       - data/pretrain
       - src/brrt/__init__.py
@@ -259,7 +263,10 @@ stages:
       - finetune.frame
       - finetune.head
       - finetune.heatmap_width
+      - finetune.geodesic
+      - finetune.geodesic_tau
       - finetune.small_n
+      - robot.tool_radius
       - paths.data
       - paths.reports
     outs:
@@ -296,6 +303,8 @@ stages:
       - src/brrt/learning/__init__.py
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/heatmap.py
+      - src/brrt/learning/geodesic.py
+      - src/brrt/learning/_geodesiccore.c
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/_warpcore.c
       - src/brrt/reachability
@@ -382,6 +391,8 @@ stages:
       - src/brrt/learning/__init__.py
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/heatmap.py
+      - src/brrt/learning/geodesic.py
+      - src/brrt/learning/_geodesiccore.c
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/_warpcore.c
       - src/brrt/reachability

@@ -150,6 +150,8 @@ finetune:
   frame: problem
   head: dense
   heatmap_width: 32
+  geodesic: false
+  geodesic_tau: 0.12
 evaluate:
   families:
   - elongated_human

@@ -1,13 +1,16 @@
 """Time one bottleneck prediction (grid + start + goal -> 3 points) on the CPU; writes ``reports/bench_inference.json``.
 
     python benchmarks/bench_inference.py [--model data/finetune/model.pt] [--threads 1,2] [--repeats 200]
-                                         [--head dense|heatmap] [--out reports/bench_inference.json]
+                                         [--head dense|heatmap|geodesic] [--out reports/bench_inference.json]
 
 Times :meth:`brrt.learning.predict.Predictor.predict` (normalization, the network forward pass in inference
 mode, denormalization) for a single query, the way ``brrt plan --model`` calls it; sensing the scene is not
 included (that is ``brrt sense``'s cost). Without ``--model`` (or when the file is missing) a randomly
 initialised network of the default config of ``--head`` is timed (``dense``, the stage's default, a BottleneckNet;
-``heatmap``, a HeatmapNet): the cost does not depend on the weights. The model's head is in the JSON (``head``).
+``heatmap``, a HeatmapNet; ``geodesic``, a HeatmapNet with the geodesic fields): the cost does not depend on the
+weights. The model's head is in the JSON (``head``, and ``geodesic``). Every timed query is a new one (its own
+random grid, start and goal, made before the clock starts), so a network with the geodesic fields computes them
+each time, as for a new scene, instead of serving them from its memo of problems already seen.
 Target: under 5 ms per query (the issue's, for the stage's default network).
 
 ``--threads`` is a comma-separated list of torch intra-op thread counts, each timed in turn; the default is one
@@ -36,7 +39,7 @@ def _predictor(model: Path | None, head: str = "dense"):
 
     from brrt.geometry.voxel_grid import GridSpec
     from brrt.labelling.dataset import LabelFrame
-    from brrt.learning.heatmap import HeatmapNet
+    from brrt.learning.heatmap import HeatmapNet, HeatmapNetConfig
     from brrt.learning.predict import Predictor, load_predictor
     from brrt.learning.voxnet import BottleneckNet
 
@@ -44,9 +47,14 @@ def _predictor(model: Path | None, head: str = "dense"):
         return load_predictor(model), str(model)
     torch.manual_seed(0)
     spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
-    net = (HeatmapNet() if head == "heatmap" else BottleneckNet()).eval()
+    frame = LabelFrame.from_grid_spec(spec)
+    if head == "geodesic":  # the stage's tool radius and tau (m) in the normalized frame
+        net = HeatmapNet(HeatmapNetConfig(geodesic=True, geodesic_tool_radius=0.05 / frame.half_extent,
+                                          geodesic_tau=0.12 / frame.half_extent)).eval()  # fmt: skip
+    else:
+        net = (HeatmapNet() if head == "heatmap" else BottleneckNet()).eval()
     name = type(net).__name__
-    return Predictor(net, LabelFrame.from_grid_spec(spec), spec, 3, "random"), f"random {name} (default config)"
+    return Predictor(net, frame, spec, 3, "random"), f"random {name} ({head}, default config)"
 
 
 def _thread_counts(text: str) -> list[int]:
@@ -59,19 +67,21 @@ def _thread_counts(text: str) -> list[int]:
     return counts
 
 
-def _time(predictor, threads: int, repeats: int) -> dict:
+def _time(predictor, threads: int, repeats: int, seed: int = 0) -> dict:
     import torch
 
     torch.set_num_threads(threads)
-    rng = np.random.default_rng(0)
-    grid = np.where(rng.random((32, 32, 32)) < 0.1, 1.0, -1.0).astype(np.float32)
-    start, goal = np.array([0.3, 0.25, 0.3]), np.array([0.6, -0.25, 0.5])
-    for _ in range(20):  # warm-up (first calls allocate, oneDNN builds its kernels)
-        predictor.predict(grid, start, goal)
+    rng = np.random.default_rng(seed)  # each run its own queries: none the network has seen in an earlier run
+    # new queries every time: 10 % random clutter, start and goal spread over the box (x 0.2-0.7, z 0.2-0.6)
+    grids = np.where(rng.random((20 + repeats, 32, 32, 32)) < 0.1, 1.0, -1.0).astype(np.float32)
+    starts = rng.uniform([0.2, 0.1, 0.2], [0.7, 0.4, 0.6], (20 + repeats, 3))
+    goals = starts * np.array([1.0, -1.0, 1.0]) + rng.uniform(-0.1, 0.1, (20 + repeats, 3))
+    for i in range(20):  # warm-up (first calls allocate, oneDNN builds its kernels)
+        predictor.predict(grids[i], starts[i], goals[i])
     times = []
-    for _ in range(repeats):
+    for i in range(20, 20 + repeats):
         t0 = time.perf_counter()
-        predictor.predict(grid, start, goal)
+        predictor.predict(grids[i], starts[i], goals[i])
         times.append((time.perf_counter() - t0) * 1000.0)
     times.sort()
     median = statistics.median(times)
@@ -85,7 +95,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--threads", default=f"1,{os.cpu_count() or 1}",
                     help="comma-separated torch intra-op thread counts (default: 1 and every core)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=200)
-    ap.add_argument("--head", choices=("dense", "heatmap"), default="dense",
+    ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default="dense",
                     help="the random network's head when there is no --model file (default dense)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("reports/bench_inference.json"))
     args = ap.parse_args(argv)
@@ -100,8 +110,8 @@ def main(argv: list[str] | None = None) -> dict:
 
     predictor, source = _predictor(args.model, args.head)
     runs = []
-    for n in counts:
-        runs.append(_time(predictor, n, args.repeats))
+    for i, n in enumerate(counts):
+        runs.append(_time(predictor, n, args.repeats, seed=i))
         r = runs[-1]
         print(f"{n} thread(s): median {r['median_ms']:.2f} ms, p90 {r['p90_ms']:.2f} ms per query "
               f"(target < {TARGET_MS} ms)")  # fmt: skip
@@ -111,6 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
         "what": "Predictor.predict: one query (normalize, the network's forward pass, denormalize), CPU",
         "model": source,
         "head": "heatmap" if isinstance(predictor.model, HeatmapNet) else "dense",
+        "geodesic": bool(getattr(predictor.model.config, "geodesic", False)),
         "params": predictor.model.param_count(),
         "threads": last["threads"],
         "repeats": args.repeats,

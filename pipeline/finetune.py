@@ -6,8 +6,9 @@
 Reads ``data/labels/train`` (and ``data/labels/eval`` when present) and ``data/pretrain/voxnet.pt``; splits the
 training problems by scene into test (1/10 of the scenes), validation (early stopping) and training; trains the
 network with frozen convolutions (``brrt.learning.finetune``; ``finetune.head``: the paper's dense layers or
-the heatmap head, ``python pipeline/finetune.py finetune.head=heatmap ...`` or ``dvc exp run -S finetune=heatmap``);
-runs the ablations when ``finetune.ablations``. Writes
+the heatmap head, ``python pipeline/finetune.py finetune.head=heatmap ...`` or ``dvc exp run -S finetune=heatmap``;
+with the geodesic fields ``-S finetune=geodesic``, which reads ``robot.tool_radius``); runs the ablations when
+``finetune.ablations``. Writes
 
 * ``data/finetune/model.pt``: the checkpoint (config + weights; ``extra`` carries the label frame, the grid
   spec and the settings, so ``brrt predict`` needs nothing else);
@@ -97,12 +98,18 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
     eval_ds = load_label_dataset(labels_dir, "eval") if (labels_dir / "eval").is_dir() else None
     if eval_ds is not None and eval_ds.frame != ds.frame:
         raise BrrtInputError(f"{labels_dir}: the train and eval splits use different normalized frames")
+    tool_radius = None
+    if s.geodesic:  # the fields' free space is the tool's: the robot's tool radius
+        try:
+            tool_radius = float(cfg["robot"]["tool_radius"])
+        except (KeyError, TypeError, ValueError):
+            raise ConfigError("config key 'robot.tool_radius' (a length in m) is needed by 'finetune.geodesic'") from None
     voxnet = _load_voxnet(data / "pretrain" / "voxnet.pt")
     torch.set_num_threads(s.threads)
 
     t0 = time.perf_counter()
-    model, res = finetune(ds, voxnet, s, eval_ds=eval_ds)
-    ablations = run_ablations(ds, voxnet, s, main=res) if s.ablations else {}
+    model, res = finetune(ds, voxnet, s, eval_ds=eval_ds, tool_radius=tool_radius)
+    ablations = run_ablations(ds, voxnet, s, main=res, tool_radius=tool_radius) if s.ablations else {}
     total_time = time.perf_counter() - t0
     best_baseline = min(res["baselines"], key=res["baselines"].get)
     report: dict[str, Any] = {
@@ -130,6 +137,8 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         "head": s.head,
         "n_labels": ds.n_labels,
     }
+    if s.geodesic:
+        report["geodesic"] = {"tool_radius_m": tool_radius, "tau_m": s.geodesic_tau}
     if "eval" in res:
         report["eval_split"] = res["eval"]
     extra = {
@@ -143,11 +152,13 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         "baselines": res["baselines"],
         "labels_settings_key": ds.meta.get("settings_key"),
     }
+    if s.geodesic:  # the model's config holds them in normalized units; here in metres
+        extra["geodesic"] = {"tool_radius_m": tool_radius, "tau_m": s.geodesic_tau}
     with atomic_directory(data / "finetune") as tmp:
         save_checkpoint(tmp / "model.pt", model, model.config, extra)
     atomic_write_json(reports / "finetune.json", report)
     atomic_write_text(reports / "finetune_history.csv", history_csv(res["history"]))
-    title = (f"fine-tune ({s.head} head, frozen convs): test {res['test_error_m'] * 100:.1f} cm, best baseline "
+    title = (f"fine-tune ({s.head} head{' + geodesic fields' if s.geodesic else ''}, frozen convs): test {res['test_error_m'] * 100:.1f} cm, best baseline "
              f"{best_baseline} {res['baselines'][best_baseline] * 100:.1f} cm")  # fmt: skip
     atomic_write_bytes(reports / "figures" / "finetune" / "learning_curve.png",
                        learning_curve_png(res["history"], res["best_epoch"], title))  # fmt: skip

@@ -36,3 +36,6 @@ head: dense                # dense | heatmap: the paper's dense layers (Bottlene
                            # points on the frozen convolutions' lattice (HeatmapNet; `-S finetune=heatmap` selects
                            # conf/finetune/heatmap.yaml, its settings). fc_hidden, dropout, output_offset: dense only
 heatmap_width: 32          # channels of the heatmap head's three convolutions (heatmap only)
+geodesic: false            # the heatmap head also sees the grid's geodesic fields (brrt.learning.geodesic: where the
+                           # short free paths from the start to the goal run; heatmap only; `-S finetune=geodesic`)
+geodesic_tau: 0.12         # m: the fields' length scale (two voxels; benchmarks/finetune_geodesic.py --tau)

@@ -179,3 +179,110 @@ def test_the_stage_with_the_heatmap_head_reports_it_and_writes_a_heatmap_checkpo
     assert pts.shape == (2, 3, 3) and np.all(np.isfinite(pts))
     with pytest.raises(ConfigError, match="frame"):
         run(stage_cfg(tmp_path, head="heatmap", frame="world", ablations=False), tmp_path)
+
+
+# ------------------------------------------------------------------------------------------------ geodesic fields
+def test_the_geodesic_lattice_is_the_fields_in_metres_warped_and_pooled_and_is_memoized(ds):
+    """The network computes the fields in the normalized frame (grid box [-1, 1]³, lengths / half extent): the same
+    lattice as the fields of the grid in metres (brrt.learning.geodesic, as benchmarks/finetune_geodesic.py makes
+    them), resampled along the problem frame and pooled; a problem asked again comes from the memo."""
+    from brrt.learning.geodesic import FIELDS, GeodesicFields, pool_to_lattice
+    from brrt.learning.heatmap import FIELD_MEMO
+    from brrt.learning.voxnet import problem_grid
+
+    h = ds.frame.half_extent
+    net = HeatmapNet(HeatmapNetConfig(geodesic=True, geodesic_tool_radius=0.05 / h, geodesic_tau=0.12 / h)).eval()
+    assert net.config.lattice_channels == 32 + len(FIELDS) and net.feat_mean.shape == (36,)
+    idx = np.arange(6)
+    grids = torch.from_numpy(ds.grids[ds.grid_index[idx]]).unsqueeze(1)
+    cond = torch.from_numpy(ds.inputs[idx]).float()
+    got = net.fields_of(grids, cond)
+    gf = GeodesicFields(np.asarray(SPEC.origin), SPEC.voxel_size, 0.05, 0.12)
+    sg = ds.starts_goals_m()
+    world = torch.from_numpy(np.stack([gf.fields(ds.grid(i), sg[i, 0], sg[i, 1]) for i in idx]))
+    want = pool_to_lattice(problem_grid(world, cond), 12)
+    assert got.shape == (6, 4, 12, 12, 12) and torch.allclose(got, want, atol=1e-5)
+    assert float(got[:, 0].max()) > 0.9  # the short paths pass through the lattice (through the wall's hole)
+    assert len(net._field_memo) == 6
+    again = net.fields_of(grids[2:4], cond[2:4])
+    assert len(net._field_memo) == 6 and torch.equal(again, got[2:4])
+    with torch.no_grad():  # the features: conv2's lattice, then the fields
+        feat = net.features_of(grids, cond)
+    assert feat.shape == (6, 36, 12, 12, 12) and torch.equal(feat[:, 32:], got)
+    assert FIELD_MEMO >= 4 * len(ds)  # a stage-sized fit's problems fit in the memo
+
+
+def test_geodesic_fine_tune_finds_the_hole_better_keeps_the_convolutions_frozen_and_round_trips(ds, tmp_path):
+    s = heatmap_settings(geodesic=True, epochs=25)
+    with pytest.raises(Exception, match="tool radius"):
+        finetune(ds, tiny_voxnet(), s)
+    vox = tiny_voxnet()
+    model, res = finetune(ds, vox, s, tool_radius=0.05)
+    _, plain = finetune(ds, tiny_voxnet(), dataclasses.replace(s, geodesic=False))
+    assert isinstance(model, HeatmapNet) and model.config.geodesic and res["feature_cache"]
+    h = ds.frame.half_extent
+    assert model.config.geodesic_tool_radius == pytest.approx(0.05 / h)
+    assert model.config.geodesic_tau == pytest.approx(0.12 / h)
+    assert all(torch.equal(a, b) for a, b in zip(model.features.state_dict().values(), vox.features.state_dict().values()))
+    assert model.feat_std.shape == (4 + 4,) and float(model.feat_std[4:].min()) > 1e-3  # the fields standardized too
+    # the hole is where the short paths run: the fields find it better than the tiny convolutions alone
+    assert res["test_error_m"] < 0.6 * plain["test_error_m"]
+    path = tmp_path / "m.pt"
+    extra = {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3, "finetune": fit_settings(s)}
+    save_checkpoint(path, model, model.config, extra)
+    loaded, config, got_extra = load_checkpoint(path)
+    assert config == model.config and got_extra["finetune"]["geodesic"] is True
+    p = load_predictor(path)
+    sp = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    i = int(sp.test[0])
+    got = p.predict(ds.grid(i), ds.starts_goals_m()[i, 0], ds.starts_goals_m()[i, 1])
+    assert np.allclose(got, ds.denormalize(predict_normalized(model, ds, [i])).reshape(3, 3), atol=1e-5)
+    # the ablations that train the convolutions run the fields once per problem (the memo), not once per batch
+    tuned = build_model("tune_all", vox, s, geodesic_n=(0.05 / h, 0.12 / h))
+    hist = fit(tuned, tensor_dataset(ds, sp.train), tensor_dataset(ds, sp.val), epochs=2, batch_size=16, threads=1)
+    assert not hist["cached"] and not torch.equal(tuned.features[0].weight, vox.features[0].weight)
+    assert tuned._geodesic.n_query == len(sp.train) + len(sp.val)
+
+
+def test_geodesic_settings_are_checked_recorded_with_the_heatmap_head_and_compose():
+    with pytest.raises(ConfigError, match="finetune.geodesic"):
+        FinetuneSettings(geodesic=True)  # the dense head
+    with pytest.raises(ConfigError, match="geodesic_tau"):
+        FinetuneSettings(head="heatmap", frame="problem", geodesic=True, geodesic_tau=0.0)
+    with pytest.raises(ConfigError, match="geodesic_tau"):
+        HeatmapNetConfig(geodesic=True, geodesic_tool_radius=0.05)
+    with pytest.raises(ConfigError, match="geodesic_tool_radius"):
+        HeatmapNetConfig(geodesic=True, geodesic_tool_radius=-1.0, geodesic_tau=0.1)
+    with pytest.raises(ConfigError, match="lattice"):
+        HeatmapNetConfig(backbone=VoxNetConfig(conv1_stride=1), geodesic=True, geodesic_tau=0.1)
+    # the dense head's record is unchanged by the fields' keys; the heatmap head records them
+    assert not {"geodesic", "geodesic_tau"} & set(fit_settings(FinetuneSettings(frame="problem")))
+    assert fit_settings(FinetuneSettings(head="heatmap", frame="problem"))["geodesic"] is False
+    base = yaml.safe_load((REPO / "conf" / "finetune" / "default.yaml").read_text())
+    heat = yaml.safe_load((REPO / "conf" / "finetune" / "heatmap.yaml").read_text())
+    geo = yaml.safe_load((REPO / "conf" / "finetune" / "geodesic.yaml").read_text())
+    assert geo.pop("defaults") == ["heatmap", "_self_"] and heat.pop("defaults") == ["default", "_self_"]
+    assert set(geo) <= set(base)
+    s = from_mapping(FinetuneSettings, {**base, **heat, **geo}, "finetune")
+    assert s.head == "heatmap" and s.geodesic and s.geodesic_tau == base["geodesic_tau"]
+    assert base["geodesic"] is False
+
+
+def test_the_stage_with_the_geodesic_fields_needs_the_tool_radius_and_records_it(ds, tmp_path):
+    from pipeline.finetune import run
+    from tests.learning.test_finetune import stage_cfg, write_stage_inputs
+
+    write_stage_inputs(tmp_path, ds, tiny_voxnet())
+    cfg = stage_cfg(tmp_path, head="heatmap", heatmap_width=8, mirror_augment=False, ablations=False, geodesic=True)
+    cfg["finetune"]["epochs"] = 4
+    with pytest.raises(ConfigError, match="robot.tool_radius"):
+        run(cfg, tmp_path)
+    report = run({**cfg, "robot": {"tool_radius": 0.05}}, tmp_path)
+    assert report["head"] == "heatmap" and report["geodesic"] == {"tool_radius_m": 0.05, "tau_m": 0.12}
+    path = tmp_path / "data" / "finetune" / "model.pt"
+    model, config, extra = load_checkpoint(path)
+    assert config.geodesic and extra["geodesic"]["tool_radius_m"] == 0.05 and extra["finetune"]["geodesic"] is True
+    p = load_predictor(path)
+    sg = ds.starts_goals_m()[:2]
+    pts = p.predict_batch(ds.grids[ds.grid_index[:2]], sg[:, 0], sg[:, 1])
+    assert pts.shape == (2, 3, 3) and np.all(np.isfinite(pts))

@@ -20,7 +20,9 @@ The procedure (:func:`finetune`):
 
 ``head`` "heatmap" replaces step 2's dense layers by :class:`~brrt.learning.heatmap.HeatmapNet`'s localizing
 head (same inputs, outputs, frozen convolutions, loss and procedure; its cached features are conv2's lattice
-before the pool).
+before the pool). With ``geodesic`` that lattice also holds the grid's geodesic fields
+(:mod:`brrt.learning.geodesic`; ``geodesic_tau`` their length scale and the robot's tool radius, both in metres,
+which :func:`finetune` converts to the normalized frame of the label dataset).
 
 Ablations (:func:`run_ablations`): ``scratch`` (random convolutions, all layers trained), ``frozen`` (the paper)
 and ``tune_all`` (pretrained, then every layer trained), each on the whole training pool and on a subset of
@@ -121,6 +123,8 @@ class FinetuneSettings:
     frame: str = "world"
     head: str = "dense"
     heatmap_width: int = 32
+    geodesic: bool = False
+    geodesic_tau: float = 0.12
 
     def __post_init__(self) -> None:
         if self.frame not in ("world", "problem"):
@@ -130,6 +134,11 @@ class FinetuneSettings:
         if self.head == "heatmap" and self.frame != "problem":
             raise ConfigError(f"config key 'finetune.head' heatmap needs 'finetune.frame' problem, got {self.frame!r} "
                               "(conf/finetune/heatmap.yaml sets both)")  # fmt: skip
+        if self.geodesic and self.head != "heatmap":
+            raise ConfigError(f"config key 'finetune.geodesic' needs 'finetune.head' heatmap, got {self.head!r} "
+                              "(conf/finetune/geodesic.yaml sets both)")  # fmt: skip
+        if not (isinstance(self.geodesic_tau, (int, float)) and math.isfinite(self.geodesic_tau) and self.geodesic_tau > 0):
+            raise ConfigError(f"config key 'finetune.geodesic_tau' must be a positive length in m, got {self.geodesic_tau!r}")
         if self.output_offset not in ("none", "segment"):
             raise ConfigError(f"config key 'finetune.output_offset': 'none' or 'segment', got {self.output_offset!r}")
         for name in ("epochs", "patience", "batch_size", "fc_hidden", "threads", "ablation_epochs",
@@ -258,20 +267,26 @@ def reverse_problems(td: TensorDataset) -> TensorDataset:
 
 # ------------------------------------------------------------------------------------------------ model
 def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_outputs: int = 9,
-                backbone: Optional[VoxNetConfig] = None, seed: int = 0) -> BottleneckModel:  # fmt: skip
+                backbone: Optional[VoxNetConfig] = None, seed: int = 0,
+                geodesic_n: Optional[tuple[float, float]] = None) -> BottleneckModel:  # fmt: skip
     """The network of ``s.head`` for an ablation ``mode`` ("scratch", "frozen", "tune_all"); new layers seeded.
 
     ``head`` "dense" is a BottleneckNet, "heatmap" a :class:`~brrt.learning.heatmap.HeatmapNet`. ``frozen``
     and ``tune_all`` copy ``voxnet``'s convolutions; ``scratch`` initialises them at random (its ``backbone``
-    config is ``voxnet.config`` when given, else ``backbone`` or VoxNet's defaults).
+    config is ``voxnet.config`` when given, else ``backbone`` or VoxNet's defaults). With ``s.geodesic``,
+    ``geodesic_n`` is the tool radius and the fields' length scale in the normalized frame
+    (:func:`geodesic_units`).
     """
     if mode not in MODES:
         raise BrrtInputError(f"finetune mode {mode!r}: expected one of {', '.join(MODES)}")
+    if s.geodesic and geodesic_n is None:
+        raise BrrtInputError("finetune: the geodesic fields need the robot's tool radius (finetune(..., tool_radius=m))")
     bb = voxnet.config if voxnet is not None else (backbone or VoxNetConfig())
     cls: type[BottleneckNet] | type[HeatmapNet]
     if s.head == "heatmap":
         cls, cfg = HeatmapNet, HeatmapNetConfig(backbone=bb, cond_dim=6, n_outputs=int(n_outputs), width=s.heatmap_width,
-                                                freeze_features=(mode == "frozen"), feature_norm=bool(s.feature_norm))  # fmt: skip
+                                                freeze_features=(mode == "frozen"), feature_norm=bool(s.feature_norm),
+                                                **_geodesic_config(s, geodesic_n))  # fmt: skip
     else:
         cls, cfg = BottleneckNet, BottleneckNetConfig(
             backbone=bb,
@@ -288,6 +303,20 @@ def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_o
         return cls.from_voxnet(voxnet, cfg)
 
 
+def geodesic_units(ds: LabelDataset, tool_radius_m: float, tau_m: float) -> tuple[float, float]:
+    """The tool radius and the fields' length scale (m) in ``ds``'s normalized frame (divided by its half extent)."""
+    if not (math.isfinite(tool_radius_m) and tool_radius_m >= 0):
+        raise BrrtInputError(f"finetune: the tool radius must be a finite length >= 0 m, got {tool_radius_m!r}")
+    h = ds.frame.half_extent
+    return float(tool_radius_m) / h, float(tau_m) / h
+
+
+def _geodesic_config(s: FinetuneSettings, geodesic_n: Optional[tuple[float, float]]) -> dict[str, Any]:
+    if not s.geodesic or geodesic_n is None:
+        return {}
+    return {"geodesic": True, "geodesic_tool_radius": float(geodesic_n[0]), "geodesic_tau": float(geodesic_n[1])}
+
+
 def _frozen(model: BottleneckModel) -> bool:
     return not any(p.requires_grad for p in model.features.parameters())
 
@@ -301,7 +330,7 @@ def _features_of(model: BottleneckModel, grids: torch.Tensor, cond: torch.Tensor
     if out:
         return torch.cat(out)
     b = model.config.backbone
-    shape = (b.conv2_filters, *lattice_size(b)) if isinstance(model, HeatmapNet) else (b.feature_dim,)
+    shape = (model.config.lattice_channels, *lattice_size(b)) if isinstance(model, HeatmapNet) else (b.feature_dim,)
     return torch.zeros(0, *shape, device=device)
 
 
@@ -468,8 +497,15 @@ def _baselines(ds: LabelDataset, train_idx: np.ndarray, idx: np.ndarray, eval_ds
 
 def _train_one(mode: str, ds: LabelDataset, voxnet: Optional[VoxNet], s: FinetuneSettings, split: SceneSplit,
                epochs: int, patience: int, backbone: Optional[VoxNetConfig] = None,
-               progress: Optional[bool] = None) -> tuple[BottleneckModel, dict[str, Any]]:  # fmt: skip
-    model = build_model(mode, voxnet, s, n_outputs=int(ds.targets.shape[1]), backbone=backbone, seed=s.seed)
+               progress: Optional[bool] = None, tool_radius: Optional[float] = None
+               ) -> tuple[BottleneckModel, dict[str, Any]]:  # fmt: skip
+    geo = None
+    if s.geodesic:
+        if tool_radius is None:
+            raise BrrtInputError("finetune.geodesic: the fields need the robot's tool radius (robot.tool_radius)")
+        geo = geodesic_units(ds, float(tool_radius), s.geodesic_tau)
+    model = build_model(mode, voxnet, s, n_outputs=int(ds.targets.shape[1]), backbone=backbone, seed=s.seed,
+                        geodesic_n=geo)  # fmt: skip
     hist = fit(
         model, tensor_dataset(ds, split.train, mirror=s.mirror_augment, reverse=s.reverse_augment),
         tensor_dataset(ds, split.val),
@@ -491,8 +527,11 @@ def finetune(
     mode: str = "frozen",
     backbone: Optional[VoxNetConfig] = None,
     progress: Optional[bool] = None,
+    tool_radius: Optional[float] = None,
 ) -> tuple[BottleneckModel, dict[str, Any]]:
     """The main fine-tune (``mode`` "frozen": the paper) on ``ds`` (the label dataset's training split).
+
+    ``tool_radius`` (m, the robot's): needed by the geodesic fields (``s.geodesic``), unused otherwise.
 
     Returns the trained network and a result dict: ``test_error_m``, ``errors_by_split`` (train / val / test:
     ``n``, ``error_m``, ``segment_even_m``, ``ratio``, the trained network in eval mode), ``baselines``
@@ -501,7 +540,7 @@ def finetune(
     ``split_indices`` and, with ``eval_ds``, ``eval`` (its error, baselines and size).
     """
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
-    model, hist = _train_one(mode, ds, voxnet, s, split, s.epochs, s.patience, backbone, progress)
+    model, hist = _train_one(mode, ds, voxnet, s, split, s.epochs, s.patience, backbone, progress, tool_radius)
     # the same matched error on every split, each against segment_even on its own problems: how far the fit's
     # training error lies below its validation and test errors (over-fitting, or a head that cannot fit at all)
     baselines = _baselines(ds, split.train, split.test)
@@ -553,6 +592,7 @@ def run_ablations(
     main: Optional[dict[str, Any]] = None,
     modes: Sequence[str] = MODES,
     progress: Optional[bool] = None,
+    tool_radius: Optional[float] = None,
 ) -> dict[str, dict[str, Any]]:
     """Every ``mode`` on the whole training pool (``<mode>_full``) and on ``small_n`` problems (``<mode>_<n>``).
 
@@ -586,7 +626,7 @@ def run_ablations(
                 t0 = time.perf_counter()
                 # frozen runs are cheap (cached features): the main run's budget; the others train every conv
                 cap, pat = (s.epochs, s.patience) if mode == "frozen" else (s.ablation_epochs, s.ablation_patience)
-                model, h = _train_one(mode, ds, voxnet, s, sp, cap, pat, progress=progress)
+                model, h = _train_one(mode, ds, voxnet, s, sp, cap, pat, progress=progress, tool_radius=tool_radius)
                 h["train_time_s"] = time.perf_counter() - t0
                 trainable = model.param_count(trainable_only=True)
             out[name] = {
@@ -614,7 +654,8 @@ def settings_dict(s: FinetuneSettings) -> dict[str, Any]:
 
 ABLATION_KEYS = ("ablations", "ablation_epochs", "ablation_patience", "ablation_mirror_augment",
                  "ablation_reverse_augment", "small_n")
-HEAD_KEYS = {"dense": ("fc_hidden", "dropout", "output_offset"), "heatmap": ("head", "heatmap_width")}
+HEAD_KEYS = {"dense": ("fc_hidden", "dropout", "output_offset"),
+             "heatmap": ("head", "heatmap_width", "geodesic", "geodesic_tau")}
 """The settings only one head uses; ``head`` itself is recorded for the heatmap head only (see fit_settings)."""
 
 

@@ -1,7 +1,8 @@
 """Geodesic fields of a sensed occupancy grid: where the short free paths from a start to a goal run.
 
-The fields are inputs for a network that predicts bottleneck points (``benchmarks/finetune_geodesic.py`` studies
-them as extra channels of the heatmap head; no stage uses them yet). For one problem, on the grid's own voxels:
+The fields are inputs for a network that predicts bottleneck points: extra lattice channels of the heatmap head
+(:class:`brrt.learning.heatmap.HeatmapNet` with ``geodesic``, the ``finetune`` stage's ``-S finetune=geodesic``;
+``benchmarks/finetune_geodesic.py`` studies them). For one problem, on the grid's own voxels:
 
 * ``through``: exp(-excess / tau), where excess = d_s(x) + d_g(x) - d(s, g) is how much longer than the shortest
   free path from the start to the goal the shortest one through voxel x is; 0 where no free path passes;

@@ -12,21 +12,32 @@ heatmap-weighted mean of the cell centres (soft-argmax) give each point in the p
 the grid's normalized frame. So the network answers *where* in the grid, which dense layers on pooled features
 answer poorly (``benchmarks/finetune_heatmap.py`` and ``finetune_combined.py`` measure both heads).
 
-It is the ``finetune`` stage's ``head: heatmap`` (``conf/finetune/heatmap.yaml``); the default, and the paper's
-architecture, is ``head: dense`` (:class:`~brrt.learning.voxnet.BottleneckNet`). Both load with
+With ``geodesic`` the lattice gains four more channels that say where the grid's short free paths from the start
+to the goal run (:mod:`brrt.learning.geodesic`'s fields: computed from the sensed grid, the start and the goal in
+the grid's own frame, resampled along the problem frame like the grid, averaged over each cell; no parameters, so
+they are part of the frozen features the fine-tune caches). ``benchmarks/finetune_geodesic.py`` measured them.
+
+It is the ``finetune`` stage's ``head: heatmap`` (``conf/finetune/heatmap.yaml``; with the fields
+``conf/finetune/geodesic.yaml``); the default, and the paper's architecture, is ``head: dense``
+(:class:`~brrt.learning.voxnet.BottleneckNet`). Both load with
 :func:`~brrt.learning.checkpoint.load_checkpoint` and serve :class:`~brrt.learning.predict.Predictor`,
 ``brrt predict`` and ``brrt plan --model``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import hashlib
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
 from typing import Union
 
+import numpy as np
 import torch
 from torch import nn
 
 from brrt.errors import ConfigError
+from brrt.learning.geodesic import FIELDS, GeodesicFields, pool_to_lattice
 from brrt.learning.voxnet import (
     BottleneckNet,
     VoxNet,
@@ -43,6 +54,10 @@ __all__ = ["HeatmapNetConfig", "HeatmapNet", "HeatmapHead", "BottleneckModel", "
 
 N_GEOMETRY = 5
 """Geometry channels beside the features: x, y, z of the cell, distance to the start-goal segment, position along it."""
+
+FIELD_MEMO = 8192
+"""Problems whose lattice fields a :class:`HeatmapNet` keeps (about 27 kB each for 12³ cells): fits that run the
+convolutions every batch (the ablations that train them) compute each problem's fields once."""
 
 
 def lattice_size(config: VoxNetConfig) -> tuple[int, int, int]:
@@ -105,6 +120,11 @@ class HeatmapNetConfig:
     channels of the head's three convolutions. ``n_outputs`` = 3 per point. ``frame`` is always "problem" (the
     heatmaps are laid over the problem-frame lattice); it is recorded so that code reading a bottleneck model's
     ``config.frame`` sees what this one does.
+
+    ``geodesic``: also the four geodesic fields (:data:`brrt.learning.geodesic.FIELDS`) as lattice channels.
+    ``geodesic_tool_radius`` (free voxels lie farther than it from every occupied one) and ``geodesic_tau`` (the
+    fields' length scale) are in the normalized frame's units, where the grid box is [-1, 1]³: metres divided by
+    the label frame's ``half_extent`` (the fine-tune converts them).
     """
 
     backbone: VoxNetConfig = field(default_factory=VoxNetConfig)
@@ -114,8 +134,17 @@ class HeatmapNetConfig:
     freeze_features: bool = True
     feature_norm: bool = True
     frame: str = "problem"
+    geodesic: bool = False
+    geodesic_tool_radius: float = 0.0
+    geodesic_tau: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.geodesic:
+            r, tau = self.geodesic_tool_radius, self.geodesic_tau
+            if not (isinstance(r, (int, float)) and math.isfinite(r) and r >= 0):
+                raise ConfigError(f"HeatmapNetConfig.geodesic_tool_radius: a finite number >= 0, got {r!r}")
+            if not (isinstance(tau, (int, float)) and math.isfinite(tau) and tau > 0):
+                raise ConfigError(f"HeatmapNetConfig.geodesic_tau: a positive number (normalized units), got {tau!r}")
         if not isinstance(self.backbone, VoxNetConfig):
             raise ConfigError(f"HeatmapNetConfig.backbone: expected a VoxNetConfig, got {self.backbone!r}")
         if self.frame != "problem":
@@ -132,6 +161,15 @@ class HeatmapNetConfig:
             raise ConfigError(f"HeatmapNetConfig: the problem frame needs a cubic grid, got {self.backbone.in_shape}")
         if min(lattice_size(self.backbone)) < 1:
             raise ConfigError(f"HeatmapNetConfig: the grid {self.backbone.in_shape} is too small for the convolutions")
+        b = self.backbone
+        if self.geodesic and (b.conv1_kernel, b.conv1_stride, b.conv2_kernel) != (5, 2, 3):
+            raise ConfigError("HeatmapNetConfig.geodesic: the fields are pooled onto VoxNet's lattice (conv1 5³ stride 2, "
+                              f"conv2 3³), not conv1 {b.conv1_kernel}³ stride {b.conv1_stride}, conv2 {b.conv2_kernel}³")
+
+    @property
+    def lattice_channels(self) -> int:
+        """Channels of the lattice the head sees: conv2's filters, and the fields with ``geodesic``."""
+        return self.backbone.conv2_filters + (len(FIELDS) if self.geodesic else 0)
 
 
 class HeatmapNet(nn.Module):
@@ -139,7 +177,8 @@ class HeatmapNet(nn.Module):
 
     features (VoxNet's convolutions up to conv2's activation, frozen when ``config.freeze_features``; the pool
     and the dropout after it are kept but unused, so the pretrained weights load as they are) on the grid in the
-    problem frame -> per-channel standardization -> concat(geometry) -> Conv3d(3³) -> ReLU -> Conv3d(3³, dilation
+    problem frame [-> concat(the geodesic fields on the same lattice), with ``config.geodesic``] -> per-channel
+    standardization -> concat(geometry) -> Conv3d(3³) -> ReLU -> Conv3d(3³, dilation
     2) -> ReLU -> Conv3d(3³, dilation 4) -> ReLU -> Conv3d(1³, k) -> softmax over the cells -> soft-argmax ->
     rotated back. ``features_of`` and ``head`` split the forward pass like BottleneckNet's (the fine-tune caches
     the frozen part).
@@ -155,11 +194,13 @@ class HeatmapNet(nn.Module):
         n = lattice_size(b)[0]
         u = cell_centres(n, b.in_shape[0], b.conv1_kernel, b.conv1_stride, b.conv2_kernel)
         coords = torch.stack(torch.meshgrid(u, u, u, indexing="ij"))
-        self.heatmaps = HeatmapHead(b.conv2_filters, coords, c.n_outputs // 3, c.width)
+        self.heatmaps = HeatmapHead(c.lattice_channels, coords, c.n_outputs // 3, c.width)
         if c.feature_norm:  # fixed per-channel standardization of the lattice (training-set statistics)
-            self.register_buffer("feat_mean", torch.zeros(b.conv2_filters))
-            self.register_buffer("feat_std", torch.ones(b.conv2_filters))
+            self.register_buffer("feat_mean", torch.zeros(c.lattice_channels))
+            self.register_buffer("feat_std", torch.ones(c.lattice_channels))
         self.set_features_frozen(c.freeze_features)
+        self._geodesic: GeodesicFields | None = None
+        self._field_memo: OrderedDict[bytes, torch.Tensor] = OrderedDict()
 
     # -------------------------------------------------------------------------------------------- features
     @staticmethod
@@ -188,7 +229,48 @@ class HeatmapNet(nn.Module):
         """conv2's activations before the pool, ``(B, C, n, n, n)``, of a batch of problems."""
         layers = self.features[: self.n_feature_layers]
         layers.training = self.features.training  # a slice is a new Sequential: give it the features' mode
-        return _run_features(layers, self.warp(grid, cond, frame)).contiguous()
+        lat = _run_features(layers, self.warp(grid, cond, frame)).contiguous()
+        if self.config.geodesic:
+            lat = torch.cat([lat, self.fields_of(grid, cond, frame).to(lat)], 1)
+        return lat
+
+    def geodesic_fields(self, n: int) -> GeodesicFields:
+        """The fields' computer for an ``n``³ grid in the normalized frame (origin -1, voxels 2 / n wide)."""
+        if not self.config.geodesic:
+            raise ConfigError("HeatmapNet.geodesic_fields: the config has geodesic False")
+        gf = self._geodesic
+        if gf is None or not math.isclose(gf.voxel, 2.0 / n):
+            gf = GeodesicFields(np.full(3, -1.0), 2.0 / n, float(self.config.geodesic_tool_radius),
+                                float(self.config.geodesic_tau))  # fmt: skip
+            self._geodesic = gf
+        return gf
+
+    @torch.no_grad()
+    def fields_of(self, grid: torch.Tensor, cond: torch.Tensor,
+                  frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # fmt: skip
+        """The geodesic fields of a batch of problems on the lattice, ``(B, 4, n, n, n)`` float32 on ``grid``'s
+        device: computed on each world grid (:class:`~brrt.learning.geodesic.GeodesicFields`, in the normalized
+        frame), resampled along the problem frame (:func:`~brrt.learning.voxnet.problem_grid`) and averaged over
+        each cell (:func:`~brrt.learning.geodesic.pool_to_lattice`). A problem asked again (same grid, start and
+        goal) is served from a memo of the last :data:`FIELD_MEMO` problems."""
+        m = lattice_size(self.config.backbone)[0]
+        g = grid.detach().to("cpu", torch.float32).numpy()[:, 0]
+        c = cond.detach().to("cpu", torch.float32)
+        origin, rot = problem_frame(c) if frame is None else (frame[0].detach().to("cpu", torch.float32),
+                                                              frame[1].detach().to("cpu", torch.float32))  # fmt: skip
+        keys = [hashlib.blake2b(g[i].tobytes() + c[i].numpy().tobytes(), digest_size=16).digest() for i in range(len(g))]
+        todo = [i for i, k in enumerate(keys) if k not in self._field_memo]
+        if todo:
+            gf = self.geodesic_fields(g.shape[-1])
+            cn = c.numpy().astype(np.float64)
+            w = torch.from_numpy(np.stack([gf.fields(g[i], cn[i, :3], cn[i, 3:]) for i in todo]))
+            idx = torch.as_tensor(todo)
+            lat = pool_to_lattice(problem_grid(w, c[idx], (origin[idx], rot[idx])), m)
+            for j, i in enumerate(todo):
+                self._field_memo[keys[i]] = lat[j].clone()
+            while len(self._field_memo) > FIELD_MEMO:
+                self._field_memo.popitem(last=False)
+        return torch.stack([self._field_memo[k] for k in keys]).to(grid.device)
 
     def set_features_frozen(self, frozen: bool) -> None:
         """Switch ``requires_grad`` of the convolutional features (the optimizer must be built after this)."""
@@ -223,9 +305,7 @@ class HeatmapNet(nn.Module):
     def from_voxnet(cls, voxnet: VoxNet, config: HeatmapNetConfig | None = None) -> "HeatmapNet":
         """A HeatmapNet whose features are a copy of ``voxnet``'s (its config becomes the backbone)."""
         base = config if config is not None else HeatmapNetConfig()
-        net = cls(HeatmapNetConfig(backbone=voxnet.config, cond_dim=base.cond_dim, n_outputs=base.n_outputs,
-                                   width=base.width, freeze_features=base.freeze_features,
-                                   feature_norm=base.feature_norm))  # fmt: skip
+        net = cls(replace(base, backbone=voxnet.config))
         net.features.load_state_dict(voxnet.features.state_dict())
         return net
 

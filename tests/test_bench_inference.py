@@ -1,0 +1,25 @@
+"""benchmarks/bench_inference.py: times new queries, so a network with the geodesic fields computes them every time."""
+
+from __future__ import annotations
+
+import json
+
+
+def test_bench_times_new_queries_and_records_the_head(benchmark_module, tmp_path, monkeypatch):
+    bench = benchmark_module("bench_inference")
+    from brrt.learning.geodesic import GeodesicFields
+
+    calls = []
+    fields = GeodesicFields.fields
+    monkeypatch.setattr(GeodesicFields, "fields", lambda self, *a: calls.append(1) or fields(self, *a))
+    out = tmp_path / "bench.json"
+    rep = bench.main(["--model", str(tmp_path / "none.pt"), "--head", "geodesic", "--threads", "1,2", "--repeats", "3",
+                      "--out", str(out)])  # fmt: skip
+    assert json.loads(out.read_text()) == json.loads(json.dumps(rep))
+    assert rep["head"] == "heatmap" and rep["geodesic"] is True and rep["repeats"] == 3
+    assert rep["median_ms"] > 0 and [r["threads"] for r in rep["runs"]] == [1, 2]
+    # warm-up and timed queries of both runs: every one new, none from the network's memo of problems seen
+    assert len(calls) == 2 * (20 + 3)
+    dense = bench.main(["--model", str(tmp_path / "none.pt"), "--threads", "1", "--repeats", "2",
+                        "--out", str(tmp_path / "d.json")])  # fmt: skip
+    assert dense["head"] == "dense" and dense["geodesic"] is False
