@@ -30,7 +30,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
+ROOT = Path(__file__).resolve().parents[1]
 TARGET_MS = 5.0
 
 
@@ -39,6 +41,7 @@ def _predictor(model: Path | None, head: str = "dense"):
 
     from brrt.geometry.voxel_grid import GridSpec
     from brrt.labelling.dataset import LabelFrame
+    from brrt.learning.finetune import geodesic_units
     from brrt.learning.heatmap import HeatmapNet, HeatmapNetConfig
     from brrt.learning.predict import Predictor, load_predictor
     from brrt.learning.voxnet import BottleneckNet
@@ -49,8 +52,9 @@ def _predictor(model: Path | None, head: str = "dense"):
     spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
     frame = LabelFrame.from_grid_spec(spec)
     if head == "geodesic":  # the stage's tool radius and tau (m) in the normalized frame
-        net = HeatmapNet(HeatmapNetConfig(geodesic=True, geodesic_tool_radius=0.05 / frame.half_extent,
-                                          geodesic_tau=0.12 / frame.half_extent)).eval()  # fmt: skip
+        params = yaml.safe_load((ROOT / "params.yaml").read_text())
+        r, tau = geodesic_units(frame, float(params["robot"]["tool_radius"]), float(params["finetune"]["geodesic_tau"]))
+        net = HeatmapNet(HeatmapNetConfig(geodesic=True, geodesic_tool_radius=r, geodesic_tau=tau)).eval()
     else:
         net = (HeatmapNet() if head == "heatmap" else BottleneckNet()).eval()
     name = type(net).__name__

@@ -56,10 +56,9 @@ def shortest_path(free: np.ndarray, graph: Any, origin: np.ndarray, voxel: float
     nearest free voxels); ``(segment start-goal, False)`` when no free path joins them."""
     from scipy.sparse.csgraph import dijkstra
 
-    fi = np.argwhere(free)
-    if len(fi) == 0:
+    if not free.any():
         return np.stack([start, goal]), False
-    s, g = nearest_free(fi, free.shape, origin, voxel, (start, goal))
+    s, g = nearest_free(free, origin, voxel, (start, goal))
     dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):
         return np.stack([start, goal]), False

@@ -137,8 +137,10 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         "head": s.head,
         "n_labels": ds.n_labels,
     }
-    if s.geodesic:
-        report["geodesic"] = {"tool_radius_m": tool_radius, "tau_m": s.geodesic_tau}
+    # the fields' lengths in metres (the model's config holds them in normalized units)
+    geodesic = {"tool_radius_m": tool_radius, "tau_m": s.geodesic_tau} if s.geodesic else None
+    if geodesic:
+        report["geodesic"] = geodesic
     if "eval" in res:
         report["eval_split"] = res["eval"]
     extra = {
@@ -152,13 +154,14 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         "baselines": res["baselines"],
         "labels_settings_key": ds.meta.get("settings_key"),
     }
-    if s.geodesic:  # the model's config holds them in normalized units; here in metres
-        extra["geodesic"] = {"tool_radius_m": tool_radius, "tau_m": s.geodesic_tau}
+    if geodesic:
+        extra["geodesic"] = geodesic
     with atomic_directory(data / "finetune") as tmp:
         save_checkpoint(tmp / "model.pt", model, model.config, extra)
     atomic_write_json(reports / "finetune.json", report)
     atomic_write_text(reports / "finetune_history.csv", history_csv(res["history"]))
-    title = (f"fine-tune ({s.head} head{' + geodesic fields' if s.geodesic else ''}, frozen convs): test {res['test_error_m'] * 100:.1f} cm, best baseline "
+    head = f"{s.head} head{' + geodesic fields' if s.geodesic else ''}"
+    title = (f"fine-tune ({head}, frozen convs): test {res['test_error_m'] * 100:.1f} cm, best baseline "
              f"{best_baseline} {res['baselines'][best_baseline] * 100:.1f} cm")  # fmt: skip
     atomic_write_bytes(reports / "figures" / "finetune" / "learning_curve.png",
                        learning_curve_png(res["history"], res["best_epoch"], title))  # fmt: skip

@@ -91,11 +91,45 @@ def test_graph_links_26_neighbours_with_their_distances():
 def test_nearest_free_picks_the_closest_free_centre():
     free = np.zeros((4, 4, 4), bool)
     free[0, 0, 0] = free[3, 3, 3] = True
-    fi = np.argwhere(free)
-    ends = nearest_free(fi, free.shape, np.zeros(3), 0.1, [np.array([0.01, 0.0, 0.0]), np.array([0.39, 0.4, 0.3])])
+    ends = nearest_free(free, np.zeros(3), 0.1, [np.array([0.01, 0.0, 0.0]), np.array([0.39, 0.4, 0.3])])
     assert ends == [0, int(np.ravel_multi_index((3, 3, 3), free.shape))]
     with pytest.raises(ValueError, match="no free voxel"):
-        nearest_free(fi[:0], free.shape, np.zeros(3), 0.1, [np.zeros(3)])
+        nearest_free(np.zeros((4, 4, 4), bool), np.zeros(3), 0.1, [np.zeros(3)])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_nearest_free_equals_comparing_every_free_voxel(seed):
+    """The box search gives what the scan over all free voxels gives, for points inside, in obstacles and outside
+    the grid, and picks the first in C order on an exact tie."""
+    rng = np.random.default_rng(seed)
+    free = _clutter(seed)
+    free[: 8 + seed, :, :] = False  # a large blocked slab: points there search far
+    origin, voxel = np.array([-0.3, 0.2, -0.1]), 0.06
+    fi = np.argwhere(free)
+    centres = origin + (fi + 0.5) * voxel
+    lo, hi = origin - 0.3, origin + np.array(free.shape) * voxel + 0.3
+    points = list(rng.uniform(lo, hi, size=(60, 3))) + [origin + (np.array([3, 4, 5]) + 1.0) * voxel]
+    expect = [int(np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - p, axis=1))]), free.shape))
+              for p in points]  # fmt: skip
+    assert nearest_free(free, origin, voxel, points) == expect
+    tie = np.zeros((3, 3, 3), bool)
+    tie[0, 0, 0] = tie[2, 0, 0] = True  # the point lies halfway between two free centres
+    assert nearest_free(tie, np.zeros(3), 1.0, [np.array([1.5, 0.5, 0.5])]) == [0]
+
+
+@needs_core
+def test_compiled_distance_transform_equals_scipys():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(3)
+    for shape in [(20, 18, 16), (1, 7, 3), (32, 32, 32)]:
+        occ = rng.random(shape) < 0.05
+        occ.flat[rng.integers(occ.size)] = True
+        out = np.empty(shape)
+        geodesic._geodesiccore.edt(occ.view(np.uint8), *shape, out)
+        assert np.array_equal(out, ndimage.distance_transform_edt(~occ))
+    with pytest.raises(ValueError, match="no non-zero voxel"):
+        geodesic._geodesiccore.edt(np.zeros(8, np.uint8), 2, 2, 2, np.empty(8))
 
 
 def test_bad_input_is_refused():

@@ -241,7 +241,7 @@ def test_geodesic_fine_tune_finds_the_hole_better_keeps_the_convolutions_frozen_
     tuned = build_model("tune_all", vox, s, geodesic_n=(0.05 / h, 0.12 / h))
     hist = fit(tuned, tensor_dataset(ds, sp.train), tensor_dataset(ds, sp.val), epochs=2, batch_size=16, threads=1)
     assert not hist["cached"] and not torch.equal(tuned.features[0].weight, vox.features[0].weight)
-    assert tuned._geodesic.n_query == len(sp.train) + len(sp.val)
+    assert tuned.geodesic_fields.n_query == len(sp.train) + len(sp.val)
 
 
 def test_geodesic_settings_are_checked_recorded_with_the_heatmap_head_and_compose():

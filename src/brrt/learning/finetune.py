@@ -53,7 +53,7 @@ from torch.utils.data import TensorDataset
 from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
-from brrt.labelling.dataset import LabelDataset
+from brrt.labelling.dataset import LabelDataset, LabelFrame
 from brrt.learning.metrics import baseline_errors, matched_error
 from brrt.learning.train import deterministic, resolve_device
 from brrt.learning.heatmap import BottleneckModel, HeatmapNet, HeatmapNetConfig, lattice_size
@@ -279,14 +279,18 @@ def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_o
     """
     if mode not in MODES:
         raise BrrtInputError(f"finetune mode {mode!r}: expected one of {', '.join(MODES)}")
-    if s.geodesic and geodesic_n is None:
-        raise BrrtInputError("finetune: the geodesic fields need the robot's tool radius (finetune(..., tool_radius=m))")
+    geo: dict[str, Any] = {}
+    if s.geodesic:
+        if geodesic_n is None:
+            raise BrrtInputError("finetune: the geodesic fields need the robot's tool radius "
+                                 "(geodesic_units; finetune(..., tool_radius=m))")  # fmt: skip
+        geo = {"geodesic": True, "geodesic_tool_radius": float(geodesic_n[0]), "geodesic_tau": float(geodesic_n[1])}
     bb = voxnet.config if voxnet is not None else (backbone or VoxNetConfig())
     cls: type[BottleneckNet] | type[HeatmapNet]
     if s.head == "heatmap":
         cls, cfg = HeatmapNet, HeatmapNetConfig(backbone=bb, cond_dim=6, n_outputs=int(n_outputs), width=s.heatmap_width,
                                                 freeze_features=(mode == "frozen"), feature_norm=bool(s.feature_norm),
-                                                **_geodesic_config(s, geodesic_n))  # fmt: skip
+                                                **geo)  # fmt: skip
     else:
         cls, cfg = BottleneckNet, BottleneckNetConfig(
             backbone=bb,
@@ -303,18 +307,14 @@ def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_o
         return cls.from_voxnet(voxnet, cfg)
 
 
-def geodesic_units(ds: LabelDataset, tool_radius_m: float, tau_m: float) -> tuple[float, float]:
-    """The tool radius and the fields' length scale (m) in ``ds``'s normalized frame (divided by its half extent)."""
+def geodesic_units(frame: LabelFrame, tool_radius_m: Optional[float], tau_m: float) -> tuple[float, float]:
+    """The tool radius and the fields' length scale (m) in the normalized ``frame`` (divided by its half extent)."""
+    if tool_radius_m is None:
+        raise BrrtInputError("finetune.geodesic: the fields need the robot's tool radius (robot.tool_radius)")
     if not (math.isfinite(tool_radius_m) and tool_radius_m >= 0):
         raise BrrtInputError(f"finetune: the tool radius must be a finite length >= 0 m, got {tool_radius_m!r}")
-    h = ds.frame.half_extent
+    h = frame.half_extent
     return float(tool_radius_m) / h, float(tau_m) / h
-
-
-def _geodesic_config(s: FinetuneSettings, geodesic_n: Optional[tuple[float, float]]) -> dict[str, Any]:
-    if not s.geodesic or geodesic_n is None:
-        return {}
-    return {"geodesic": True, "geodesic_tool_radius": float(geodesic_n[0]), "geodesic_tau": float(geodesic_n[1])}
 
 
 def _frozen(model: BottleneckModel) -> bool:
@@ -499,11 +499,7 @@ def _train_one(mode: str, ds: LabelDataset, voxnet: Optional[VoxNet], s: Finetun
                epochs: int, patience: int, backbone: Optional[VoxNetConfig] = None,
                progress: Optional[bool] = None, tool_radius: Optional[float] = None
                ) -> tuple[BottleneckModel, dict[str, Any]]:  # fmt: skip
-    geo = None
-    if s.geodesic:
-        if tool_radius is None:
-            raise BrrtInputError("finetune.geodesic: the fields need the robot's tool radius (robot.tool_radius)")
-        geo = geodesic_units(ds, float(tool_radius), s.geodesic_tau)
+    geo = geodesic_units(ds.frame, tool_radius, s.geodesic_tau) if s.geodesic else None
     model = build_model(mode, voxnet, s, n_outputs=int(ds.targets.shape[1]), backbone=backbone, seed=s.seed,
                         geodesic_n=geo)  # fmt: skip
     hist = fit(

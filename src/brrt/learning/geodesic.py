@@ -92,15 +92,37 @@ def geodesic_distances(free: np.ndarray, voxel: float, sources: Sequence[int], g
     return out.reshape(len(sources), *free.shape)
 
 
-def nearest_free(fi: np.ndarray, shape: tuple[int, ...], origin: np.ndarray, voxel: float,
-                 points: Sequence[np.ndarray]) -> list[int]:  # fmt: skip
-    """Flat indices (in a grid of ``shape``) of the free voxels ``fi`` (``np.argwhere(free)``, not empty) nearest
-    to each of ``points``, by voxel centre (centres at ``origin + (i + 0.5) * voxel``)."""
-    if len(fi) == 0:
+def nearest_free(free: np.ndarray, origin: np.ndarray, voxel: float, points: Sequence[np.ndarray]) -> list[int]:
+    """Flat indices of the voxels of ``free`` (X, Y, Z bool, at least one True) nearest to each of ``points``, by
+    voxel centre (centres at ``origin + (i + 0.5) * voxel``; a tie goes to the first in C order).
+
+    A box around the point's voxel grows until it holds a free voxel; that voxel's distance bounds the search, so
+    only the free voxels of a box of that radius are compared (the same answer as comparing them all)."""
+    free = np.asarray(free, dtype=bool)
+    if free.ndim != 3:
+        raise ValueError(f"nearest_free: a 3-D occupancy mask, not shape {free.shape}")
+    if not free.any():
         raise ValueError("nearest_free: no free voxel")
-    centres = np.asarray(origin) + (fi + 0.5) * voxel
-    return [int(np.ravel_multi_index(tuple(fi[np.argmin(np.linalg.norm(centres - p, axis=1))]), shape))
-            for p in points]  # fmt: skip
+    shape, origin = np.array(free.shape), np.asarray(origin, dtype=np.float64)
+
+    def box(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:  # the free voxels' indices in [lo, hi), in C order
+        lo, hi = np.maximum(lo, 0), np.minimum(hi, shape)
+        return np.argwhere(free[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo
+
+    out = []
+    for p in points:
+        p = np.asarray(p, dtype=np.float64)
+        u = (p - origin) / voxel - 0.5  # the point in voxel-centre units
+        c = np.clip(np.rint(u), 0, shape - 1).astype(np.int64)
+        r, cand = 0, box(c, c + 1)
+        while len(cand) == 0:
+            r += 1
+            cand = box(c - r, c + r + 1)
+        reach = float(np.min(np.linalg.norm(cand - u, axis=1))) + 1.0  # voxels; the 1 covers rounding
+        cand = box(np.floor(u - reach).astype(np.int64), np.ceil(u + reach).astype(np.int64) + 1)
+        centres = origin + (cand + 0.5) * voxel
+        out.append(int(np.ravel_multi_index(tuple(cand[np.argmin(np.linalg.norm(centres - p, axis=1))]), free.shape)))
+    return out
 
 
 class GeodesicFields:
@@ -108,9 +130,9 @@ class GeodesicFields:
 
     ``origin`` and ``voxel`` place the grid (voxel centres at ``origin + (i + 0.5) * voxel``); free voxels lie
     farther than ``tool_radius`` from every occupied one (value > 0). The last grid's distance transform (and, with
-    scipy's kernel, its graph) is cached, so the problems of one scene, asked in a row, share it. ``prepare_s`` / ``n_prepare`` and ``query_s`` / ``n_query``
-    count the time spent on grids and on problems. ``native`` as :func:`geodesic_distances`'s.
-    """
+    scipy's kernel, its graph) is cached, so the problems of one scene, asked in a row, share it. ``prepare_s`` /
+    ``n_prepare`` and ``query_s`` / ``n_query`` count the time spent on grids and on problems. ``native`` as
+    :func:`geodesic_distances`'s (the compiled kernel also computes the distance transform)."""
 
     def __init__(self, origin: np.ndarray, voxel: float, tool_radius: float, tau: float = TAU,
                  native: bool | None = None) -> None:  # fmt: skip
@@ -122,16 +144,22 @@ class GeodesicFields:
         self._key: bytes | None = None
         self.prepare_s, self.n_prepare, self.query_s, self.n_query = 0.0, 0, 0.0, 0
 
-    def _prepare(self, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any, np.ndarray]:
-        from scipy import ndimage
-
+    def _prepare(self, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
         key = grid.tobytes()
         if key != self._key:
             t0 = time.perf_counter()
-            edt = ndimage.distance_transform_edt(grid <= 0) * self.voxel
+            occ = np.ascontiguousarray(grid > 0)
+            if self.native and occ.any():
+                edt = np.empty(grid.shape, np.float64)
+                _geodesiccore.edt(occ.view(np.uint8), *grid.shape, edt)
+                edt *= self.voxel
+            else:  # scipy's (with nothing occupied, as before: its distances to a phantom site past the corner)
+                from scipy import ndimage
+
+                edt = ndimage.distance_transform_edt(~occ) * self.voxel
             free = edt > self.r
             graph = None if self.native else voxel_graph(free, self.voxel)
-            self._key, self._cache = key, (edt, free, graph, np.argwhere(free))
+            self._key, self._cache = key, (edt, free, graph)
             self.prepare_s, self.n_prepare = self.prepare_s + time.perf_counter() - t0, self.n_prepare + 1
         return self._cache
 
@@ -139,14 +167,14 @@ class GeodesicFields:
         grid = np.asarray(grid)
         if grid.ndim != 3:
             raise ValueError(f"GeodesicFields.fields: a 3-D grid, not shape {grid.shape}")
-        edt, free, graph, fi = self._prepare(grid)
+        edt, free, graph = self._prepare(grid)
         t0 = time.perf_counter()
         shape = edt.shape
         out = np.zeros((len(FIELDS), *shape), np.float32)
         out[1] = np.exp(-edt / self.tau)
-        if len(fi) == 0:  # nothing free: no path anywhere
+        if not free.any():  # nothing free: no path anywhere
             return out
-        ends = nearest_free(fi, shape, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
+        ends = nearest_free(free, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
         d_s, d_g = geodesic_distances(free, self.voxel, ends, graph, self.native)
         shortest = float(d_s.flat[ends[1]])
         if np.isfinite(shortest):  # else no free path joins the start and the goal: no through or along field

@@ -199,7 +199,11 @@ class HeatmapNet(nn.Module):
             self.register_buffer("feat_mean", torch.zeros(c.lattice_channels))
             self.register_buffer("feat_std", torch.ones(c.lattice_channels))
         self.set_features_frozen(c.freeze_features)
-        self._geodesic: GeodesicFields | None = None
+        # the fields' computer (geodesic only), on the grid in the normalized frame: origin -1, voxels 2 / n wide
+        self.geodesic_fields: GeodesicFields | None = None
+        if c.geodesic:
+            self.geodesic_fields = GeodesicFields(np.full(3, -1.0), 2.0 / b.in_shape[0], float(c.geodesic_tool_radius),
+                                                  float(c.geodesic_tau))  # fmt: skip
         self._field_memo: OrderedDict[bytes, torch.Tensor] = OrderedDict()
 
     # -------------------------------------------------------------------------------------------- features
@@ -234,17 +238,6 @@ class HeatmapNet(nn.Module):
             lat = torch.cat([lat, self.fields_of(grid, cond, frame).to(lat)], 1)
         return lat
 
-    def geodesic_fields(self, n: int) -> GeodesicFields:
-        """The fields' computer for an ``n``³ grid in the normalized frame (origin -1, voxels 2 / n wide)."""
-        if not self.config.geodesic:
-            raise ConfigError("HeatmapNet.geodesic_fields: the config has geodesic False")
-        gf = self._geodesic
-        if gf is None or not math.isclose(gf.voxel, 2.0 / n):
-            gf = GeodesicFields(np.full(3, -1.0), 2.0 / n, float(self.config.geodesic_tool_radius),
-                                float(self.config.geodesic_tau))  # fmt: skip
-            self._geodesic = gf
-        return gf
-
     @torch.no_grad()
     def fields_of(self, grid: torch.Tensor, cond: torch.Tensor,
                   frame: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:  # fmt: skip
@@ -253,15 +246,19 @@ class HeatmapNet(nn.Module):
         frame), resampled along the problem frame (:func:`~brrt.learning.voxnet.problem_grid`) and averaged over
         each cell (:func:`~brrt.learning.geodesic.pool_to_lattice`). A problem asked again (same grid, start and
         goal) is served from a memo of the last :data:`FIELD_MEMO` problems."""
+        gf = self.geodesic_fields
+        if gf is None:
+            raise ConfigError("HeatmapNet.fields_of: the config has geodesic False")
         m = lattice_size(self.config.backbone)[0]
         g = grid.detach().to("cpu", torch.float32).numpy()[:, 0]
+        if g.shape[1:] != self.config.backbone.in_shape:
+            raise ValueError(f"HeatmapNet.fields_of: grids of {self.config.backbone.in_shape}, not {g.shape[1:]}")
         c = cond.detach().to("cpu", torch.float32)
         origin, rot = problem_frame(c) if frame is None else (frame[0].detach().to("cpu", torch.float32),
                                                               frame[1].detach().to("cpu", torch.float32))  # fmt: skip
         keys = [hashlib.blake2b(g[i].tobytes() + c[i].numpy().tobytes(), digest_size=16).digest() for i in range(len(g))]
         todo = [i for i, k in enumerate(keys) if k not in self._field_memo]
         if todo:
-            gf = self.geodesic_fields(g.shape[-1])
             cn = c.numpy().astype(np.float64)
             w = torch.from_numpy(np.stack([gf.fields(g[i], cn[i, :3], cn[i, 3:]) for i in todo]))
             idx = torch.as_tensor(todo)
