@@ -66,7 +66,7 @@ def time_kernel(problems: list, origin: np.ndarray, voxel: float, tool_radius: f
             problem.append(1000.0 * (gf.query_s - q0))
             if r == 0:
                 fields.append(f)
-            gf._key = None  # the next problem's grid is new even where two problems share a scene
+            gf.forget()  # the next problem's grid is new even where two problems share a scene
     return {"scene_ms": statistics.median(scene), "problem_ms": statistics.median(problem),
             "query_ms": statistics.median(scene) + statistics.median(problem)}, fields  # fmt: skip
 

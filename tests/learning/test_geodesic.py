@@ -191,3 +191,15 @@ def test_fields_do_not_depend_on_the_kernel(native):
     f = GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03, native=native).fields(g, start, goal)
     assert ref[0].max() == pytest.approx(1.0)  # a path exists: the fields are not trivially zero
     np.testing.assert_allclose(f, ref, atol=1e-6)
+
+
+def test_the_last_grid_is_prepared_once_until_forgotten():
+    g = np.where(_clutter(4, (16, 16, 16)), -1.0, 1.0).astype(np.float32)
+    gf = GeodesicFields(np.zeros(3), 0.06, tool_radius=0.0)
+    start, goal = np.full(3, 0.1), np.full(3, 0.85)
+    first = gf.fields(g, start, goal)
+    np.testing.assert_array_equal(gf.fields(g, goal, start)[1], first[1])  # near: the grid's alone
+    assert (gf.n_prepare, gf.n_query) == (1, 2)
+    gf.forget()
+    np.testing.assert_array_equal(gf.fields(g, start, goal), first)
+    assert (gf.n_prepare, gf.n_query) == (2, 3)

@@ -56,7 +56,7 @@ from brrt.errors import BrrtInputError, ConfigError
 from brrt.labelling.dataset import LabelDataset, LabelFrame
 from brrt.learning.metrics import baseline_errors, matched_error
 from brrt.learning.train import deterministic, resolve_device
-from brrt.learning.heatmap import BottleneckModel, HeatmapNet, HeatmapNetConfig, lattice_size
+from brrt.learning.heatmap import BottleneckModel, HeatmapNet, HeatmapNetConfig
 from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNet, VoxNetConfig
 
 __all__ = [
@@ -329,9 +329,7 @@ def _features_of(model: BottleneckModel, grids: torch.Tensor, cond: torch.Tensor
            for i in range(0, len(grids), batch)]  # fmt: skip
     if out:
         return torch.cat(out)
-    b = model.config.backbone
-    shape = (model.config.lattice_channels, *lattice_size(b)) if isinstance(model, HeatmapNet) else (b.feature_dim,)
-    return torch.zeros(0, *shape, device=device)
+    return torch.zeros(0, *model.feature_shape, device=device)
 
 
 class _Head(nn.Module):
@@ -401,7 +399,7 @@ def fit(
         if model.config.feature_norm:  # fixed standardization from the training grids' features (eval mode)
             f = _features_of(model, train.tensors[0], train.tensors[1], dev)
             # per feature for the dense head's flat features, per channel for the heatmap head's lattice
-            model.set_feature_stats(*(model.feature_stats(f) if isinstance(model, HeatmapNet) else (f.mean(dim=0), f.std(dim=0))))
+            model.set_feature_stats(*model.feature_stats(f))
             model.features.train()
         if cached:
             # features once per distinct grid row would be leaner; per problem is simple and small (27 kB each)

@@ -144,6 +144,10 @@ class GeodesicFields:
         self._key: bytes | None = None
         self.prepare_s, self.n_prepare, self.query_s, self.n_query = 0.0, 0, 0.0, 0
 
+    def forget(self) -> None:
+        """Drop the cached grid: the next problem's grid is prepared anew even if it is the last one."""
+        self._key = None
+
     def _prepare(self, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
         key = grid.tobytes()
         if key != self._key:

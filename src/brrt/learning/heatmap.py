@@ -207,6 +207,11 @@ class HeatmapNet(nn.Module):
         self._field_memo: OrderedDict[bytes, torch.Tensor] = OrderedDict()
 
     # -------------------------------------------------------------------------------------------- features
+    @property
+    def feature_shape(self) -> tuple[int, ...]:
+        """One problem's lattice features (what :meth:`features_of` gives per problem): ``(C, n, n, n)``."""
+        return (self.config.lattice_channels, *lattice_size(self.config.backbone))
+
     @staticmethod
     def feature_stats(feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-channel mean and std of a batch of lattices ``(B, C, n, n, n)`` (for :meth:`set_feature_stats`)."""

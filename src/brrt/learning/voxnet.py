@@ -327,6 +327,16 @@ class BottleneckNet(nn.Module):
             self.register_buffer("seg_frac", torch.arange(1, k + 1, dtype=torch.float32) / (k + 1), persistent=False)
         self.set_features_frozen(c.freeze_features)
 
+    @property
+    def feature_shape(self) -> tuple[int, ...]:
+        """One problem's features (what :meth:`features_of` gives per problem): ``(feature_dim,)``."""
+        return (self.config.backbone.feature_dim,)
+
+    @staticmethod
+    def feature_stats(feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-feature mean and std of flat features ``(B, feature_dim)`` (for :meth:`set_feature_stats`)."""
+        return feat.mean(dim=0), feat.std(dim=0)
+
     def set_feature_stats(self, mean: torch.Tensor, std: torch.Tensor, eps: float = 1e-3) -> None:
         """Set the fixed feature standardization (``feature_norm``): ``(f - mean) / max(std, eps)``."""
         if not self.config.feature_norm:
