@@ -59,16 +59,6 @@ from finetune_reverse import settings as stage_settings  # noqa: E402
 SETS = {"forward only": False, "+ reversed": True}
 
 
-def _predict(pred: Predictor):
-    """``evaluate``'s predictor signature, ``(grid, spec, start, goal) -> (k, 3)``, for a network in memory."""
-
-    def predict(grid: np.ndarray, spec, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        pred.check_spec(spec)
-        return pred.predict(grid, start, goal)
-
-    return predict
-
-
 def ratio(ds, idx: np.ndarray, pred_normalized: np.ndarray) -> float:
     """Matched error of normalized predictions for problems ``idx`` of ``ds`` over ``segment_even``'s."""
     seg = matched_error(segment_baseline(ds.starts_goals_m()[idx], even_fractions(ds.n_labels)), ds.labels_m()[idx])
@@ -194,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             model, h = fit_frozen(s, voxnet, train, val, seed)
             fit_s = time.perf_counter() - t1
             pred = Predictor(model=model, frame=ds.frame, spec=spec, n_labels=k)
-            learned = learned_bottlenecks(problems, synth, _predict(pred))
+            learned = learned_bottlenecks(problems, synth, pred.predict_on)
             rows = run_benchmark(problems, ev, learned=learned, **common)
             if [r["tree_size"] for r in rows if r["planner"] == "rrt_star"] != rrt_trees:
                 raise SystemExit("RRT*'s trees differ between runs of the same seeds: the comparison is not paired")

@@ -62,13 +62,7 @@ def model_predictor(path: Path) -> Callable[[np.ndarray, Any, np.ndarray, np.nda
     if not Path(path).is_file():
         raise BrrtInputError(f"{path}: fine-tuned model missing; run the finetune stage first "
                              "(or leave b_rrt_star_learned out of evaluate.planners)")  # fmt: skip
-    p = load_predictor(path)
-
-    def predict(grid: np.ndarray, spec: Any, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        p.check_spec(spec)
-        return p.predict(grid, start, goal)
-
-    return predict
+    return load_predictor(path).predict_on
 
 
 def _in_multirun() -> bool:

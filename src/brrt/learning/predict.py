@@ -103,6 +103,12 @@ class Predictor:
         s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
         return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
 
+    def predict_on(self, grid: Any, spec: GridSpec, start: Any, goal: Any) -> np.ndarray:
+        """:meth:`predict` of a grid of ``spec``, checked first (:meth:`check_spec`): the ``(grid, spec, start,
+        goal) -> (k, 3)`` signature of the planners' bottleneck predictors (``evaluate``'s ``model_predictor``)."""
+        self.check_spec(spec)
+        return self.predict(grid, start, goal)
+
 
 def load_predictor(path: str | os.PathLike) -> Predictor:
     """Read a fine-tuned checkpoint (onto the CPU); errors name the file when it is not a bottleneck model with
@@ -167,5 +173,4 @@ def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str 
     s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
     p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
     grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
-    p.check_spec(spec)
-    return p.predict(grid, s, e)
+    return p.predict_on(grid, spec, s, e)
