@@ -45,8 +45,8 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
-from finetune_problems import (CACHED_SCENES, _law, augmented, fit_frozen, scene_lever, scene_rows,  # noqa: E402
-                               stage_context, train_key)  # fmt: skip
+from finetune_problems import (CACHED_SCENES, _law, fit_frozen, stage_context, train_key,  # noqa: E402
+                               with_cached_scenes)  # fmt: skip
 
 HEADS = ("dense", "heatmap")
 
@@ -125,16 +125,13 @@ def main(argv: list[str] | None = None) -> int:
                  "be >= 1")
     torch.set_num_threads(a.threads)
     params, s, ds, spec, voxnet, split = stage_context(a.data)
-    work = a.data / "benchmarks" / "finetune_problems"
     t0 = time.perf_counter()
     # finetune_problems.py's cached new scenes (made here if missing), of which each data set takes the first k
-    sp, grids, order, rec, _, _ = scene_lever(CACHED_SCENES, params, a.data, work, a.runs, a.workers)
-    first = set(order[: counts[-1]])
-    big, kept = augmented(ds, [p for p in sp if p["scene"] in first], rec, spec, grids)
+    big, rows = with_cached_scenes(ds, params, a.data, spec, counts[-1], a.runs, a.workers)
     prep_s = time.perf_counter() - t0
     sets = {"stage": split.train}
     for k in counts:
-        sets[f"+{k} scenes"] = np.concatenate([split.train, np.asarray(scene_rows(big, kept, order, k), dtype=int)])
+        sets[f"+{k} scenes"] = np.concatenate([split.train, rows(k)])
     n_scenes = {k: len({int(big.grid_index[i]) for i in v}) for k, v in sets.items()}
     labels_te = ds.labels_m()[split.test]
     seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(ds.n_labels)), labels_te)

@@ -71,7 +71,7 @@ from brrt.learning.geodesic import FIELDS, TAU, GeodesicFields, pool_to_lattice 
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.voxnet import problem_grid  # noqa: E402
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
-from finetune_problems import CACHED_SCENES as NEW_SCENES, augmented, scene_lever, scene_rows  # noqa: E402
+from finetune_problems import CACHED_SCENES as NEW_SCENES, with_cached_scenes  # noqa: E402
 from finetune_reverse import settings, stage_inputs  # noqa: E402
 
 NEW_RUNS = 4  # expert runs per new problem, finetune_problems.py's default
@@ -132,11 +132,8 @@ def with_new_scenes(ds: Any, data: Path, k: int, workers: int = 2) -> tuple[Any,
         raise ValueError(f"--scenes must lie in 1..{NEW_SCENES} (finetune_problems.py's new scenes), not {k}")
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     spec = GridSpec.from_dict(json.loads((data / "synth_scenes" / "manifest.json").read_text())["grid"])
-    sp, grids, order, rec, _, _ = scene_lever(NEW_SCENES, params, data, data / "benchmarks" / "finetune_problems",
-                                              NEW_RUNS, workers)  # fmt: skip
-    first = set(order[:k])
-    big, kept = augmented(ds, [p for p in sp if p["scene"] in first], rec, spec, grids)
-    return big, np.asarray(scene_rows(big, kept, order, k), dtype=int)
+    big, rows = with_cached_scenes(ds, params, data, spec, k, NEW_RUNS, workers)
+    return big, rows(k)
 
 
 HEADS = {"lattice": (True, False), "lattice + geodesic": (True, True), "geodesic only": (False, True)}

@@ -38,7 +38,7 @@ import zlib
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import yaml
@@ -240,6 +240,20 @@ def scene_rows(big: Any, kept: list[dict], order: list[str], k: int) -> list[int
     rank = {sc: j for j, sc in enumerate(order)}
     idx_of = {str(pid): i for i, pid in enumerate(big.problem_ids)}
     return [idx_of[p["id"]] for p in kept if "key_scene" in p and rank[p["scene"]] < k]
+
+
+def with_cached_scenes(ds: Any, params: dict, data: Path, spec: Any, k: int, runs: int,
+                       workers: int) -> tuple[Any, Callable[[int], np.ndarray]]:  # fmt: skip
+    """``ds`` with the labelled problems of the first ``k`` of the :data:`CACHED_SCENES` new training scenes
+    (:func:`scene_lever`'s, ``runs`` expert runs each, made and cached under ``data/benchmarks/finetune_problems``
+    if not yet there) appended, and ``rows(j)``: the appended rows of the first ``j <= k`` of those scenes."""
+    if not 1 <= k <= CACHED_SCENES:
+        raise ValueError(f"new scenes: 1..{CACHED_SCENES} (finetune_problems.py's cached ones), not {k}")
+    sp, grids, order, rec, _, _ = scene_lever(CACHED_SCENES, params, data, data / "benchmarks" / "finetune_problems",
+                                              runs, workers)  # fmt: skip
+    first = set(order[:k])
+    big, kept = augmented(ds, [p for p in sp if p["scene"] in first], rec, spec, grids)
+    return big, lambda j: np.asarray(scene_rows(big, kept, order, min(j, k)), dtype=int)
 
 
 def train_key(big: Any, train: np.ndarray, *extra: bytes) -> str:
