@@ -203,3 +203,21 @@ def test_the_last_grid_is_prepared_once_until_forgotten():
     gf.forget()
     np.testing.assert_array_equal(gf.fields(g, start, goal), first)
     assert (gf.n_prepare, gf.n_query) == (2, 3)
+
+
+@needs_core
+def test_the_compiled_kernels_refuse_buffers_of_the_wrong_size():
+    core = geodesic._geodesiccore
+    free, occ = np.ones(8, np.uint8), np.zeros(8, np.uint8)
+    occ[3] = 1
+    with pytest.raises(ValueError, match="geodesics: free has 7 bytes"):
+        core.geodesics(free[:7], 2, 2, 2, 0.1, 0, np.empty(8))
+    with pytest.raises(ValueError, match="geodesics: out has 56 bytes"):
+        core.geodesics(free, 2, 2, 2, 0.1, 0, np.empty(7))
+    with pytest.raises(ValueError, match="edt: occ has 7 bytes"):
+        core.edt(occ[:7], 2, 2, 2, np.empty(8))
+    with pytest.raises(ValueError, match="edt: out has 72 bytes"):
+        core.edt(occ, 2, 2, 2, np.empty(9))
+    out = np.empty(8)
+    core.edt(occ, 2, 2, 2, out)  # the right sizes still work after the refusals
+    assert out[3] == 0.0 and out.max() == pytest.approx(3**0.5)

@@ -177,6 +177,29 @@ static int edt(const uint8_t *occ, int64_t X, int64_t Y, int64_t Z, double *out)
     return 0;
 }
 
+/* Take `in` (n uint8 values, C-contiguous) into `f` and `out` (n writable float64 values) into `o`; on a wrong
+ * buffer, sets a ValueError naming `fn` and returns -1 with neither held. */
+static int take_buffers(const char *fn, PyObject *in, const char *in_name, PyObject *out, Py_ssize_t n, Py_buffer *f,
+                        Py_buffer *o) {
+    if (PyObject_GetBuffer(in, f, PyBUF_C_CONTIGUOUS) < 0) return -1;
+    if (f->len != n) {
+        PyErr_Format(PyExc_ValueError, "%s: %s has %zd bytes, expected %zd uint8 values", fn, in_name, f->len, n);
+        PyBuffer_Release(f);
+        return -1;
+    }
+    if (PyObject_GetBuffer(out, o, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) {
+        PyBuffer_Release(f);
+        return -1;
+    }
+    if (o->len != n * (Py_ssize_t)sizeof(double)) {
+        PyErr_Format(PyExc_ValueError, "%s: out has %zd bytes, expected %zd float64 values", fn, o->len, n);
+        PyBuffer_Release(o);
+        PyBuffer_Release(f);
+        return -1;
+    }
+    return 0;
+}
+
 static PyObject *geodesics(PyObject *self, PyObject *args) {
     PyObject *ofree, *oout;
     long long X, Y, Z, source;
@@ -192,22 +215,7 @@ static PyObject *geodesics(PyObject *self, PyObject *args) {
         return NULL;
     }
     Py_buffer f = {0}, out = {0};
-    if (PyObject_GetBuffer(ofree, &f, PyBUF_C_CONTIGUOUS) < 0) return NULL;
-    if (f.len != N) {
-        PyErr_Format(PyExc_ValueError, "geodesics: free has %zd bytes, expected %zd uint8 values", f.len, N);
-        PyBuffer_Release(&f);
-        return NULL;
-    }
-    if (PyObject_GetBuffer(oout, &out, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) {
-        PyBuffer_Release(&f);
-        return NULL;
-    }
-    if (out.len != N * (Py_ssize_t)sizeof(double)) {
-        PyErr_Format(PyExc_ValueError, "geodesics: out has %zd bytes, expected %zd float64 values", out.len, N);
-        PyBuffer_Release(&out);
-        PyBuffer_Release(&f);
-        return NULL;
-    }
+    if (take_buffers("geodesics", ofree, "free", oout, N, &f, &out) < 0) return NULL;
     int rc;
     Py_BEGIN_ALLOW_THREADS
     rc = run(f.buf, X, Y, Z, voxel, source, out.buf);
@@ -228,25 +236,11 @@ static PyObject *edt_py(PyObject *self, PyObject *args) {
     }
     const Py_ssize_t N = (Py_ssize_t)(X * Y * Z);
     Py_buffer f = {0}, out = {0};
-    if (PyObject_GetBuffer(oocc, &f, PyBUF_C_CONTIGUOUS) < 0) return NULL;
-    if (f.len != N) {
-        PyErr_Format(PyExc_ValueError, "edt: occ has %zd bytes, expected %zd uint8 values", f.len, N);
-        PyBuffer_Release(&f);
-        return NULL;
-    }
+    if (take_buffers("edt", oocc, "occ", oout, N, &f, &out) < 0) return NULL;
     int any = 0;
     for (Py_ssize_t i = 0; i < N && !any; ++i) any = ((const uint8_t *)f.buf)[i] != 0;
     if (!any) {
         PyErr_SetString(PyExc_ValueError, "edt: occ has no non-zero voxel, so no distance is defined");
-        PyBuffer_Release(&f);
-        return NULL;
-    }
-    if (PyObject_GetBuffer(oout, &out, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) {
-        PyBuffer_Release(&f);
-        return NULL;
-    }
-    if (out.len != N * (Py_ssize_t)sizeof(double)) {
-        PyErr_Format(PyExc_ValueError, "edt: out has %zd bytes, expected %zd float64 values", out.len, N);
         PyBuffer_Release(&out);
         PyBuffer_Release(&f);
         return NULL;

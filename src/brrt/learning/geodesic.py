@@ -148,7 +148,7 @@ class GeodesicFields:
         """Drop the cached grid: the next problem's grid is prepared anew even if it is the last one."""
         self._key = None
 
-    def _prepare(self, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+    def _prepare(self, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any, np.ndarray]:
         key = grid.tobytes()
         if key != self._key:
             t0 = time.perf_counter()
@@ -163,7 +163,8 @@ class GeodesicFields:
                 edt = ndimage.distance_transform_edt(~occ) * self.voxel
             free = edt > self.r
             graph = None if self.native else voxel_graph(free, self.voxel)
-            self._key, self._cache = key, (edt, free, graph)
+            near = np.exp(-edt / self.tau).astype(np.float32)  # the near field: the grid's alone
+            self._key, self._cache = key, (edt, free, graph, near)
             self.prepare_s, self.n_prepare = self.prepare_s + time.perf_counter() - t0, self.n_prepare + 1
         return self._cache
 
@@ -171,11 +172,10 @@ class GeodesicFields:
         grid = np.asarray(grid)
         if grid.ndim != 3:
             raise ValueError(f"GeodesicFields.fields: a 3-D grid, not shape {grid.shape}")
-        edt, free, graph = self._prepare(grid)
+        edt, free, graph, near = self._prepare(grid)
         t0 = time.perf_counter()
-        shape = edt.shape
-        out = np.zeros((len(FIELDS), *shape), np.float32)
-        out[1] = np.exp(-edt / self.tau)
+        out = np.zeros((len(FIELDS), *edt.shape), np.float32)
+        out[1] = near
         if not free.any():  # nothing free: no path anywhere
             return out
         ends = nearest_free(free, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
