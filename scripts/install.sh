@@ -12,7 +12,20 @@ STAMP=$VENV/.brrt-installed
 if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "install: libusb-1.0-0 missing (open3d needs it); installing it with apt-get" >&2
-    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0) >/dev/null
+    # another apt-get (say a CI clone's install) may hold apt's locks: try again for up to 5 min, not fail at once
+    for try in $(seq 60); do
+      if (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0) >/dev/null 2>/tmp/brrt-apt.$$; then
+        break
+      fi
+      if ! grep -q 'Could not get lock' /tmp/brrt-apt.$$ || [ "$try" = 60 ]; then
+        cat /tmp/brrt-apt.$$ >&2; rm -f /tmp/brrt-apt.$$
+        echo "install: apt-get could not install libusb-1.0-0 (open3d needs it)" >&2
+        exit 1
+      fi
+      echo "install: apt is busy (another install holds its lock); trying again in 5 s" >&2
+      sleep 5
+    done
+    rm -f /tmp/brrt-apt.$$
   else
     echo "install: missing system library libusb-1.0.so.0 needed by open3d: run 'sudo apt-get install libusb-1.0-0'" >&2
     exit 1
