@@ -249,8 +249,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             grid_values, spec = sensed.grid, sensed.spec
         else:
             grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed)
-        predictor.check_spec(spec)
-        bottlenecks = predictor.predict(grid_values, start, goal)
+        bottlenecks = predictor.predict_on(grid_values, spec, start, goal)
 
     want_logs = args.mcap is not None or args.rrd is not None
     result = plan_scene(

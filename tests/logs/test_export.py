@@ -151,8 +151,8 @@ def test_same_run_same_mcap_bytes(exported, scene_dir, ur5, tmp_path):
 class _Stub:
     """A predictor stand-in: always the hole's passage, shifted by 1 mm (so it differs from the oracle)."""
 
-    def predict(self, grid, start, goal):
-        assert grid.shape == (32, 32, 32)
+    def predict_on(self, grid, spec, start, goal):
+        assert grid.shape == (32, 32, 32) and tuple(spec.shape) == grid.shape
         return np.asarray(PASSAGE) + 0.001
 
 

@@ -425,8 +425,8 @@ def export_run(
 ) -> dict[str, Any]:
     """Plan, execute and log one run into ``out_dir/<name>.mcap`` and ``.rrd``; returns its report record.
 
-    ``predictor``: anything with ``predict(grid, start, goal) -> (k, 3)`` (a :class:`brrt.learning.predict.
-    Predictor`), needed by ``b_rrt_star_learned``; ``expert``: problem id -> (k, 3) labels (the oracle's points,
+    ``predictor``: anything with ``predict_on(grid, spec, start, goal) -> (k, 3)`` (a :class:`brrt.learning.
+    predict.Predictor`), needed by ``b_rrt_star_learned``; ``expert``: problem id -> (k, 3) labels (the oracle's points,
     else the scene's passages); ``domain``: the sampling domain (default the robot's workspace box). A planning input error (say, an endpoint inside the sensed octree) is recorded as the
     run's ``error`` and the logs then hold the scene without a plan."""
     from brrt.planning.pipeline import geometry_world, sensed_world
@@ -438,9 +438,9 @@ def export_run(
     expert_pts = None if expert is None else expert.get(spec.problem)
     learned = None
     if predictor is not None and data.grid is not None:
-        if hasattr(predictor, "check_spec"):  # the grid must be the one the network was trained on
-            predictor.check_spec(data.grid_spec)
-        learned = np.asarray(predictor.predict(data.grid, start, goal), dtype=np.float64).reshape(-1, 3)
+        # predict_on checks that the grid is the one the network was trained on
+        learned = np.asarray(predictor.predict_on(data.grid, data.grid_spec, start, goal),
+                             dtype=np.float64).reshape(-1, 3)
     guide, guide_source = None, None
     if source == "oracle":
         labelled = expert_pts is not None and len(expert_pts) > 0
