@@ -62,7 +62,10 @@ def shortcut_path(path: np.ndarray, checker: Any, rng: np.random.Generator) -> n
 
 
 def label_runs(job: dict) -> dict:
-    """One problem: every expert run's labels of its raw and of its shortcut path, and each kind's medoid labels."""
+    """One problem: every expert run's labels of its raw and of its shortcut path, and each kind's medoid labels.
+
+    ``job["world"]`` ``"sensed"`` plans and labels against the scene's sensed OctoMap (``octree.bt`` beside
+    ``scene_path``) instead of its exact geometry (``"geometry"``, the default, the stage's)."""
     from brrt.geometry.scene_io import load_scene
     from brrt.labelling.bottlenecks import ExpertSettings, clearance_profile, problem_rng, select_bottleneck_indices
     from brrt.planning.collision import SceneChecker
@@ -85,7 +88,16 @@ def label_runs(job: dict) -> dict:
                         p_goal=le["p_goal"], n_labels=le["n_labels"], min_separation=le["min_separation"],
                         clearance_spacing=le["clearance_spacing"])  # fmt: skip
     start, goal = as_point(p["start"], "problem start"), as_point(p["goal"], "problem goal")
-    checker = SceneChecker(_CACHE[key], float(job["tool_radius"]))
+    if job.get("world", "geometry") == "sensed":  # the scene's sensed OctoMap (label_sensed.py), not its geometry
+        from brrt.geometry.octree import fcl_octree
+        from brrt.planning.collision import OctreeChecker
+
+        okey = "octree:" + p["scene"]
+        if okey not in _CACHE:
+            _CACHE[okey] = fcl_octree((Path(job["scene_path"]).parent / "octree.bt").read_bytes())
+        checker = OctreeChecker(_CACHE[okey], float(job["tool_radius"]))
+    else:
+        checker = SceneChecker(_CACHE[key], float(job["tool_radius"]))
     t0 = time.perf_counter()
     kinds = tuple(job.get("kinds", KINDS))
     runs: dict[str, list[dict]] = {k: [] for k in kinds}

@@ -1,0 +1,132 @@
+"""The expert planned on what the robot senses: how well does it predict its own labels from the sensed map?
+
+    .venv/bin/python benchmarks/label_sensed.py [--workers 2] [--seed 1000]   # after `dvc repro label_expert`
+
+``label_predictors.py`` found that the stage's expert planned again on the *exact* scene predicts its labels with
+a test ratio of 0.66 (one run) down to 0.39 (the medoid of 16), where the network reaches 0.80 and the target is
+0.5. The network sees only the sensed scene. This benchmark plans the same problems with the same expert (the
+stage's settings, reach map, goal bias, labelling rules; other seeds than the stage's) against each scene's
+*sensed* OctoMap (``data/synth_scenes/scenes/<scene>/octree.bt``, the evaluation's sensed world, the tool sphere
+not inflated) and labels its paths by the octree's clearance: what a predictor that ran the expert on its own
+input would predict. Next to it the same runs on the exact scene (the same seeds: ``label_predictors.py``'s
+rerun, on these problems), so the two rows differ only in the world. Both on the fine-tune's test split
+(``conf/finetune/default.yaml``'s), n = 1, 2, 4, 8, 16 runs (their medoid labels), by family; scored like the
+stage scores its network (matched error over ``segment_even``'s on the same problems).
+
+Not a predictor for the stage: it costs the planning it is meant to save. It says how much of the gap to the
+target comes from sensing (the sensed scene holds less than the exact one) and how much from learning.
+Runs are cached in ``data/benchmarks/label_sensed/`` (an interrupted run resumes). Writes
+``reports/label_sensed.{json,md}``; nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from label_predictors import _scores  # noqa: E402
+from label_shortcut import _label_all, _medoid_labels  # noqa: E402
+
+WORLDS = ("sensed", "geometry")
+SAME = "geometry, the problems sensed solved"
+
+
+def medoid_predictions(rec: dict, ids: list[str], idx: np.ndarray, n: int, k: int, min_sep: float) -> dict:
+    """Problem index -> the medoid labels ``(k, 3)`` of the first ``n`` solved runs of ``rec``; problems none of
+    whose first ``n`` runs solved are left out."""
+    pred = {}
+    for i in idx:
+        m = _medoid_labels([r for r in rec[ids[i]]["runs"]["raw"] if r["run"] < n], k, min_sep)
+        if m is not None:
+            pred[int(i)] = np.asarray(m)
+    return pred
+
+
+def render(out: dict) -> list[str]:
+    fams = out["families"]
+    lines = [f"# The expert on the sensed map ({out['n_test']} test problems, {out['runs']} runs each)", "",
+             f"Written by `benchmarks/label_sensed.py --seed {out['seed']}`: the stage's expert planned again (seeds "
+             "from the one given, not the stage's) against each scene's sensed OctoMap and against its exact "
+             "geometry, the medoid labels of the first n runs scored against the stage's labels (matched error over "
+             "`segment_even`'s on the same problems; problems that no run of the first n solved are left out, "
+             "`solved`). The target for the network is 0.5.", "",
+             "| world | runs n | solved | ratio | " + " | ".join(fams) + " |",
+             "|---|---:|---:|---:|" + "---:|" * len(fams)]  # fmt: skip
+    for w in out["worlds"]:
+        for row in out["rows"][w]:
+            sc = row["scores"]
+            lines.append(f"| {w} | {row['runs']} | {sc['all']['n']} | {sc['all']['ratio']:.3f} | "
+                         + " | ".join(f"{sc[f]['ratio']:.2f}" if f in sc else "" for f in fams) + " |")  # fmt: skip
+    t = out["plan_time_per_run_s"]
+    lines += ["", f"\"{SAME}\": the exact-geometry runs scored on only the problems that some sensed run solved. "
+              "Planning time per run (one core): " + ", ".join(f"{w} {t[w]:.3f} s" for w in WORLDS)
+              + f". Wall time {out['wall_s']:.0f} s (runs from the cache are not planned again)."]  # fmt: skip
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    from brrt.config import from_mapping
+    from brrt.labelling.dataset import load_label_dataset
+    from brrt.learning.finetune import FinetuneSettings, scene_split
+    from brrt.learning.metrics import even_fractions, segment_baseline
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--seed", type=int, default=1000, help="seed of the new runs (not the stage's; default 1000)")
+    a = ap.parse_args(argv)
+    if a.workers < 1:
+        ap.error("--workers must be >= 1")
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    le = params["label_expert"]
+    if a.seed == int(le["seed"]):
+        ap.error(f"--seed {a.seed} is label_expert's own seed: those are the stage's runs, not new ones")
+    ds = load_label_dataset(a.data / "labels" / "train")
+    ids = [str(x) for x in ds.problem_ids]
+    problems = {p["id"]: p for p in json.loads((a.data / "synth_scenes" / "problems.json").read_text())["train"]}
+    s = from_mapping(FinetuneSettings, yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text()),
+                     "finetune")  # fmt: skip
+    test = scene_split(ds, s.test_fraction, s.val_fraction, s.seed).test
+    R, k, min_sep = int(le["runs_per_problem"]), ds.n_labels, float(le["min_separation"])
+    labels, families = ds.labels_m(), np.asarray(ds.families).astype(str)
+    seg = segment_baseline(ds.starts_goals_m(), even_fractions(k))
+    t0 = time.perf_counter()
+    out: dict = {"seed": a.seed, "runs": R, "n_test": int(len(test)), "worlds": list(WORLDS),
+                 "families": sorted(set(families[test].tolist())), "rows": {}, "plan_time_per_run_s": {}}  # fmt: skip
+    recs = {}
+    for w in WORLDS:
+        rec = recs[w] = _label_all([problems[ids[i]] for i in test], params, a.data,
+                         a.data / "benchmarks" / "label_sensed" / f"{w}_seed{a.seed}.jsonl", a.workers,
+                         extra={"seed": a.seed, "kinds": ["raw"], "world": w}, desc=f"expert, {w}")  # fmt: skip
+        out["plan_time_per_run_s"][w] = float(np.mean([rec[ids[i]]["time_s"] for i in test]) / R)
+        out["rows"][w] = [{"runs": n, "scores": _scores(medoid_predictions(rec, ids, test, n, k, min_sep), labels,
+                                                        seg, test, families)}
+                          for n in sorted({min(2**j, R) for j in range(R.bit_length() + 1)})]  # fmt: skip
+    # the exact-geometry runs again on only the problems the sensed runs solved: the like-for-like comparison
+    both = np.array(sorted(medoid_predictions(recs["sensed"], ids, test, R, k, min_sep)), dtype=int)
+    out["worlds"].append(SAME)
+    out["rows"][SAME] = [{"runs": n, "scores": _scores(medoid_predictions(recs["geometry"], ids, both, n, k, min_sep),
+                                                       labels, seg, both, families)}
+                         for n in sorted({min(2**j, R) for j in range(R.bit_length() + 1)})]  # fmt: skip
+    out["wall_s"] = time.perf_counter() - t0
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "label_sensed.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    lines = render(out)
+    (a.out / "label_sensed.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
