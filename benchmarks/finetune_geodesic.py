@@ -86,19 +86,47 @@ def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, t
     g = ds.meta["grid"]
     gf = GeodesicFields(np.asarray(g["origin"]), float(g["voxel_size"]), tool_radius, tau)
     sg = ds.starts_goals_m()
+    out = on_lattice(ds, lat, lambda i: gf.fields(ds.grid(i), sg[i, 0], sg[i, 1]), chunk)
+    cost = {"grid_ms": 1000.0 * gf.prepare_s / max(gf.n_prepare, 1), "query_ms": 1000.0 * gf.query_s / max(gf.n_query, 1),
+            "n_grids": gf.n_prepare, "n_queries": gf.n_query, "kernel": "native" if gf.native else "scipy"}  # fmt: skip
+    return out, cost
+
+
+def on_lattice(ds: Any, lat: Lattice, world_fields: Any, chunk: int = 64) -> torch.Tensor:
+    """``world_fields(i)`` (problem ``i``'s ``(C, X, Y, Z)`` fields on its world grid, asked in row order) for every
+    problem of ``ds``, resampled along ``lat``'s problem frames with the convolutions' warp and pooled to its
+    lattice: ``(n, C, m, m, m)``."""
     m = lat.coords.shape[-1]
     cond = torch.from_numpy(ds.inputs).float()
     out = []
-    for i0 in range(0, len(sg), chunk):
-        rows = range(i0, min(i0 + chunk, len(sg)))
-        w = np.stack([gf.fields(ds.grid(i), sg[i, 0], sg[i, 1]) for i in rows])
+    for i0 in range(0, len(ds), chunk):
+        rows = range(i0, min(i0 + chunk, len(ds)))
+        w = np.stack([world_fields(i) for i in rows])
         with torch.no_grad():
             pg = problem_grid(torch.from_numpy(w), cond[i0 : i0 + len(rows)],
                               (lat.origin[i0 : i0 + len(rows)], lat.rot[i0 : i0 + len(rows)]))  # fmt: skip
         out.append(pool_to_lattice(pg, m))
-    cost = {"grid_ms": 1000.0 * gf.prepare_s / max(gf.n_prepare, 1), "query_ms": 1000.0 * gf.query_s / max(gf.n_query, 1),
-            "n_grids": gf.n_prepare, "n_queries": gf.n_query, "kernel": "native" if gf.native else "scipy"}  # fmt: skip
-    return torch.cat(out), cost
+    return torch.cat(out)
+
+
+def scorer(ds: Any, ev: Any, test: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, dict]:
+    """``(scores, fam_te, fam_ev, segment_even_m)``: ``scores(p_te, p_ev, key="")`` the matched errors in m and the
+    ratios over ``segment_even``'s by family of predictions (metres) for ``ds``'s ``test`` rows and for every problem
+    of ``ev``, under keys prefixed by ``key``; the two sets' family names; ``segment_even``'s mean error on each."""
+    k = ds.n_labels
+    labels_te, labels_ev = ds.labels_m()[test], ev.labels_m()
+    seg_te = matched_error(segment_baseline(ds.starts_goals_m()[test], even_fractions(k)), labels_te)
+    seg_ev = matched_error(segment_baseline(ev.starts_goals_m(), even_fractions(k)), labels_ev)
+    fam_te = np.asarray(ds.families).astype(str)[test]
+    fam_ev = np.asarray(ev.families).astype(str)
+
+    def scores(p_te: np.ndarray, p_ev: np.ndarray, key: str = "") -> dict:
+        e_te, e_ev = matched_error(p_te, labels_te), matched_error(p_ev, labels_ev)
+        return {key + "test_error_m": float(e_te.mean()), key + "eval_error_m": float(e_ev.mean()),
+                key + "test_ratios": _family_ratios(e_te, seg_te, fam_te),
+                key + "eval_ratios": _family_ratios(e_ev, seg_ev, fam_ev)}  # fmt: skip
+
+    return scores, fam_te, fam_ev, {"test": float(seg_te.mean()), "eval": float(seg_ev.mean())}
 
 
 def standardize(x: torch.Tensor, rows: np.ndarray | None = None,
@@ -246,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     f_ev, cost_ev = lattice_fields(ev, lat_ev, tool_radius, tau=a.tau)
     f_tr, stats = standardize(f_tr, train)
     f_ev, _ = standardize(f_ev, stats=stats)
-    n, n_ev, k = len(ds), len(ev), ds.n_labels
+    n, n_ev = len(ds), len(ev)
     if a.reverse:  # the reversed problems as rows n.. of the same lattices, standardized like the forward ones
         ds_r, ev_r = reversed_dataset(ds), reversed_dataset(ev)
         lr, lr_ev = Lattice(ds_r, voxnet, train, stats=lat.stats), Lattice(ev_r, voxnet, np.arange(n_ev), stats=lat.stats)
@@ -259,23 +287,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"features and fields: {time.perf_counter() - t0:.0f} s; train {cost_tr}, eval {cost_ev}", flush=True)
 
     te, ev_idx = torch.from_numpy(split.test), torch.arange(n_ev)
-    labels_te, labels_ev = ds.labels_m()[split.test], ev.labels_m()
-    seg_te = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(k)), labels_te)
-    seg_ev = matched_error(segment_baseline(ev.starts_goals_m(), even_fractions(k)), labels_ev)
-    fam_te = np.asarray(ds.families).astype(str)[split.test]
-    fam_ev = np.asarray(ev.families).astype(str)
-
-    def scores(p_te: np.ndarray, p_ev: np.ndarray, key: str = "") -> dict:
-        e_te, e_ev = matched_error(p_te, labels_te), matched_error(p_ev, labels_ev)
-        return {key + "test_error_m": float(e_te.mean()), key + "eval_error_m": float(e_ev.mean()),
-                key + "test_ratios": _family_ratios(e_te, seg_te, fam_te),
-                key + "eval_ratios": _family_ratios(e_ev, seg_ev, fam_ev)}  # fmt: skip
+    scores, fam_te, fam_ev, seg_m = scorer(ds, ev, split.test)
 
     out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
                            "scenes": a.scenes, "n_train_new": n_new * (2 if a.reverse else 1),
                            "n_test": len(split.test), "n_eval": n_ev, "tau": a.tau, "fields": list(FIELDS),
                            "tool_radius": tool_radius, "field_cost": {"train": cost_tr, "eval": cost_ev},
-                           "segment_even_m": {"test": float(seg_te.mean()), "eval": float(seg_ev.mean())},
+                           "segment_even_m": seg_m,
                            "test_groups": ["all", *sorted(set(fam_te.tolist()))],
                            "eval_groups": ["all", *sorted(set(fam_ev.tolist()))], "heads": {}, "rows": []}  # fmt: skip
     for name in heads:

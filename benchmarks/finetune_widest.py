@@ -60,11 +60,9 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
-from brrt.learning.geodesic import TAU, GeodesicFields, geodesic_distances, nearest_free, pool_to_lattice  # noqa: E402
-from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
-from brrt.learning.voxnet import problem_grid  # noqa: E402
-from finetune_geodesic import lattice_fields, standardize, with_channels  # noqa: E402
-from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
+from brrt.learning.geodesic import TAU, GeodesicFields, geodesic_distances, nearest_free  # noqa: E402
+from finetune_geodesic import lattice_fields, on_lattice, scorer, standardize, with_channels  # noqa: E402
+from finetune_heatmap import Lattice, fit_heatmap  # noqa: E402
 from finetune_reverse import settings, stage_inputs  # noqa: E402
 
 WIDE_FIELDS = ("wide", "through wide", "pinch")
@@ -159,27 +157,22 @@ def lattice_widest(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, t
     g = ds.meta["grid"]
     wf = WidestFields(np.asarray(g["origin"]), float(g["voxel_size"]), tool_radius, tau, levels, bounded=bounded)
     sg = ds.starts_goals_m()
-    m = lat.coords.shape[-1]
-    cond = torch.from_numpy(ds.inputs).float()
-    out, tops = [], []
+    tops: list[int] = []
+
+    def fields(i: int) -> np.ndarray:
+        f = wf.fields(ds.grid(i), sg[i, 0], sg[i, 1])
+        tops.append(wf.level)
+        return f
+
     t0 = time.perf_counter()
-    for i0 in range(0, len(sg), chunk):
-        rows = range(i0, min(i0 + chunk, len(sg)))
-        w = []
-        for i in rows:
-            w.append(wf.fields(ds.grid(i), sg[i, 0], sg[i, 1]))
-            tops.append(wf.level)
-        with torch.no_grad():
-            pg = problem_grid(torch.from_numpy(np.stack(w)), cond[i0 : i0 + len(rows)],
-                              (lat.origin[i0 : i0 + len(rows)], lat.rot[i0 : i0 + len(rows)]))  # fmt: skip
-        out.append(pool_to_lattice(pg, m))
-    tops = np.asarray(tops)
-    w_star = wf.c[tops[tops >= 0]] - tool_radius
+    out = on_lattice(ds, lat, fields, chunk)
+    top = np.asarray(tops)
+    w_star = wf.c[top[top >= 0]] - tool_radius
     cost = {"query_ms": 1000.0 * wf.query_s / max(wf.n_query, 1), "total_s": time.perf_counter() - t0,
-            "n_queries": wf.n_query, "joined": int((tops >= 0).sum()),
+            "n_queries": wf.n_query, "joined": int((top >= 0).sum()),
             "w_star_minus_r_m": {"median": float(np.median(w_star)) if len(w_star) else None,
-                                 "at_top_level": int((tops == levels - 1).sum())}}  # fmt: skip
-    return torch.cat(out), cost
+                                 "at_top_level": int((top == levels - 1).sum())}}  # fmt: skip
+    return out, cost
 
 
 HEADS = {"geodesic only": (True, False), "geodesic + widest": (True, True), "widest only": (False, True)}
@@ -259,19 +252,9 @@ def main(argv: list[str] | None = None) -> int:
     w_ev, _ = standardize(w_ev, stats=wstats)
     print(f"features and fields: {time.perf_counter() - t0:.0f} s; widest: train {cost_tr}, eval {cost_ev}", flush=True)
 
-    k, n_ev = ds.n_labels, len(ev)
+    n_ev = len(ev)
     te, ev_idx = torch.from_numpy(split.test), torch.arange(n_ev)
-    labels_te, labels_ev = ds.labels_m()[split.test], ev.labels_m()
-    seg_te = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(k)), labels_te)
-    seg_ev = matched_error(segment_baseline(ev.starts_goals_m(), even_fractions(k)), labels_ev)
-    fam_te = np.asarray(ds.families).astype(str)[split.test]
-    fam_ev = np.asarray(ev.families).astype(str)
-
-    def scores(p_te: np.ndarray, p_ev: np.ndarray) -> dict:
-        e_te, e_ev = matched_error(p_te, labels_te), matched_error(p_ev, labels_ev)
-        return {"test_error_m": float(e_te.mean()), "eval_error_m": float(e_ev.mean()),
-                "test_ratios": _family_ratios(e_te, seg_te, fam_te),
-                "eval_ratios": _family_ratios(e_ev, seg_ev, fam_ev)}
+    scores, fam_te, fam_ev, _ = scorer(ds, ev, split.test)
 
     out: dict[str, Any] = {"seeds": a.seeds, "levels": a.levels, "bounded": a.bounded,
                            "step_m": 0.5 * float(ds.meta["grid"]["voxel_size"]),

@@ -159,6 +159,23 @@ def exact_paths(ds: Any, idx: np.ndarray, scene_of: dict[str, str], data: Path, 
 
 
 # -------------------------------------------------------------------------------------------------- scoring
+def run_counts(runs: int) -> list[int]:
+    """1, 2, 4, ... up to and with ``runs``: the numbers of runs whose medoid labels are scored."""
+    return sorted({min(2**j, runs) for j in range(runs.bit_length() + 1)})
+
+
+def medoid_predictions(rec: dict, ids: list[str], idx: np.ndarray, n: int, k: int, min_sep: float) -> dict:
+    """Problem index -> the medoid labels ``(k, 3)`` of the first ``n`` solved runs of ``rec`` (id -> the record of
+    ``label_shortcut.label_runs``), for the problems ``idx`` of ``ids``; problems none of whose first ``n`` runs
+    solved are left out."""
+    pred = {}
+    for i in idx:
+        m = _medoid_labels([r for r in rec[ids[i]]["runs"]["raw"] if r["run"] < n], k, min_sep)
+        if m is not None:
+            pred[int(i)] = np.asarray(m)
+    return pred
+
+
 def _scores(pred: dict[int, np.ndarray], labels: np.ndarray, seg: np.ndarray, idx: np.ndarray,
             families: np.ndarray) -> dict:  # fmt: skip
     """Matched error of the predictions (problem index -> (k, 3)) on ``idx``, and segment_even's on the same;
@@ -257,13 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     test = scene_split(ds, s.test_fraction, s.val_fraction, s.seed).test
     pool = np.arange(len(ids))
     rerun, rerun_pred = [], {}
-    for n in sorted({min(2**j, R) for j in range(R.bit_length() + 1)}):
-        pred = {}
-        for i, pid in enumerate(ids):
-            m = _medoid_labels([r for r in rec[pid]["runs"]["raw"] if r["run"] < n], k, float(le["min_separation"]))
-            if m is not None:
-                pred[i] = np.asarray(m)
-        rerun_pred[n] = pred
+    for n in run_counts(R):
+        pred = rerun_pred[n] = medoid_predictions(rec, ids, pool, n, k, float(le["min_separation"]))
         rerun.append({"runs": n, "pool": _scores(pred, labels, seg, pool, families),
                       "test": _scores(pred, labels, seg, test, families)})  # fmt: skip
     t_rerun = time.perf_counter() - t0

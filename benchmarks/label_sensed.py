@@ -34,22 +34,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from label_predictors import _scores  # noqa: E402
-from label_shortcut import _label_all, _medoid_labels  # noqa: E402
+from label_predictors import _scores, medoid_predictions, run_counts  # noqa: E402
+from label_shortcut import _label_all  # noqa: E402
 
 WORLDS = ("sensed", "geometry")
 SAME = "geometry, the problems sensed solved"
-
-
-def medoid_predictions(rec: dict, ids: list[str], idx: np.ndarray, n: int, k: int, min_sep: float) -> dict:
-    """Problem index -> the medoid labels ``(k, 3)`` of the first ``n`` solved runs of ``rec``; problems none of
-    whose first ``n`` runs solved are left out."""
-    pred = {}
-    for i in idx:
-        m = _medoid_labels([r for r in rec[ids[i]]["runs"]["raw"] if r["run"] < n], k, min_sep)
-        if m is not None:
-            pred[int(i)] = np.asarray(m)
-    return pred
 
 
 def render(out: dict) -> list[str]:
@@ -112,13 +101,13 @@ def main(argv: list[str] | None = None) -> int:
         out["plan_time_per_run_s"][w] = float(np.mean([rec[ids[i]]["time_s"] for i in test]) / R)
         out["rows"][w] = [{"runs": n, "scores": _scores(medoid_predictions(rec, ids, test, n, k, min_sep), labels,
                                                         seg, test, families)}
-                          for n in sorted({min(2**j, R) for j in range(R.bit_length() + 1)})]  # fmt: skip
+                          for n in run_counts(R)]  # fmt: skip
     # the exact-geometry runs again on only the problems the sensed runs solved: the like-for-like comparison
     both = np.array(sorted(medoid_predictions(recs["sensed"], ids, test, R, k, min_sep)), dtype=int)
     out["worlds"].append(SAME)
     out["rows"][SAME] = [{"runs": n, "scores": _scores(medoid_predictions(recs["geometry"], ids, both, n, k, min_sep),
                                                        labels, seg, both, families)}
-                         for n in sorted({min(2**j, R) for j in range(R.bit_length() + 1)})]  # fmt: skip
+                         for n in run_counts(R)]  # fmt: skip
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "label_sensed.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")

@@ -68,7 +68,7 @@ def label_runs(job: dict) -> dict:
     ``scene_path``) instead of its exact geometry (``"geometry"``, the default, the stage's)."""
     from brrt.geometry.scene_io import load_scene
     from brrt.labelling.bottlenecks import ExpertSettings, clearance_profile, problem_rng, select_bottleneck_indices
-    from brrt.planning.collision import SceneChecker
+    from brrt.planning.collision import OctreeChecker, SceneChecker
     from brrt.planning.problem import PlanningProblem, as_point
     from brrt.planning.rrt_star import solve
     from brrt.planning.samplers import GoalBiasedSampler
@@ -78,26 +78,23 @@ def label_runs(job: dict) -> dict:
     if "reach" not in _CACHE:
         _CACHE["reach"] = load_reach_map(job["reach_map"])
     domain = _CACHE["reach"]
-    key = "scene:" + p["scene"]
+    sensed = job.get("world", "geometry") == "sensed"  # the scene's OctoMap beside scene_path (label_sensed.py)
+    key = ("octree:" if sensed else "scene:") + p["scene"]
     if key not in _CACHE:
         if len(_CACHE) > 16:
             _CACHE.clear()
             _CACHE["reach"] = domain
-        _CACHE[key] = load_scene(job["scene_path"])
+        if sensed:
+            from brrt.geometry.octree import fcl_octree
+
+            _CACHE[key] = fcl_octree((Path(job["scene_path"]).parent / "octree.bt").read_bytes())
+        else:
+            _CACHE[key] = load_scene(job["scene_path"])
     st = ExpertSettings(step=le["step"], max_iterations=le["max_iterations"], time_limit_s=le["time_limit_s"],
                         p_goal=le["p_goal"], n_labels=le["n_labels"], min_separation=le["min_separation"],
                         clearance_spacing=le["clearance_spacing"])  # fmt: skip
     start, goal = as_point(p["start"], "problem start"), as_point(p["goal"], "problem goal")
-    if job.get("world", "geometry") == "sensed":  # the scene's sensed OctoMap (label_sensed.py), not its geometry
-        from brrt.geometry.octree import fcl_octree
-        from brrt.planning.collision import OctreeChecker
-
-        okey = "octree:" + p["scene"]
-        if okey not in _CACHE:
-            _CACHE[okey] = fcl_octree((Path(job["scene_path"]).parent / "octree.bt").read_bytes())
-        checker = OctreeChecker(_CACHE[okey], float(job["tool_radius"]))
-    else:
-        checker = SceneChecker(_CACHE[key], float(job["tool_radius"]))
+    checker = (OctreeChecker if sensed else SceneChecker)(_CACHE[key], float(job["tool_radius"]))
     t0 = time.perf_counter()
     kinds = tuple(job.get("kinds", KINDS))
     runs: dict[str, list[dict]] = {k: [] for k in kinds}
