@@ -70,11 +70,13 @@ from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.geodesic import FIELDS, TAU, GeodesicFields, pool_to_lattice  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.voxnet import problem_grid  # noqa: E402
-from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
+from finetune_heatmap import LOSSES, Lattice, _family_ratios, fit_heatmap  # noqa: E402
 from finetune_problems import CACHED_SCENES as NEW_SCENES, with_cached_scenes  # noqa: E402
 from finetune_reverse import settings, stage_inputs  # noqa: E402
 
 NEW_RUNS = 4  # expert runs per new problem, finetune_problems.py's default
+LOSS_NAMES = {"mse": "normalized MSE", "dist": "mean distance to the labels in order (normalized units)",
+              "matched": "mean matched distance to the labels (normalized units)"}
 
 
 def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, tau: float = TAU
@@ -203,7 +205,8 @@ def render(out: dict) -> list[str]:
     flags = f"--seeds {out['seeds']}" + (" --reverse" if out.get("reverse") else "") + (
         f" --epochs {out['epochs']}" if out.get("epochs", 40) != 40 else "") + (
         f" --tau {out['tau']}" if out.get("tau", TAU) != TAU else "") + (
-        f" --scenes {out['scenes']}" if out.get("scenes") else "")
+        f" --scenes {out['scenes']}" if out.get("scenes") else "") + (
+        f" --loss {out['loss']}" if out.get("loss", "mse") != "mse" else "")
     more = (f", of them {out['n_train_new']} in {out['scenes']} new training scenes (4-run labels)"
             if out.get("scenes") else "")
     lines = [
@@ -211,8 +214,9 @@ def render(out: dict) -> list[str]:
         f"problems; {out['n_eval']} evaluation problems)", "",
         f"Written by `benchmarks/finetune_geodesic.py {flags}`: per head the mean of {out['seeds']} fit(s), the "
         f"range in brackets, each fit early-stopped (patience {out.get('patience', 10)}) within {out.get('epochs', 40)} "
-        "epochs; \"averaged\": the ratio of the fits' mean prediction. Val loss: normalized MSE (early "
-        "stopping's). Ratios: matched error over `segment_even`'s on the same problems; test: the stage's test "
+        "epochs; \"averaged\": the ratio of the fits' mean prediction. Val loss: "
+        + LOSS_NAMES[out.get("loss", "mse")] + " (early stopping's)."
+        + " Ratios: matched error over `segment_even`'s on the same problems; test: the stage's test "
         "split, by family; eval: `data/labels/eval`."
         + (" `--reverse`: trained on every training problem reversed too; \"TTA\": the mean of the prediction and, "
            "reordered, that of the reversed problem." if out.get("reverse") else ""), "",
@@ -249,6 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tau", type=float, default=TAU, help=f"the fields' length scale in m (default {TAU})")
     ap.add_argument("--scenes", type=int, default=0,
                     help=f"also train on the first N of finetune_problems.py's {NEW_SCENES} new scenes (default 0)")
+    ap.add_argument("--loss", choices=LOSSES, default="mse",
+                    help="the fit's loss: mse (the stage's), dist (mean distance of each point to its label), "
+                         "matched (mean distance under the best matching: the test metric)")
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
@@ -290,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     scores, fam_te, fam_ev, seg_m = scorer(ds, ev, split.test)
 
     out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
+                           "loss": a.loss,
                            "scenes": a.scenes, "n_train_new": n_new * (2 if a.reverse else 1),
                            "n_test": len(split.test), "n_eval": n_ev, "tau": a.tau, "fields": list(FIELDS),
                            "tool_radius": tool_radius, "field_cost": {"train": cost_tr, "eval": cost_ev},
@@ -302,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         le = with_channels(lat_ev, conv, f_ev if geo else None)
         fits, preds = [], []
         for seed in range(a.seeds):
-            head, fit = fit_heatmap(lt, train, split.val, seed, epochs, s.patience, s.heatmap_width)
+            head, fit = fit_heatmap(lt, train, split.val, seed, epochs, s.patience, s.heatmap_width, a.loss)
             p_te, p_ev = lt.to_metres(te, lt.run(head, te)), le.to_metres(ev_idx, le.run(head, ev_idx))
             fit.update(scores(p_te, p_ev))
             pred = {"": (p_te, p_ev)}
@@ -328,7 +336,8 @@ def main(argv: list[str] | None = None) -> int:
             out["rows"].append(_row(label, fits, key))
             if a.seeds > 1:
                 out["rows"].append(_row(f"{label}, {a.seeds} fits averaged", [ens], key))
-    suffix = ("_reverse" if a.reverse else "") + (f"_scenes{a.scenes}" if a.scenes else "")
+    suffix = ("_reverse" if a.reverse else "") + (f"_scenes{a.scenes}" if a.scenes else "") + (
+        f"_loss{a.loss}" if a.loss != "mse" else "")
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / f"finetune_geodesic{suffix}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)

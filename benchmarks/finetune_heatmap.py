@@ -28,6 +28,7 @@ feature cache (``Lattice``) with its own batch order and early stopping, so its 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -112,10 +113,34 @@ class Lattice:
         return self.ds.denormalize(w.reshape(len(idx), -1).double().numpy()).reshape(len(idx), self.k, 3)
 
 
+LOSSES = ("mse", "dist", "matched")
+
+
+def point_loss(pred: torch.Tensor, target: torch.Tensor, loss: str = "mse") -> torch.Tensor:
+    """The fit's loss between ``(B, k, 3)`` points, a scalar: ``mse`` the mean squared coordinate error (the stage's),
+    ``dist`` the mean Euclidean distance of each point to its label (in order), ``matched`` the mean distance under
+    the best one-to-one matching of the points to the labels (the test metric, :func:`matched_error`, in the frame's
+    units). The distances are smoothed at 0 (sqrt(d² + 1e-6)) so that their gradient stays finite."""
+    if loss == "mse":
+        return ((pred - target) ** 2).mean()
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, not {loss!r}")
+    if loss == "dist":
+        return torch.sqrt(((pred - target) ** 2).sum(-1) + 1e-6).mean()
+    d = torch.sqrt(((pred[:, :, None, :] - target[:, None, :, :]) ** 2).sum(-1) + 1e-6)  # (B, k pred, k label)
+    k = pred.shape[1]
+    perms = torch.tensor(list(itertools.permutations(range(k))), device=pred.device)  # (P, k)
+    cost = d[:, torch.arange(k, device=pred.device)[None, :], perms].mean(-1)  # (B, P)
+    return cost.min(1).values.mean()
+
+
 def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epochs: int = 40, patience: int = 10,
-                width: int = 32) -> tuple[HeatmapHead, dict[str, Any]]:  # fmt: skip
-    """One heatmap head fitted on rows ``train`` (and their mirror images when ``lat.mirror``), early stopping on
-    ``val``'s loss; returns the best epoch's head and its record."""
+                width: int = 32, loss: str = "mse") -> tuple[HeatmapHead, dict[str, Any]]:  # fmt: skip
+    """One heatmap head fitted on rows ``train`` (and their mirror images when ``lat.mirror``) with ``loss``
+    (:func:`point_loss`), early stopping on ``val``'s value of the same loss; returns the best epoch's head and its
+    record."""
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, not {loss!r}")
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     tr, va_idx = torch.from_numpy(np.asarray(train)), torch.from_numpy(np.asarray(val))
@@ -135,11 +160,11 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
             if m.any():
                 feat[m] = lat.Fmn[i[m]]
                 tgt[m] = tgt[m] * flip
-            loss = ((head(feat, lat.half[i]) - tgt) ** 2).mean()
+            value = point_loss(head(feat, lat.half[i]), tgt, loss)
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            value.backward()
             opt.step()
-        val_loss = float(((lat.run(head, va_idx) - lat.q[va_idx]) ** 2).mean())
+        val_loss = float(point_loss(lat.run(head, va_idx), lat.q[va_idx], loss))
         if val_loss < best:
             best, best_epoch, since = val_loss, epoch, 0
             best_state = {key: v.clone() for key, v in head.state_dict().items()}
@@ -148,7 +173,7 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
             if since >= patience:
                 break
     head.load_state_dict(best_state)
-    return head, {"seed": seed, "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
+    return head, {"seed": seed, "loss": loss, "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
                   "fit_time_s": time.perf_counter() - t1}  # fmt: skip
 
 

@@ -176,6 +176,14 @@ def medoid_predictions(rec: dict, ids: list[str], idx: np.ndarray, n: int, k: in
     return pred
 
 
+def medoid_rows(rec: dict, ids: list[str], idx: np.ndarray, runs: int, k: int, min_sep: float, labels: np.ndarray,
+                seg: np.ndarray, families: np.ndarray) -> list[dict]:  # fmt: skip
+    """For n in :func:`run_counts` (``runs``): ``{"runs": n, "scores": ...}``, the medoid labels of the first n
+    runs (:func:`medoid_predictions`) on ``idx`` scored against ``labels`` (:func:`_scores`)."""
+    return [{"runs": n, "scores": _scores(medoid_predictions(rec, ids, idx, n, k, min_sep), labels, seg, idx, families)}
+            for n in run_counts(runs)]  # fmt: skip
+
+
 def _scores(pred: dict[int, np.ndarray], labels: np.ndarray, seg: np.ndarray, idx: np.ndarray,
             families: np.ndarray) -> dict:  # fmt: skip
     """Matched error of the predictions (problem index -> (k, 3)) on ``idx``, and segment_even's on the same;

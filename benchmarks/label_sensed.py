@@ -13,6 +13,10 @@ rerun, on these problems), so the two rows differ only in the world. Both on the
 (``conf/finetune/default.yaml``'s), n = 1, 2, 4, 8, 16 runs (their medoid labels), by family; scored like the
 stage scores its network (matched error over ``segment_even``'s on the same problems).
 
+A third world is the network's own input: the scene's 32³ grid (``grid.npy``, 6 cm voxels, traced from the
+primary camera; its occupied voxels as 2 cm octree leaves, unknown space free, as the geodesic fields see it;
+``label_shortcut.grid_octree``). ``--worlds`` picks the worlds (the exact geometry is always planned).
+
 Not a predictor for the stage: it costs the planning it is meant to save. It says how much of the gap to the
 target comes from sensing (the sensed scene holds less than the exact one) and how much from learning.
 Runs are cached in ``data/benchmarks/label_sensed/`` (an interrupted run resumes). Writes
@@ -34,19 +38,27 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from label_predictors import _scores, medoid_predictions, run_counts  # noqa: E402
+from label_predictors import medoid_predictions, medoid_rows  # noqa: E402
 from label_shortcut import _label_all  # noqa: E402
 
-WORLDS = ("sensed", "geometry")
-SAME = "geometry, the problems sensed solved"
+WORLDS = ("sensed", "grid", "geometry")
+NAMES = {"sensed": "the sensed OctoMap", "grid": "the sensed 32³ grid (occupied voxels; unknown space free)",
+         "geometry": "the exact geometry"}
+
+
+def same(world: str) -> str:
+    """The name of the exact-geometry rows scored on only the problems ``world``'s runs solved."""
+    return f"geometry, the problems {world} solved"
 
 
 def render(out: dict) -> list[str]:
     fams = out["families"]
     lines = [f"# The expert on the sensed map ({out['n_test']} test problems, {out['runs']} runs each)", "",
              f"Written by `benchmarks/label_sensed.py --seed {out['seed']}`: the stage's expert planned again (seeds "
-             "from the one given, not the stage's) against each scene's sensed OctoMap and against its exact "
-             "geometry, the medoid labels of the first n runs scored against the stage's labels (matched error over "
+             "from the one given, not the stage's) against "
+             + "; ".join(f"`{w}`: {NAMES[w]}" for w in out["worlds"] if w in NAMES)
+             + " of each scene, the medoid labels of the first n runs scored against the stage's labels (matched "
+             "error over "
              "`segment_even`'s on the same problems; problems that no run of the first n solved are left out, "
              "`solved`). The target for the network is 0.5.", "",
              "| world | runs n | solved | ratio | " + " | ".join(fams) + " |",
@@ -57,8 +69,8 @@ def render(out: dict) -> list[str]:
             lines.append(f"| {w} | {row['runs']} | {sc['all']['n']} | {sc['all']['ratio']:.3f} | "
                          + " | ".join(f"{sc[f]['ratio']:.2f}" if f in sc else "" for f in fams) + " |")  # fmt: skip
     t = out["plan_time_per_run_s"]
-    lines += ["", f"\"{SAME}\": the exact-geometry runs scored on only the problems that some sensed run solved. "
-              "Planning time per run (one core): " + ", ".join(f"{w} {t[w]:.3f} s" for w in WORLDS)
+    lines += ["", "\"geometry, the problems W solved\": the exact-geometry runs scored on only the problems that some "
+              "run in world W solved. Planning time per run (one core): " + ", ".join(f"{w} {t[w]:.3f} s" for w in t)
               + f". Wall time {out['wall_s']:.0f} s (runs from the cache are not planned again)."]  # fmt: skip
     return lines
 
@@ -74,9 +86,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     ap.add_argument("--seed", type=int, default=1000, help="seed of the new runs (not the stage's; default 1000)")
+    ap.add_argument("--worlds", default=",".join(WORLDS), help=f"comma-separated, of {', '.join(WORLDS)} (default all)")
     a = ap.parse_args(argv)
-    if a.workers < 1:
-        ap.error("--workers must be >= 1")
+    worlds = [w.strip() for w in a.worlds.split(",") if w.strip()]
+    if a.workers < 1 or not worlds or any(w not in WORLDS for w in worlds):
+        ap.error(f"--workers must be >= 1, --worlds a list of {', '.join(WORLDS)}")
+    if "geometry" not in worlds:
+        worlds.append("geometry")  # the like-for-like rows need it
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     le = params["label_expert"]
     if a.seed == int(le["seed"]):
@@ -91,23 +107,20 @@ def main(argv: list[str] | None = None) -> int:
     labels, families = ds.labels_m(), np.asarray(ds.families).astype(str)
     seg = segment_baseline(ds.starts_goals_m(), even_fractions(k))
     t0 = time.perf_counter()
-    out: dict = {"seed": a.seed, "runs": R, "n_test": int(len(test)), "worlds": list(WORLDS),
+    out: dict = {"seed": a.seed, "runs": R, "n_test": int(len(test)), "worlds": list(worlds),
                  "families": sorted(set(families[test].tolist())), "rows": {}, "plan_time_per_run_s": {}}  # fmt: skip
     recs = {}
-    for w in WORLDS:
+    for w in worlds:
         rec = recs[w] = _label_all([problems[ids[i]] for i in test], params, a.data,
                          a.data / "benchmarks" / "label_sensed" / f"{w}_seed{a.seed}.jsonl", a.workers,
                          extra={"seed": a.seed, "kinds": ["raw"], "world": w}, desc=f"expert, {w}")  # fmt: skip
         out["plan_time_per_run_s"][w] = float(np.mean([rec[ids[i]]["time_s"] for i in test]) / R)
-        out["rows"][w] = [{"runs": n, "scores": _scores(medoid_predictions(rec, ids, test, n, k, min_sep), labels,
-                                                        seg, test, families)}
-                          for n in run_counts(R)]  # fmt: skip
-    # the exact-geometry runs again on only the problems the sensed runs solved: the like-for-like comparison
-    both = np.array(sorted(medoid_predictions(recs["sensed"], ids, test, R, k, min_sep)), dtype=int)
-    out["worlds"].append(SAME)
-    out["rows"][SAME] = [{"runs": n, "scores": _scores(medoid_predictions(recs["geometry"], ids, both, n, k, min_sep),
-                                                       labels, seg, both, families)}
-                         for n in run_counts(R)]  # fmt: skip
+        out["rows"][w] = medoid_rows(rec, ids, test, R, k, min_sep, labels, seg, families)
+    # the exact-geometry runs again on only the problems each other world's runs solved: like-for-like comparisons
+    for w in [w for w in worlds if w != "geometry"]:
+        both = np.array(sorted(medoid_predictions(recs[w], ids, test, R, k, min_sep)), dtype=int)
+        out["worlds"].append(same(w))
+        out["rows"][same(w)] = medoid_rows(recs["geometry"], ids, both, R, k, min_sep, labels, seg, families)
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "label_sensed.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")

@@ -61,11 +61,30 @@ def shortcut_path(path: np.ndarray, checker: Any, rng: np.random.Generator) -> n
     return q
 
 
+def grid_octree(grid: np.ndarray, origin: Any, voxel_size: float, sub: int = 3) -> Any:
+    """A ``coal.OcTree`` occupied exactly where the voxel grid is (values above 0; unknown space, 0, and free space
+    stay free): each occupied voxel becomes ``sub``³ leaves of side ``voxel_size / sub``. The leaves tile the voxels
+    only where the grid's origin lies on the leaf lattice (multiples of the leaf side; the stage's grid with
+    ``sub=3``: 2 cm leaves); anything else raises."""
+    import coal
+
+    leaf = float(voxel_size) / int(sub)
+    o = np.asarray(origin, dtype=np.float64).reshape(3)
+    if np.max(np.abs(o / leaf - np.round(o / leaf))) > 1e-6:
+        raise ValueError(f"grid_octree: the origin {o.tolist()} is not on the {leaf:g} m leaf lattice")
+    idx = np.argwhere(np.asarray(grid) > 0)
+    offs = (np.stack(np.meshgrid(*[np.arange(sub)] * 3, indexing="ij"), -1).reshape(-1, 3) + 0.5) * leaf
+    pts = (o + idx[:, None, :] * float(voxel_size) + offs[None]).reshape(-1, 3)
+    return coal.makeOctree(np.ascontiguousarray(pts, dtype=np.float64), leaf)
+
+
 def label_runs(job: dict) -> dict:
     """One problem: every expert run's labels of its raw and of its shortcut path, and each kind's medoid labels.
 
     ``job["world"]`` ``"sensed"`` plans and labels against the scene's sensed OctoMap (``octree.bt`` beside
-    ``scene_path``) instead of its exact geometry (``"geometry"``, the default, the stage's)."""
+    ``scene_path``) instead of its exact geometry (``"geometry"``, the default, the stage's); ``"grid"`` against
+    the network's own input, the scene's sensed 32³ grid (``grid.npy`` beside it; :func:`grid_octree`: its occupied
+    voxels, unknown space free, as the geodesic fields see it)."""
     from brrt.geometry.scene_io import load_scene
     from brrt.labelling.bottlenecks import ExpertSettings, clearance_profile, problem_rng, select_bottleneck_indices
     from brrt.planning.collision import OctreeChecker, SceneChecker
@@ -78,16 +97,23 @@ def label_runs(job: dict) -> dict:
     if "reach" not in _CACHE:
         _CACHE["reach"] = load_reach_map(job["reach_map"])
     domain = _CACHE["reach"]
-    sensed = job.get("world", "geometry") == "sensed"  # the scene's OctoMap beside scene_path (label_sensed.py)
-    key = ("octree:" if sensed else "scene:") + p["scene"]
+    world = job.get("world", "geometry")  # sensed: the scene's OctoMap, grid: its 32³ grid (label_sensed.py)
+    if world not in ("geometry", "sensed", "grid"):
+        raise ValueError(f"label_runs: world must be geometry, sensed or grid, not {world!r}")
+    sensed = world != "geometry"
+    key = world + ":" + p["scene"]
     if key not in _CACHE:
         if len(_CACHE) > 16:
             _CACHE.clear()
             _CACHE["reach"] = domain
-        if sensed:
+        here = Path(job["scene_path"]).parent
+        if world == "sensed":
             from brrt.geometry.octree import fcl_octree
 
-            _CACHE[key] = fcl_octree((Path(job["scene_path"]).parent / "octree.bt").read_bytes())
+            _CACHE[key] = fcl_octree((here / "octree.bt").read_bytes())
+        elif world == "grid":
+            spec = json.loads((here / "grid.json").read_text())
+            _CACHE[key] = grid_octree(np.load(here / "grid.npy"), spec["origin"], float(spec["voxel_size"]))
         else:
             _CACHE[key] = load_scene(job["scene_path"])
     st = ExpertSettings(step=le["step"], max_iterations=le["max_iterations"], time_limit_s=le["time_limit_s"],

@@ -103,3 +103,24 @@ def test_lattice_frames_round_trip_and_a_fit_keeps_its_best_epoch(hm):
     assert 1 <= rec["best_epoch"] <= rec["epochs_run"] <= 4
     v = torch.from_numpy(val)
     assert float(((lat.run(head, v) - lat.q[v]) ** 2).mean()) == pytest.approx(rec["best_val_loss"], rel=1e-6)
+
+
+def test_point_losses_are_the_metric_and_its_ordered_forms(hm):
+    import numpy as np
+
+    from brrt.learning.metrics import matched_error
+
+    gen = torch.Generator().manual_seed(0)
+    pred, tgt = torch.randn(5, 3, 3, generator=gen), torch.randn(5, 3, 3, generator=gen)
+    assert torch.isclose(hm.point_loss(pred, tgt, "mse"), ((pred - tgt) ** 2).mean())
+    assert abs(float(hm.point_loss(pred, tgt, "dist")) - float((pred - tgt).norm(dim=-1).mean())) < 1e-5
+    # matched: the test metric (order-free), never above the ordered distance, and blind to the points' order
+    m = float(hm.point_loss(pred, tgt, "matched"))
+    assert abs(m - matched_error(pred.numpy(), tgt.numpy()).mean()) < 1e-5
+    assert m < float(hm.point_loss(pred, tgt, "dist"))
+    assert abs(float(hm.point_loss(pred[:, [2, 0, 1]], tgt, "matched")) - m) < 1e-6
+    p = pred.clone().requires_grad_(True)
+    hm.point_loss(p, p.detach().clone(), "dist").backward()  # at zero distance: a finite gradient
+    assert np.isfinite(p.grad.numpy()).all()
+    with pytest.raises(ValueError, match="loss must be one of"):
+        hm.point_loss(pred, tgt, "l1")

@@ -49,3 +49,28 @@ def test_medoid_predictions_take_the_first_n_runs(benchmark_module):
     assert list(one) == [0] and np.allclose(one[0], lab)  # b's only run is its third: not among the first one
     four = mod.medoid_predictions(rec, ["a", "b"], np.array([0, 1]), 4, 3, 0.1)
     assert sorted(four) == [0, 1] and np.allclose(four[1], far)
+
+
+def test_grid_octree_tiles_the_occupied_voxels(benchmark_module):
+    ls = benchmark_module("label_shortcut")
+    from brrt.planning.collision import OctreeChecker
+
+    origin, v = np.array([-0.96, -0.96, -0.56]), 0.06
+    grid = np.full((8, 8, 8), -1.0, dtype=np.float32)
+    grid[3, 4, 5] = 1.0  # occupied
+    grid[0, 0, 0] = 0.0  # unknown: free
+    boxes = np.array([np.asarray(b) for b in ls.grid_octree(grid, origin, v).toBoxes()]).reshape(-1, 6)
+    assert len(boxes) == 27 and np.allclose(boxes[:, 3], 0.02)
+    lo, hi = origin + np.array([3, 4, 5]) * v, origin + np.array([4, 5, 6]) * v
+    assert np.allclose(boxes[:, :3].min(0) - 0.01, lo) and np.allclose(boxes[:, :3].max(0) + 0.01, hi)
+    checker = OctreeChecker(ls.grid_octree(grid, origin, v), 0.01)
+    centre = 0.5 * (lo + hi)
+    assert not checker.point_free(centre) and checker.point_free(origin + 0.5 * v)  # the unknown voxel is free
+    # 0.13 m above the centre: 0.10 m above the voxel, less the 0.01 m tool radius
+    assert abs(checker.clearance(centre + np.array([0.0, 0.0, 0.13])) - 0.09) < 0.005
+    try:
+        ls.grid_octree(grid, origin + 0.005, v)
+    except ValueError as e:
+        assert "leaf lattice" in str(e)
+    else:
+        raise AssertionError("an origin off the leaf lattice must raise")

@@ -1,0 +1,265 @@
+"""The network's grid traced from every camera of the rig (``sensor.grid_views: all``) instead of the paper's one.
+
+    .venv/bin/python benchmarks/finetune_views.py [--seeds 2]   # after `dvc repro finetune`
+
+``label_sensed.py`` plans the stage's expert again on three worlds of each test problem: the exact geometry, the
+sensed OctoMap (five cameras, 2 cm) and the network's own input, the 32³ grid traced from the primary camera alone
+(the paper's descriptor; unknown space free). On the grid the expert's 16-run medoid predicts the labels worse than
+the networks already do, and on the OctoMap better: what the one camera leaves unknown (about 88 % of the grid's
+voxels) is what separates the two. The rig's other four cameras see most of it, and ``sensor.grid_views: all``
+(an option of ``synth_scenes``) traces the grid from all five. This study measures what that gives the network.
+
+It synthesizes the stage's scenes again with ``sensor.grid_views=all`` (``pipeline/synth_scenes.py`` with
+``paths.data`` under ``data/benchmarks/finetune_views/``; the same scenes, problems, clouds and OctoMaps, checked
+byte for byte, only ``grid.npy`` differs) and labels them with ``pipeline/label_expert.py`` there, from the stage's
+own per-problem cache (``data/.work/label_expert``, linked; the labels are checked equal to the stage's). Then, on
+the stage's split, for the primary-camera grids and for the all-camera grids:
+
+* ``dense``: the stage's default head (``conf/finetune/default.yaml``, frozen pretrained convolutions), ``--seeds``
+  fits (the new layers' seed);
+* ``geodesic only``: ``finetune_geodesic.py``'s fields-only heatmap head (the four geodesic fields of the grid,
+  no convolutions), ``--seeds`` fits; epoch cap ``--epochs``; and on both grids' fields at once (eight channels,
+  grid ``both``).
+
+Scored like the stage (matched error over ``segment_even``'s, the test split by family, and the 60 evaluation
+problems). With ``--expert-runs R`` (default 16; 0 skips) the expert is also planned on the all-camera grid
+(``label_sensed.py``'s ``grid`` world, seed 1000, cached beside the data), next to ``label_sensed.py``'s figures
+for the primary grid.
+
+Cost on 2 cores without AVX-512: the scenes 9-10 min the first time (cached after), labels under a minute from
+the stage's cache, a dense fit about 1 min, a fields-only fit 4-6 min, the expert 2-3 min. Writes
+``reports/finetune_views.{json,md}``; nothing is asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from brrt.labelling.dataset import load_label_dataset  # noqa: E402
+from brrt.learning.finetune import predict_normalized, tensor_dataset  # noqa: E402
+from finetune_geodesic import lattice_fields, scorer, standardize, with_channels  # noqa: E402
+from finetune_heatmap import Lattice, fit_heatmap  # noqa: E402
+from finetune_reverse import fit_frozen, settings, stage_inputs  # noqa: E402
+from label_predictors import medoid_rows  # noqa: E402
+from label_shortcut import _label_all  # noqa: E402
+
+GRIDS = ("primary", "all")
+HEADS = ("dense", "geodesic only")
+LINKED = ("reachability", "pretrain", ".work")  # the stage's, shared: the reach map, the convolutions, label cache
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def views_data(data: Path, root: Path, workers: int) -> Path:
+    """``root``: the stage's scenes synthesized again with ``sensor.grid_views=all`` and labelled, made once.
+    Raises if its scenes, problems or labels are not the stage's."""
+    root.mkdir(parents=True, exist_ok=True)
+    for name in LINKED:
+        if not (root / name).exists():
+            os.symlink((data / name).resolve(), root / name)
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
+    common = [f"paths.data={root}", f"paths.reports={root / 'reports'}", f"workers={workers}"]
+    if not (root / "synth_scenes" / "manifest.json").is_file():
+        print("synthesizing the scenes with sensor.grid_views=all ...", flush=True)
+        subprocess.run([sys.executable, str(ROOT / "pipeline" / "synth_scenes.py"), *common,
+                        "sensor.grid_views=all"], check=True, env=env)  # fmt: skip
+    mine, theirs = root / "synth_scenes", data / "synth_scenes"
+    if _sha(mine / "problems.json") != _sha(theirs / "problems.json"):
+        raise RuntimeError(f"{mine / 'problems.json'} differs from the stage's: not the same problems")
+    scenes = sorted(p.name for p in (theirs / "scenes").iterdir())
+    for s in scenes:
+        for f in ("scene.json", "octree.bt"):
+            if _sha(mine / "scenes" / s / f) != _sha(theirs / "scenes" / s / f):
+                raise RuntimeError(f"{mine / 'scenes' / s / f} differs from the stage's")
+    if not (root / "labels" / "train" / "labels.npz").is_file():
+        subprocess.run([sys.executable, str(ROOT / "pipeline" / "label_expert.py"), *common], check=True, env=env)
+    for split in ("train", "eval"):
+        a, b = load_label_dataset(root / "labels" / split), load_label_dataset(data / "labels" / split)
+        if not (np.array_equal(a.targets, b.targets) and np.array_equal(a.inputs, b.inputs)
+                and list(a.problem_ids) == list(b.problem_ids)):  # fmt: skip
+            raise RuntimeError(f"{root / 'labels' / split}: not the stage's problems and labels")
+    return root
+
+
+def grid_stats(ds: Any) -> dict[str, float]:
+    g = ds.grids
+    return {"occupied": float((g > 0).mean()), "free": float((g < 0).mean()), "unknown": float((g == 0).mean())}
+
+
+def fit_dense(data: Path, seeds: int, scores: Any) -> list[dict]:
+    s = settings("dense")
+    ds, voxnet, split = stage_inputs(data, s)
+    ev = load_label_dataset(data / "labels" / "eval")
+    tr, va, te = (tensor_dataset(ds, split.train), tensor_dataset(ds, split.val), tensor_dataset(ds, split.test))
+    ev_td = tensor_dataset(ev, np.arange(len(ev)))
+    k = ds.n_labels
+    fits = []
+    for seed in range(seeds):
+        t0 = time.perf_counter()
+        model, h = fit_frozen(s, voxnet, tr, va, seed)
+        p_te = ds.denormalize(predict_normalized(model, te)).reshape(-1, k, 3)
+        p_ev = ev.denormalize(predict_normalized(model, ev_td)).reshape(-1, k, 3)
+        fits.append({"seed": seed, "best_val_loss": float(h["best_val_loss"]), "best_epoch": int(h["best_epoch"]),
+                     "fit_time_s": time.perf_counter() - t0, "pred": (p_te, p_ev), **scores(p_te, p_ev)})  # fmt: skip
+    return fits
+
+
+def fit_fields(datas: list[Path], seeds: int, epochs: int, tool_radius: float, scores: Any) -> list[dict]:
+    """The fields-only head on the geodesic fields of each data root's grids (the same problems), stacked."""
+    s = settings("heatmap")
+    ds, voxnet, split = stage_inputs(datas[0], s)
+    ev = load_label_dataset(datas[0] / "labels" / "eval")
+    lat = Lattice(ds, voxnet, split.train)
+    lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
+    f_tr = torch.cat([lattice_fields(load_label_dataset(d / "labels" / "train"), lat, tool_radius)[0]
+                      for d in datas], 1)  # fmt: skip
+    f_ev = torch.cat([lattice_fields(load_label_dataset(d / "labels" / "eval"), lat_ev, tool_radius)[0]
+                      for d in datas], 1)  # fmt: skip
+    f_tr, stats = standardize(f_tr, split.train)
+    f_ev, _ = standardize(f_ev, stats=stats)
+    lt, le = with_channels(lat, False, f_tr), with_channels(lat_ev, False, f_ev)
+    te, ev_idx = torch.from_numpy(split.test), torch.arange(len(ev))
+    fits = []
+    for seed in range(seeds):
+        head, fit = fit_heatmap(lt, split.train, split.val, seed, epochs, s.patience, s.heatmap_width)
+        p_te, p_ev = lt.to_metres(te, lt.run(head, te)), le.to_metres(ev_idx, le.run(head, ev_idx))
+        fits.append({**fit, "pred": (p_te, p_ev), **scores(p_te, p_ev)})
+    return fits
+
+
+def render(out: dict) -> list[str]:
+    groups, fams = out["test_groups"], out["expert_families"]
+    lines = [f"# The network's grid from one camera or from five ({out['n_train']} train / {out['n_val']} val / "
+             f"{out['n_test']} test problems; {out['n_eval']} evaluation problems)", "",
+             f"Written by `benchmarks/finetune_views.py --seeds {out['seeds']} --epochs {out['epochs']}`: the stage's "
+             "scenes with the 32³ grid traced from the primary camera (`sensor.grid_views: primary`, the stage's) or "
+             "from all five cameras of the rig (`all`), or the geodesic fields of both (`both`); the same problems "
+             "and labels. Per head the mean of the fits, the range in brackets; \"averaged\": the ratio of the fits' mean prediction. Ratios: matched error over "
+             "`segment_even`'s; test: the stage's test split, by family; eval: the 60 evaluation problems.", "",
+             "| grid | head | val loss | " + " | ".join(f"test: {g}" for g in groups) + " | eval |",
+             "|---|---|---:|" + "---:|" * (len(groups) + 1)]  # fmt: skip
+    for r in out["rows"]:
+        t = r["test"]
+        cells = [f"{np.mean(r['val']):.5f}" if r["val"] else ""]
+        cells += [(f"{np.mean(t[g]):.3f} [{min(t[g]):.3f}, {max(t[g]):.3f}]" if g == "all" and len(t[g]) > 1
+                   else f"{np.mean(t[g]):.3f}") for g in groups]
+        cells.append(f"{np.mean(r['eval']):.3f}")
+        lines.append(f"| {r['grid']} | {r['head']} | " + " | ".join(cells) + " |")
+    lines += ["", "Grid voxels (training scenes): "
+              + "; ".join(f"{g}: {v['occupied']:.1%} occupied, {v['free']:.1%} free, {v['unknown']:.1%} unknown"
+                          for g, v in out["grid_voxels"].items()) + "."]  # fmt: skip
+    if out.get("expert"):
+        lines += ["", f"The expert planned on the grid itself (`label_sensed.py`'s `grid` world: occupied voxels, "
+                  f"unknown space free; seed {out['expert_seed']}, {out['expert_runs']} runs per test problem), its "
+                  "medoid labels of the first n runs against the stage's labels:", "",
+                  "| grid | runs n | solved | ratio | " + " | ".join(fams) + " |",
+                  "|---|---:|---:|---:|" + "---:|" * len(fams)]  # fmt: skip
+        for g, rows in out["expert"].items():
+            for row in rows:
+                sc = row["scores"]
+                lines.append(f"| {g} | {row['runs']} | {sc['all']['n']} | {sc['all']['ratio']:.3f} | "
+                             + " | ".join(f"{sc[f]['ratio']:.2f}" if f in sc else "" for f in fams) + " |")  # fmt: skip
+    lines += ["", f"Wall time {out['wall_s'] / 60:.0f} min."]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--seeds", type=int, default=2, help="fits per head and grid (default 2)")
+    ap.add_argument("--epochs", type=int, default=100, help="the fields-only head's epoch cap (default 100)")
+    ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
+    ap.add_argument("--expert-runs", type=int, default=16, help="expert runs per test problem on the grid (0 skips)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2)
+    a = ap.parse_args(argv)
+    heads = [h.strip() for h in a.heads.split(",") if h.strip()]
+    if a.seeds < 1 or a.epochs < 1 or a.workers < 1 or a.threads < 1 or a.expert_runs < 0 or not heads or any(
+            h not in HEADS for h in heads):  # fmt: skip
+        ap.error(f"--seeds, --epochs, --workers and --threads must be >= 1, --heads a list of {', '.join(HEADS)}")
+    torch.set_num_threads(a.threads)
+    t0 = time.perf_counter()
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    tool_radius = float(params["robot"]["tool_radius"])
+    views = a.data / "benchmarks" / "finetune_views"
+    roots = {"primary": a.data, "all": views_data(a.data, views, a.workers)}
+    s = settings("dense")
+    ds, _, split = stage_inputs(a.data, s)
+    ev = load_label_dataset(a.data / "labels" / "eval")
+    scores, fam_te, _, seg_m = scorer(ds, ev, split.test)
+    out: dict[str, Any] = {"seeds": a.seeds, "epochs": a.epochs, "n_train": int(len(split.train)),
+                           "n_val": int(len(split.val)), "n_test": int(len(split.test)), "n_eval": len(ev),
+                           "segment_even_m": seg_m, "test_groups": ["all", *sorted(set(fam_te.tolist()))],
+                           "grid_voxels": {g: grid_stats(load_label_dataset(r / "labels" / "train"))
+                                           for g, r in roots.items()},
+                           "rows": [], "fits": {}}  # fmt: skip
+    for head in heads:
+        for g, root in list(roots.items()) + ([("both", None)] if head == "geodesic only" else []):
+            if head == "dense":
+                fits = fit_dense(root, a.seeds, scores)
+            else:  # "both": the fields of the primary grid and of the all-camera grid, eight channels
+                fits = fit_fields(list(roots.values()) if root is None else [root], a.seeds, a.epochs, tool_radius,
+                                  scores)  # fmt: skip
+            ens = scores(np.mean([f["pred"][0] for f in fits], 0), np.mean([f["pred"][1] for f in fits], 0))
+            for f in fits:
+                f.pop("pred")
+                print(f"{g} grid, {head}, seed {f['seed']}: val {f['best_val_loss']:.5f}, test "
+                      f"{f['test_ratios']['all']:.3f}, eval {f['eval_ratios']['all']:.3f}", flush=True)  # fmt: skip
+            out["fits"][f"{g}/{head}"] = fits
+            out["rows"].append({"grid": g, "head": head, "val": [f["best_val_loss"] for f in fits],
+                                "test": {k: [f["test_ratios"][k] for f in fits] for k in out["test_groups"]},
+                                "eval": [f["eval_ratios"]["all"] for f in fits]})  # fmt: skip
+            if a.seeds > 1:
+                out["rows"].append({"grid": g, "head": f"{head}, {a.seeds} fits averaged", "val": [],
+                                    "test": {k: [ens["test_ratios"][k]] for k in out["test_groups"]},
+                                    "eval": [ens["eval_ratios"]["all"]]})  # fmt: skip
+    fam_all = np.asarray(ds.families).astype(str)
+    out["expert_families"] = sorted(set(fam_all[split.test].tolist()))
+    if a.expert_runs:
+        le = dict(params["label_expert"], runs_per_problem=a.expert_runs)
+        ids = [str(x) for x in ds.problem_ids]
+        problems = {p["id"]: p for p in json.loads((a.data / "synth_scenes" / "problems.json").read_text())["train"]}
+        labels = ds.labels_m()
+        from brrt.learning.metrics import even_fractions, segment_baseline
+
+        seg = segment_baseline(ds.starts_goals_m(), even_fractions(ds.n_labels))
+        out["expert_seed"], out["expert_runs"], out["expert"] = 1000, a.expert_runs, {}
+        for g, root in roots.items():
+            # the primary grid's 16 runs are label_sensed.py's (the same jobs): its cache serves both
+            cache = (a.data / "benchmarks" / "label_sensed" / "grid_seed1000.jsonl" if g == "primary"
+                     and a.expert_runs == 16 else views / f"expert_{g}_grid_seed1000_runs{a.expert_runs}.jsonl")
+            rec = _label_all([problems[ids[i]] for i in split.test], {**params, "label_expert": le}, root, cache,
+                             a.workers, extra={"seed": 1000, "kinds": ["raw"], "world": "grid"},
+                             desc=f"expert on the {g} grid")  # fmt: skip
+            out["expert"][g] = medoid_rows(rec, ids, split.test, a.expert_runs, ds.n_labels,
+                                           float(le["min_separation"]), labels, seg, fam_all)
+    out["wall_s"] = time.perf_counter() - t0
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "finetune_views.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    lines = render(out)
+    (a.out / "finetune_views.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
