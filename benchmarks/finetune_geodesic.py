@@ -56,7 +56,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -129,6 +129,36 @@ def scorer(ds: Any, ev: Any, test: np.ndarray) -> tuple[Any, np.ndarray, np.ndar
                 key + "eval_ratios": _family_ratios(e_ev, seg_ev, fam_ev)}  # fmt: skip
 
     return scores, fam_te, fam_ev, {"test": float(seg_te.mean()), "eval": float(seg_ev.mean())}
+
+
+class FieldLattices(NamedTuple):
+    """A training and an evaluation label dataset's problem-frame lattices (``lat``, ``lat_ev``, the second
+    standardized like the first) and the geodesic fields on them (``train``, ``eval``: ``(n, C, m, m, m)``,
+    standardized with the training rows' statistics ``stats``), with the fields' cost on each (``cost``)."""
+
+    lat: Lattice
+    lat_ev: Lattice
+    train: torch.Tensor
+    eval: torch.Tensor
+    stats: tuple[torch.Tensor, torch.Tensor]
+    cost: dict
+
+
+def field_lattices(ds: Any, ev: Any, voxnet: Any, train: np.ndarray, tool_radius: float, tau: float = TAU,
+                   sources: tuple = ()) -> FieldLattices:  # fmt: skip
+    """:class:`FieldLattices` of ``ds`` (the fit's rows ``train``) and ``ev``. ``sources``: more ``(train, eval)``
+    label datasets of the same problems with other grids, whose fields are stacked after theirs (channels 4.. on
+    the same lattices) before the standardization."""
+    lat = Lattice(ds, voxnet, train)
+    lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
+    f_tr, cost_tr = lattice_fields(ds, lat, tool_radius, tau=tau)
+    f_ev, cost_ev = lattice_fields(ev, lat_ev, tool_radius, tau=tau)
+    for s_tr, s_ev in sources:
+        f_tr = torch.cat([f_tr, lattice_fields(s_tr, lat, tool_radius, tau=tau)[0]], 1)
+        f_ev = torch.cat([f_ev, lattice_fields(s_ev, lat_ev, tool_radius, tau=tau)[0]], 1)
+    f_tr, stats = standardize(f_tr, train)
+    f_ev, _ = standardize(f_ev, stats=stats)
+    return FieldLattices(lat, lat_ev, f_tr, f_ev, stats, {"train": cost_tr, "eval": cost_ev})
 
 
 def standardize(x: torch.Tensor, rows: np.ndarray | None = None,
@@ -275,12 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     ev = load_label_dataset(a.data / "labels" / "eval")
     tool_radius = float(yaml.safe_load((ROOT / "params.yaml").read_text())["robot"]["tool_radius"])
     t0 = time.perf_counter()
-    lat = Lattice(ds, voxnet, train)
-    lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
-    f_tr, cost_tr = lattice_fields(ds, lat, tool_radius, tau=a.tau)
-    f_ev, cost_ev = lattice_fields(ev, lat_ev, tool_radius, tau=a.tau)
-    f_tr, stats = standardize(f_tr, train)
-    f_ev, _ = standardize(f_ev, stats=stats)
+    fl = field_lattices(ds, ev, voxnet, train, tool_radius, a.tau)
+    lat, lat_ev, f_tr, f_ev, stats = fl.lat, fl.lat_ev, fl.train, fl.eval, fl.stats
+    cost_tr, cost_ev = fl.cost["train"], fl.cost["eval"]
     n, n_ev = len(ds), len(ev)
     if a.reverse:  # the reversed problems as rows n.. of the same lattices, standardized like the forward ones
         ds_r, ev_r = reversed_dataset(ds), reversed_dataset(ev)

@@ -53,8 +53,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.finetune import predict_normalized, tensor_dataset  # noqa: E402
-from finetune_geodesic import lattice_fields, scorer, standardize, with_channels  # noqa: E402
-from finetune_heatmap import Lattice, fit_heatmap  # noqa: E402
+from finetune_geodesic import field_lattices, scorer, with_channels  # noqa: E402
+from finetune_heatmap import fit_heatmap  # noqa: E402
 from finetune_reverse import fit_frozen, settings, stage_inputs  # noqa: E402
 from label_predictors import medoid_rows  # noqa: E402
 from label_shortcut import _label_all  # noqa: E402
@@ -104,10 +104,9 @@ def grid_stats(ds: Any) -> dict[str, float]:
     return {"occupied": float((g > 0).mean()), "free": float((g < 0).mean()), "unknown": float((g == 0).mean())}
 
 
-def fit_dense(data: Path, seeds: int, scores: Any) -> list[dict]:
-    s = settings("dense")
-    ds, voxnet, split = stage_inputs(data, s)
-    ev = load_label_dataset(data / "labels" / "eval")
+def fit_dense(ds: Any, ev: Any, voxnet: Any, split: Any, s: Any, seeds: int, scores: Any) -> list[dict]:
+    """The stage's dense head (settings ``s``) fitted ``seeds`` times on ``split`` of ``ds``, scored on its test
+    rows and on ``ev``."""
     tr, va, te = (tensor_dataset(ds, split.train), tensor_dataset(ds, split.val), tensor_dataset(ds, split.test))
     ev_td = tensor_dataset(ev, np.arange(len(ev)))
     k = ds.n_labels
@@ -122,20 +121,13 @@ def fit_dense(data: Path, seeds: int, scores: Any) -> list[dict]:
     return fits
 
 
-def fit_fields(datas: list[Path], seeds: int, epochs: int, tool_radius: float, scores: Any) -> list[dict]:
-    """The fields-only head on the geodesic fields of each data root's grids (the same problems), stacked."""
-    s = settings("heatmap")
-    ds, voxnet, split = stage_inputs(datas[0], s)
-    ev = load_label_dataset(datas[0] / "labels" / "eval")
-    lat = Lattice(ds, voxnet, split.train)
-    lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
-    f_tr = torch.cat([lattice_fields(load_label_dataset(d / "labels" / "train"), lat, tool_radius)[0]
-                      for d in datas], 1)  # fmt: skip
-    f_ev = torch.cat([lattice_fields(load_label_dataset(d / "labels" / "eval"), lat_ev, tool_radius)[0]
-                      for d in datas], 1)  # fmt: skip
-    f_tr, stats = standardize(f_tr, split.train)
-    f_ev, _ = standardize(f_ev, stats=stats)
-    lt, le = with_channels(lat, False, f_tr), with_channels(lat_ev, False, f_ev)
+def fit_fields(sets: list[tuple[Any, Any]], voxnet: Any, split: Any, s: Any, seeds: int, epochs: int,
+               tool_radius: float, scores: Any) -> list[dict]:  # fmt: skip
+    """The fields-only head (the heatmap settings ``s``) on the geodesic fields of each ``(train, eval)`` label
+    dataset's grids (the same problems), stacked, ``seeds`` fits."""
+    (ds, ev), more = sets[0], tuple(sets[1:])
+    fl = field_lattices(ds, ev, voxnet, split.train, tool_radius, sources=more)
+    lt, le = with_channels(fl.lat, False, fl.train), with_channels(fl.lat_ev, False, fl.eval)
     te, ev_idx = torch.from_numpy(split.test), torch.arange(len(ev))
     fits = []
     for seed in range(seeds):
@@ -202,23 +194,23 @@ def main(argv: list[str] | None = None) -> int:
     tool_radius = float(params["robot"]["tool_radius"])
     views = a.data / "benchmarks" / "finetune_views"
     roots = {"primary": a.data, "all": views_data(a.data, views, a.workers)}
-    s = settings("dense")
-    ds, _, split = stage_inputs(a.data, s)
+    dense, heatmap = settings("dense"), settings("heatmap")  # the same split: the heatmap group keeps default's
+    ds, voxnet, split = stage_inputs(a.data, dense)
     ev = load_label_dataset(a.data / "labels" / "eval")
+    sets = {"primary": (ds, ev), "all": tuple(load_label_dataset(views / "labels" / p) for p in ("train", "eval"))}
     scores, fam_te, _, seg_m = scorer(ds, ev, split.test)
     out: dict[str, Any] = {"seeds": a.seeds, "epochs": a.epochs, "n_train": int(len(split.train)),
                            "n_val": int(len(split.val)), "n_test": int(len(split.test)), "n_eval": len(ev),
                            "segment_even_m": seg_m, "test_groups": ["all", *sorted(set(fam_te.tolist()))],
-                           "grid_voxels": {g: grid_stats(load_label_dataset(r / "labels" / "train"))
-                                           for g, r in roots.items()},
+                           "grid_voxels": {g: grid_stats(sets[g][0]) for g in roots},
                            "rows": [], "fits": {}}  # fmt: skip
     for head in heads:
-        for g, root in list(roots.items()) + ([("both", None)] if head == "geodesic only" else []):
+        for g in list(roots) + (["both"] if head == "geodesic only" else []):
             if head == "dense":
-                fits = fit_dense(root, a.seeds, scores)
+                fits = fit_dense(*sets[g], voxnet, split, dense, a.seeds, scores)
             else:  # "both": the fields of the primary grid and of the all-camera grid, eight channels
-                fits = fit_fields(list(roots.values()) if root is None else [root], a.seeds, a.epochs, tool_radius,
-                                  scores)  # fmt: skip
+                fits = fit_fields(list(sets.values()) if g == "both" else [sets[g]], voxnet, split, heatmap, a.seeds,
+                                  a.epochs, tool_radius, scores)  # fmt: skip
             ens = scores(np.mean([f["pred"][0] for f in fits], 0), np.mean([f["pred"][1] for f in fits], 0))
             for f in fits:
                 f.pop("pred")

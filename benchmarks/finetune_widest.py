@@ -61,7 +61,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.geodesic import TAU, GeodesicFields, geodesic_distances, nearest_free  # noqa: E402
-from finetune_geodesic import lattice_fields, on_lattice, scorer, standardize, with_channels  # noqa: E402
+from finetune_geodesic import field_lattices, on_lattice, scorer, standardize, with_channels  # noqa: E402
 from finetune_heatmap import Lattice, fit_heatmap  # noqa: E402
 from finetune_reverse import settings, stage_inputs  # noqa: E402
 
@@ -240,12 +240,8 @@ def main(argv: list[str] | None = None) -> int:
     ev = load_label_dataset(a.data / "labels" / "eval")
     tool_radius = float(yaml.safe_load((ROOT / "params.yaml").read_text())["robot"]["tool_radius"])
     t0 = time.perf_counter()
-    lat = Lattice(ds, voxnet, train)
-    lat_ev = Lattice(ev, voxnet, np.arange(len(ev)), stats=lat.stats)
-    g_tr, _ = lattice_fields(ds, lat, tool_radius)
-    g_ev, _ = lattice_fields(ev, lat_ev, tool_radius)
-    g_tr, gstats = standardize(g_tr, train)
-    g_ev, _ = standardize(g_ev, stats=gstats)
+    fl = field_lattices(ds, ev, voxnet, train, tool_radius)
+    lat, lat_ev, g_tr, g_ev = fl.lat, fl.lat_ev, fl.train, fl.eval
     w_tr, cost_tr = lattice_widest(ds, lat, tool_radius, levels=a.levels, bounded=a.bounded)
     w_ev, cost_ev = lattice_widest(ev, lat_ev, tool_radius, levels=a.levels, bounded=a.bounded)
     w_tr, wstats = standardize(w_tr, train)

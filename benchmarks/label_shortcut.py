@@ -100,7 +100,6 @@ def label_runs(job: dict) -> dict:
     world = job.get("world", "geometry")  # sensed: the scene's OctoMap, grid: its 32³ grid (label_sensed.py)
     if world not in ("geometry", "sensed", "grid"):
         raise ValueError(f"label_runs: world must be geometry, sensed or grid, not {world!r}")
-    sensed = world != "geometry"
     key = world + ":" + p["scene"]
     if key not in _CACHE:
         if len(_CACHE) > 16:
@@ -120,7 +119,7 @@ def label_runs(job: dict) -> dict:
                         p_goal=le["p_goal"], n_labels=le["n_labels"], min_separation=le["min_separation"],
                         clearance_spacing=le["clearance_spacing"])  # fmt: skip
     start, goal = as_point(p["start"], "problem start"), as_point(p["goal"], "problem goal")
-    checker = (OctreeChecker if sensed else SceneChecker)(_CACHE[key], float(job["tool_radius"]))
+    checker = (SceneChecker if world == "geometry" else OctreeChecker)(_CACHE[key], float(job["tool_radius"]))
     t0 = time.perf_counter()
     kinds = tuple(job.get("kinds", KINDS))
     runs: dict[str, list[dict]] = {k: [] for k in kinds}
