@@ -24,11 +24,17 @@ the stage's split, for the primary-camera grids and for the all-camera grids:
 Scored like the stage (matched error over ``segment_even``'s, the test split by family, and the 60 evaluation
 problems). With ``--expert-runs R`` (default 16; 0 skips) the expert is also planned on the all-camera grid
 (``label_sensed.py``'s ``grid`` world, seed 1000, cached beside the data), next to ``label_sensed.py``'s figures
-for the primary grid.
+for the primary grid. ``--grids`` picks the rows' grids (``primary``, ``all``, ``both``).
+
+``--scenes K`` adds to the training rows the problems of the first ``K`` of ``finetune_problems.py``'s 486 new
+training scenes (4-run labels, as ``finetune_geodesic.py --scenes``; made and cached by it if not yet there), their
+grids traced from the primary camera or, synthesized once more with ``sensor.grid_views=all`` under
+``data/benchmarks/finetune_views/new_scenes/`` (checked against ``finetune_problems.py``'s scenes, problems and
+OctoMaps), from all five; validation and test stay the stage's. Its reports are named ``..._scenesK``.
 
 Cost on 2 cores without AVX-512: the scenes 9-10 min the first time (cached after), labels under a minute from
-the stage's cache, a dense fit about 1 min, a fields-only fit 4-6 min, the expert 2-3 min. Writes
-``reports/finetune_views.{json,md}``; nothing is asserted.
+the stage's cache, a dense fit about 1 min, a fields-only fit 4-6 min, the expert 2-3 min; with ``--scenes 486`` the new scenes' five-camera grids about 30 min the first time
+and a fields-only fit 15-20 min. Writes ``reports/finetune_views.{json,md}``; nothing is asserted.
 """
 
 from __future__ import annotations
@@ -53,13 +59,13 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.finetune import predict_normalized, tensor_dataset  # noqa: E402
-from finetune_geodesic import field_lattices, scorer, with_channels  # noqa: E402
+from finetune_geodesic import NEW_SCENES, field_lattices, scorer, with_channels, with_new_scenes  # noqa: E402
 from finetune_heatmap import fit_heatmap  # noqa: E402
 from finetune_reverse import fit_frozen, settings, stage_inputs  # noqa: E402
 from label_predictors import medoid_rows  # noqa: E402
 from label_shortcut import _label_all  # noqa: E402
 
-GRIDS = ("primary", "all")
+GRIDS = ("primary", "all", "both")  # "both": the fields of the two grids stacked (the fields-only head only)
 HEADS = ("dense", "geodesic only")
 LINKED = ("reachability", "pretrain", ".work")  # the stage's, shared: the reach map, the convolutions, label cache
 
@@ -97,6 +103,36 @@ def views_data(data: Path, root: Path, workers: int) -> Path:
                 and list(a.problem_ids) == list(b.problem_ids)):  # fmt: skip
             raise RuntimeError(f"{root / 'labels' / split}: not the stage's problems and labels")
     return root
+
+
+def views_new_scenes(big: Any, ds_all: Any, data: Path, views: Path, workers: int) -> Any:
+    """``big`` (the stage's training label dataset with ``finetune_problems.py``'s new scenes' problems appended,
+    :func:`finetune_geodesic.with_new_scenes`) with every grid traced from all five cameras: the stage's scenes'
+    from ``ds_all`` (:func:`views_data`'s), the new scenes' synthesized again with ``sensor.grid_views=all`` under
+    ``views/new_scenes`` (made once, ``finetune_problems.new_scenes`` with the one setting changed). Raises if those
+    scenes, problems or OctoMaps are not ``finetune_problems.py``'s."""
+    import dataclasses
+
+    from brrt.geometry.voxel_grid import load_grid
+    from finetune_problems import NEW_SCENES_SEED, new_scenes
+
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    print(f"the {NEW_SCENES} new scenes with sensor.grid_views=all ...", flush=True)
+    root, _, _ = new_scenes(NEW_SCENES, {**params, "sensor": {**params["sensor"], "grid_views": "all"}}, data,
+                            views / "new_scenes", workers)  # fmt: skip
+    mine, theirs = root / "synth_scenes", data / "benchmarks" / "finetune_problems" / "root" / "synth_scenes"
+    if _sha(mine / "problems.json") != _sha(theirs / "problems.json"):
+        raise RuntimeError(f"{mine / 'problems.json'} differs from finetune_problems.py's: not the same problems")
+    if list(ds_all.scene_ids) != list(big.scene_ids[: len(ds_all.scene_ids)]):
+        raise RuntimeError("the five-camera training scenes are not the stage's, in its order")
+    tag, grids = f"s{NEW_SCENES_SEED}:", [ds_all.grids]
+    for sc in big.scene_ids[len(ds_all.scene_ids) :]:
+        name = str(sc).removeprefix(tag)
+        for f in ("scene.json", "octree.bt"):
+            if _sha(mine / "scenes" / name / f) != _sha(theirs / "scenes" / name / f):
+                raise RuntimeError(f"{mine / 'scenes' / name / f} differs from finetune_problems.py's")
+        grids.append(load_grid(mine / "scenes" / name)[0][None].astype(big.grids.dtype))
+    return dataclasses.replace(big, grids=np.concatenate(grids))
 
 
 def grid_stats(ds: Any) -> dict[str, float]:
@@ -139,10 +175,13 @@ def fit_fields(sets: list[tuple[Any, Any]], voxnet: Any, split: Any, s: Any, see
 
 def render(out: dict) -> list[str]:
     groups, fams = out["test_groups"], out["expert_families"]
-    lines = [f"# The network's grid from one camera or from five ({out['n_train']} train / {out['n_val']} val / "
+    more = (f", of them {out['n_train_new']} in {out['scenes']} new training scenes (4-run labels)"
+            if out.get("scenes") else "")
+    flags = f"--seeds {out['seeds']} --epochs {out['epochs']}" + (f" --scenes {out['scenes']}" if more else "")
+    lines = [f"# The network's grid from one camera or from five ({out['n_train']} train{more} / {out['n_val']} val / "
              f"{out['n_test']} test problems; {out['n_eval']} evaluation problems)", "",
-             f"Written by `benchmarks/finetune_views.py --seeds {out['seeds']} --epochs {out['epochs']}`: the stage's "
-             "scenes with the 32³ grid traced from the primary camera (`sensor.grid_views: primary`, the stage's) or "
+             f"Written by `benchmarks/finetune_views.py {flags}`: the stage's "
+             "scenes (and with `--scenes`, `finetune_problems.py`'s new ones) with the 32³ grid traced from the primary camera (`sensor.grid_views: primary`, the stage's) or "
              "from all five cameras of the rig (`all`), or the geodesic fields of both (`both`); the same problems "
              "and labels. Per head the mean of the fits, the range in brackets; \"averaged\": the ratio of the fits' mean prediction. Ratios: matched error over "
              "`segment_even`'s; test: the stage's test split, by family; eval: the 60 evaluation problems.", "",
@@ -180,14 +219,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="fits per head and grid (default 2)")
     ap.add_argument("--epochs", type=int, default=100, help="the fields-only head's epoch cap (default 100)")
     ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
+    ap.add_argument("--grids", default=",".join(GRIDS),
+                    help=f"comma-separated, of {', '.join(GRIDS)} (both: the fields-only head only)")
+    ap.add_argument("--scenes", type=int, default=0,
+                    help=f"also train on the first N of finetune_problems.py's {NEW_SCENES} new scenes (default 0)")
     ap.add_argument("--expert-runs", type=int, default=16, help="expert runs per test problem on the grid (0 skips)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
+    grids = [g.strip() for g in a.grids.split(",") if g.strip()]
     if a.seeds < 1 or a.epochs < 1 or a.workers < 1 or a.threads < 1 or a.expert_runs < 0 or not heads or any(
-            h not in HEADS for h in heads):  # fmt: skip
-        ap.error(f"--seeds, --epochs, --workers and --threads must be >= 1, --heads a list of {', '.join(HEADS)}")
+            h not in HEADS for h in heads) or not grids or any(g not in GRIDS for g in grids):  # fmt: skip
+        ap.error(f"--seeds, --epochs, --workers and --threads must be >= 1, --heads a list of {', '.join(HEADS)}, "
+                 f"--grids a list of {', '.join(GRIDS)}")
+    if not 0 <= a.scenes <= NEW_SCENES:
+        ap.error(f"--scenes must lie in 0..{NEW_SCENES} (finetune_problems.py's new scenes)")
     torch.set_num_threads(a.threads)
     t0 = time.perf_counter()
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -199,13 +246,22 @@ def main(argv: list[str] | None = None) -> int:
     ev = load_label_dataset(a.data / "labels" / "eval")
     sets = {"primary": (ds, ev), "all": tuple(load_label_dataset(views / "labels" / p) for p in ("train", "eval"))}
     scores, fam_te, _, seg_m = scorer(ds, ev, split.test)
+    n_new = 0
+    if a.scenes:  # the new scenes' rows after the stage's: the split's indices keep their problems
+        from brrt.learning.finetune import SceneSplit
+
+        big, new_rows = with_new_scenes(ds, a.data, a.scenes, a.workers)
+        sets = {"primary": (big, ev), "all": (views_new_scenes(big, sets["all"][0], a.data, views, a.workers),
+                                              sets["all"][1])}  # fmt: skip
+        split, n_new = SceneSplit(np.concatenate([split.train, new_rows]), split.val, split.test), len(new_rows)
     out: dict[str, Any] = {"seeds": a.seeds, "epochs": a.epochs, "n_train": int(len(split.train)),
+                           "scenes": a.scenes, "n_train_new": n_new,
                            "n_val": int(len(split.val)), "n_test": int(len(split.test)), "n_eval": len(ev),
                            "segment_even_m": seg_m, "test_groups": ["all", *sorted(set(fam_te.tolist()))],
-                           "grid_voxels": {g: grid_stats(sets[g][0]) for g in roots},
+                           "grid_voxels": {g: grid_stats(sets[g][0]) for g in sets},
                            "rows": [], "fits": {}}  # fmt: skip
     for head in heads:
-        for g in list(roots) + (["both"] if head == "geodesic only" else []):
+        for g in [g for g in grids if g != "both" or head == "geodesic only"]:
             if head == "dense":
                 fits = fit_dense(*sets[g], voxnet, split, dense, a.seeds, scores)
             else:  # "both": the fields of the primary grid and of the all-camera grid, eight channels
@@ -246,9 +302,10 @@ def main(argv: list[str] | None = None) -> int:
                                            float(le["min_separation"]), labels, seg, fam_all)
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_views.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    name = "finetune_views" + (f"_scenes{a.scenes}" if a.scenes else "")
+    (a.out / f"{name}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)
-    (a.out / "finetune_views.md").write_text("\n".join(lines) + "\n")
+    (a.out / f"{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

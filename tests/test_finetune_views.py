@@ -38,3 +38,58 @@ def test_grid_stats_counts_the_three_states(benchmark_module):
         grids = np.array([[-1.0, 0.0, 0.0, 0.5]])
 
     assert mod.grid_stats(DS()) == {"occupied": 0.25, "free": 0.25, "unknown": 0.5}
+
+
+def _new_root(root, octree, grid_value, spec):
+    from brrt.geometry.voxel_grid import save_grid
+
+    d = root / "synth_scenes"
+    (d / "scenes" / "s0").mkdir(parents=True)
+    (d / "problems.json").write_text(json.dumps({"train": [{"id": "p0", "scene": "s0"}]}))
+    (d / "scenes" / "s0" / "scene.json").write_text("{}")
+    (d / "scenes" / "s0" / "octree.bt").write_bytes(octree)
+    save_grid(d / "scenes" / "s0", np.full(spec.shape, grid_value, dtype=np.float32), spec)
+
+
+@pytest.mark.parametrize("octree", [b"tree", b"other"])
+def test_views_new_scenes_swaps_in_the_five_camera_grids(benchmark_module, tmp_path, monkeypatch, octree):
+    """The stage's rows take the five-camera dataset's grids, the new scenes' rows their re-synthesized ones; an
+    OctoMap that is not finetune_problems.py's stops it."""
+    import dataclasses
+
+    from brrt.geometry.voxel_grid import GridSpec
+
+    mod = benchmark_module("finetune_views")
+    import finetune_problems
+
+    spec = GridSpec((0.0, 0.0, 0.0), 0.1, (2, 2, 2))
+    data, views = tmp_path / "data", tmp_path / "views"
+    _new_root(data / "benchmarks" / "finetune_problems" / "root", b"tree", 0.5, spec)
+    _new_root(views / "new_scenes" / "root", octree, -0.5, spec)
+    calls = []
+
+    def fake_new_scenes(n, params, data_, work, workers):
+        calls.append((n, params["sensor"]["grid_views"], work))
+        return work / "root", [], 0.0
+
+    monkeypatch.setattr(finetune_problems, "new_scenes", fake_new_scenes)
+
+    @dataclasses.dataclass
+    class DS:
+        grids: np.ndarray
+        scene_ids: np.ndarray
+
+    tag = f"s{finetune_problems.NEW_SCENES_SEED}:"
+    big = DS(np.stack([np.zeros(spec.shape), np.full(spec.shape, 0.5)]).astype(np.float32),
+             np.array(["stage0", tag + "s0"]))  # fmt: skip
+    ds_all = DS(np.ones((1, *spec.shape), dtype=np.float32), np.array(["stage0"]))
+    if octree != b"tree":
+        with pytest.raises(RuntimeError, match="octree.bt"):
+            mod.views_new_scenes(big, ds_all, data, views, workers=1)
+        return
+    out = mod.views_new_scenes(big, ds_all, data, views, workers=1)
+    assert calls == [(mod.NEW_SCENES, "all", views / "new_scenes")]
+    assert out.grids.shape == big.grids.shape and out.grids.dtype == big.grids.dtype
+    assert np.all(out.grids[0] == 1.0) and np.all(out.grids[1] == -0.5)  # stage's from ds_all, new re-synthesized
+    with pytest.raises(RuntimeError, match="not the stage's"):
+        mod.views_new_scenes(big, DS(ds_all.grids, np.array(["other"])), data, views, workers=1)
