@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import torch
 import yaml
+from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
@@ -151,7 +152,8 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
     head = HeatmapHead(lat.channels, lat.coords, lat.k, width)
     opt = torch.optim.Adam(head.parameters(), lr=1e-3, weight_decay=1e-4)
     best, best_state, best_epoch, since, t1 = float("inf"), None, 0, 0, time.perf_counter()
-    for epoch in range(1, epochs + 1):
+    bar = tqdm(range(1, epochs + 1), desc=f"heatmap fit, seed {seed}", unit="epoch", leave=False)
+    for epoch in bar:
         head.train()
         for b in samples[torch.randperm(len(samples), generator=gen)].split(32):
             i, m = b[:, 0], b[:, 1].bool()
@@ -165,6 +167,7 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
             value.backward()
             opt.step()
         val_loss = float(point_loss(lat.run(head, va_idx), lat.q[va_idx], loss))
+        bar.set_postfix(val=f"{val_loss:.5f}", best=f"{min(best, val_loss):.5f}")
         if val_loss < best:
             best, best_epoch, since = val_loss, epoch, 0
             best_state = {key: v.clone() for key, v in head.state_dict().items()}
@@ -172,6 +175,7 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
             since += 1
             if since >= patience:
                 break
+    bar.close()
     head.load_state_dict(best_state)
     return head, {"seed": seed, "loss": loss, "best_epoch": best_epoch, "epochs_run": epoch, "best_val_loss": best,
                   "fit_time_s": time.perf_counter() - t1}  # fmt: skip
