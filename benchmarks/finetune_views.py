@@ -31,6 +31,9 @@ training scenes (4-run labels, as ``finetune_geodesic.py --scenes``; made and ca
 grids traced from the primary camera or, synthesized once more with ``sensor.grid_views=all`` under
 ``data/benchmarks/finetune_views/new_scenes/`` (checked against ``finetune_problems.py``'s scenes, problems and
 OctoMaps), from all five; validation and test stay the stage's. Its reports are named ``..._scenesK``.
+``--first-seed S`` starts the fits' seeds at ``S`` (reports ``..._seedsS-T``). Each fields-only fit's predictions
+are kept under ``data/benchmarks/finetune_views/fits/`` (keyed by its fields, labels, split, seed and settings), so a
+rerun, or one with more seeds, reads the fits it already has instead of fitting them again.
 
 Cost on 2 cores without AVX-512: the scenes 9-10 min the first time (cached after), labels under a minute from
 the stage's cache, a dense fit about 1 min, a fields-only fit 4-6 min, the expert 2-3 min; with ``--scenes 486`` the new scenes' five-camera grids about 30 min the first time
@@ -140,14 +143,14 @@ def grid_stats(ds: Any) -> dict[str, float]:
     return {"occupied": float((g > 0).mean()), "free": float((g < 0).mean()), "unknown": float((g == 0).mean())}
 
 
-def fit_dense(ds: Any, ev: Any, voxnet: Any, split: Any, s: Any, seeds: int, scores: Any) -> list[dict]:
-    """The stage's dense head (settings ``s``) fitted ``seeds`` times on ``split`` of ``ds``, scored on its test
-    rows and on ``ev``."""
+def fit_dense(ds: Any, ev: Any, voxnet: Any, split: Any, s: Any, seeds: range, scores: Any) -> list[dict]:
+    """The stage's dense head (settings ``s``) fitted with each of ``seeds`` on ``split`` of ``ds``, scored on its
+    test rows and on ``ev``."""
     tr, va, te = (tensor_dataset(ds, split.train), tensor_dataset(ds, split.val), tensor_dataset(ds, split.test))
     ev_td = tensor_dataset(ev, np.arange(len(ev)))
     k = ds.n_labels
     fits = []
-    for seed in range(seeds):
+    for seed in seeds:
         t0 = time.perf_counter()
         model, h = fit_frozen(s, voxnet, tr, va, seed)
         p_te = ds.denormalize(predict_normalized(model, te)).reshape(-1, k, 3)
@@ -157,18 +160,42 @@ def fit_dense(ds: Any, ev: Any, voxnet: Any, split: Any, s: Any, seeds: int, sco
     return fits
 
 
-def fit_fields(sets: list[tuple[Any, Any]], voxnet: Any, split: Any, s: Any, seeds: int, epochs: int,
-               tool_radius: float, scores: Any) -> list[dict]:  # fmt: skip
+def fit_key(fl: Any, arrays: tuple[np.ndarray, ...], *settings: Any) -> str:
+    """A fields-only fit's cache key: its standardized fields (``fl``, :class:`finetune_geodesic.FieldLattices`),
+    ``arrays`` (the labels, the split) and ``settings``."""
+    h = hashlib.sha256()
+    for a in (fl.train.numpy(), fl.eval.numpy(), *arrays):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(json.dumps([str(x) for x in settings]).encode())
+    return h.hexdigest()[:20]
+
+
+def fit_fields(sets: list[tuple[Any, Any]], voxnet: Any, split: Any, s: Any, seeds: range, epochs: int,
+               tool_radius: float, scores: Any, cache: Path | None = None) -> list[dict]:  # fmt: skip
     """The fields-only head (the heatmap settings ``s``) on the geodesic fields of each ``(train, eval)`` label
-    dataset's grids (the same problems), stacked, ``seeds`` fits."""
+    dataset's grids (the same problems), stacked, one fit per seed of ``seeds``. With ``cache`` (a folder), each
+    fit's predictions and record are kept there under :func:`fit_key` and read back instead of fitting again."""
     (ds, ev), more = sets[0], tuple(sets[1:])
     fl = field_lattices(ds, ev, voxnet, split.train, tool_radius, sources=more)
     lt, le = with_channels(fl.lat, False, fl.train), with_channels(fl.lat_ev, False, fl.eval)
     te, ev_idx = torch.from_numpy(split.test), torch.arange(len(ev))
     fits = []
-    for seed in range(seeds):
-        head, fit = fit_heatmap(lt, split.train, split.val, seed, epochs, s.patience, s.heatmap_width)
-        p_te, p_ev = lt.to_metres(te, lt.run(head, te)), le.to_metres(ev_idx, le.run(head, ev_idx))
+    for seed in seeds:
+        path = None
+        if cache is not None:
+            arrays = (ds.targets, ev.targets, split.train, split.val, split.test)
+            key = fit_key(fl, arrays, seed, epochs, s.patience, s.heatmap_width)
+            path = cache / f"{key}.npz"
+        if path is not None and path.is_file():
+            with np.load(path) as z:
+                p_te, p_ev, fit = z["test"], z["eval"], json.loads(str(z["record"]))
+        else:
+            head, fit = fit_heatmap(lt, split.train, split.val, seed, epochs, s.patience, s.heatmap_width)
+            p_te, p_ev = lt.to_metres(te, lt.run(head, te)), le.to_metres(ev_idx, le.run(head, ev_idx))
+            if path is not None:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                np.savez(path.with_suffix(".tmp.npz"), test=p_te, eval=p_ev, record=json.dumps(fit))
+                path.with_suffix(".tmp.npz").replace(path)
         fits.append({**fit, "pred": (p_te, p_ev), **scores(p_te, p_ev)})
     return fits
 
@@ -177,7 +204,8 @@ def render(out: dict) -> list[str]:
     groups, fams = out["test_groups"], out["expert_families"]
     more = (f", of them {out['n_train_new']} in {out['scenes']} new training scenes (4-run labels)"
             if out.get("scenes") else "")
-    flags = f"--seeds {out['seeds']} --epochs {out['epochs']}" + (f" --scenes {out['scenes']}" if more else "")
+    flags = f"--seeds {out['seeds']} --epochs {out['epochs']}" + (f" --scenes {out['scenes']}" if more else "") + (
+        f" --first-seed {out['first_seed']}" if out.get("first_seed") else "")
     lines = [f"# The network's grid from one camera or from five ({out['n_train']} train{more} / {out['n_val']} val / "
              f"{out['n_test']} test problems; {out['n_eval']} evaluation problems)", "",
              f"Written by `benchmarks/finetune_views.py {flags}`: the stage's "
@@ -217,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--seeds", type=int, default=2, help="fits per head and grid (default 2)")
+    ap.add_argument("--first-seed", type=int, default=0, help="the fits' seeds start here (default 0)")
     ap.add_argument("--epochs", type=int, default=100, help="the fields-only head's epoch cap (default 100)")
     ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
     ap.add_argument("--grids", default=",".join(GRIDS),
@@ -229,10 +258,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
     grids = [g.strip() for g in a.grids.split(",") if g.strip()]
-    if a.seeds < 1 or a.epochs < 1 or a.workers < 1 or a.threads < 1 or a.expert_runs < 0 or not heads or any(
+    if min(a.seeds, a.epochs, a.workers, a.threads) < 1 or min(a.first_seed, a.expert_runs) < 0 or not heads or any(
             h not in HEADS for h in heads) or not grids or any(g not in GRIDS for g in grids):  # fmt: skip
-        ap.error(f"--seeds, --epochs, --workers and --threads must be >= 1, --heads a list of {', '.join(HEADS)}, "
-                 f"--grids a list of {', '.join(GRIDS)}")
+        ap.error(f"--seeds, --epochs, --workers and --threads must be >= 1, --first-seed and --expert-runs >= 0, "
+                 f"--heads a list of {', '.join(HEADS)}, --grids a list of {', '.join(GRIDS)}")
     if not 0 <= a.scenes <= NEW_SCENES:
         ap.error(f"--scenes must lie in 0..{NEW_SCENES} (finetune_problems.py's new scenes)")
     torch.set_num_threads(a.threads)
@@ -254,19 +283,20 @@ def main(argv: list[str] | None = None) -> int:
         sets = {"primary": (big, ev), "all": (views_new_scenes(big, sets["all"][0], a.data, views, a.workers),
                                               sets["all"][1])}  # fmt: skip
         split, n_new = SceneSplit(np.concatenate([split.train, new_rows]), split.val, split.test), len(new_rows)
-    out: dict[str, Any] = {"seeds": a.seeds, "epochs": a.epochs, "n_train": int(len(split.train)),
+    out: dict[str, Any] = {"seeds": a.seeds, "first_seed": a.first_seed, "epochs": a.epochs, "n_train": int(len(split.train)),
                            "scenes": a.scenes, "n_train_new": n_new,
                            "n_val": int(len(split.val)), "n_test": int(len(split.test)), "n_eval": len(ev),
                            "segment_even_m": seg_m, "test_groups": ["all", *sorted(set(fam_te.tolist()))],
                            "grid_voxels": {g: grid_stats(sets[g][0]) for g in sets},
                            "rows": [], "fits": {}}  # fmt: skip
+    seeds = range(a.first_seed, a.first_seed + a.seeds)
     for head in heads:
         for g in [g for g in grids if g != "both" or head == "geodesic only"]:
             if head == "dense":
-                fits = fit_dense(*sets[g], voxnet, split, dense, a.seeds, scores)
+                fits = fit_dense(*sets[g], voxnet, split, dense, seeds, scores)
             else:  # "both": the fields of the primary grid and of the all-camera grid, eight channels
-                fits = fit_fields(list(sets.values()) if g == "both" else [sets[g]], voxnet, split, heatmap, a.seeds,
-                                  a.epochs, tool_radius, scores)  # fmt: skip
+                fits = fit_fields(list(sets.values()) if g == "both" else [sets[g]], voxnet, split, heatmap, seeds,
+                                  a.epochs, tool_radius, scores, cache=views / "fits")  # fmt: skip
             ens = scores(np.mean([f["pred"][0] for f in fits], 0), np.mean([f["pred"][1] for f in fits], 0))
             for f in fits:
                 f.pop("pred")
@@ -302,7 +332,8 @@ def main(argv: list[str] | None = None) -> int:
                                            float(le["min_separation"]), labels, seg, fam_all)
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
-    name = "finetune_views" + (f"_scenes{a.scenes}" if a.scenes else "")
+    name = "finetune_views" + (f"_scenes{a.scenes}" if a.scenes else "") + (
+        f"_seeds{seeds.start}-{seeds.stop - 1}" if a.first_seed else "")
     (a.out / f"{name}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)
     (a.out / f"{name}.md").write_text("\n".join(lines) + "\n")

@@ -93,3 +93,55 @@ def test_views_new_scenes_swaps_in_the_five_camera_grids(benchmark_module, tmp_p
     assert np.all(out.grids[0] == 1.0) and np.all(out.grids[1] == -0.5)  # stage's from ds_all, new re-synthesized
     with pytest.raises(RuntimeError, match="not the stage's"):
         mod.views_new_scenes(big, DS(ds_all.grids, np.array(["other"])), data, views, workers=1)
+
+
+def test_fit_fields_keeps_each_fit_and_reads_it_back(benchmark_module, tmp_path, monkeypatch):
+    """A fit already in the cache is read back (the same predictions and record), not fitted again; a new seed, or
+    other fields, labels or settings, fits anew."""
+    from types import SimpleNamespace
+
+    import torch
+
+    mod = benchmark_module("finetune_views")
+
+    class Lat:
+        def run(self, head, idx):
+            return head
+
+        def to_metres(self, idx, out):
+            return np.full((len(idx), 3, 3), float(out))
+
+    fields = {"train": torch.zeros(4, 2)}
+    monkeypatch.setattr(mod, "field_lattices", lambda *a, **k: SimpleNamespace(
+        lat=Lat(), lat_ev=Lat(), train=fields["train"], eval=torch.zeros(2, 2)))  # fmt: skip
+    monkeypatch.setattr(mod, "with_channels", lambda lat, conv, f: lat)
+    fitted = []
+
+    def fake_fit(lt, train, val, seed, epochs, patience, width):
+        fitted.append(seed)
+        return 10 + seed, {"seed": seed, "best_val_loss": 0.1 * seed}
+
+    monkeypatch.setattr(mod, "fit_heatmap", fake_fit)
+    class DS(SimpleNamespace):
+        def __len__(self):
+            return len(self.targets)
+
+    ds, ev = DS(targets=np.zeros((4, 9), np.float32)), DS(targets=np.zeros((2, 9)))
+    split = SimpleNamespace(train=np.array([0, 1]), val=np.array([2]), test=np.array([3]))
+    s = SimpleNamespace(patience=3, heatmap_width=4)
+
+    def run(seeds, settings=s):
+        return mod.fit_fields([(ds, ev)], None, split, settings, seeds, 5, 0.03,
+                              lambda p_te, p_ev: {"m": float(p_te.mean())}, cache=tmp_path / "fits")  # fmt: skip
+
+    first = run(range(2))
+    assert fitted == [0, 1] and [f["m"] for f in first] == [10.0, 11.0]
+    again = run(range(3))
+    assert fitted == [0, 1, 2]  # seeds 0 and 1 read back
+    assert [f["m"] for f in again] == [10.0, 11.0, 12.0] and again[1]["best_val_loss"] == first[1]["best_val_loss"]
+    assert np.array_equal(again[0]["pred"][1], first[0]["pred"][1])
+    run(range(1), SimpleNamespace(patience=4, heatmap_width=4))
+    fields["train"] = torch.ones(4, 2)
+    run(range(1))
+    assert fitted == [0, 1, 2, 0, 0]
+    assert len(list((tmp_path / "fits").glob("*.npz"))) == 5
