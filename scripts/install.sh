@@ -8,8 +8,10 @@ command -v "$PYTHON" >/dev/null 2>&1 || PYTHON=python3
 VENV=.venv
 STAMP=$VENV/.brrt-installed
 
-# System library open3d needs (Debian: libusb-1.0-0).
-if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+# System library open3d needs (Debian: libusb-1.0-0). ldconfig's list is read whole first: piped into `grep -q`
+# under pipefail, ldconfig dies of SIGPIPE when grep stops early and the library would look missing (1 in 7 here).
+ldcache=$(ldconfig -p 2>/dev/null || true)
+if ! grep -q 'libusb-1.0.so.0' <<<"$ldcache"; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "install: libusb-1.0-0 missing (open3d needs it); installing it with apt-get" >&2
     # another apt-get (say a CI clone's install) may hold apt's locks: try again for up to 5 min, not fail at once
