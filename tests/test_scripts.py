@@ -25,7 +25,7 @@ def test_no_early_exit_grep_in_pipefail_scripts():
     assert not bad, "pipes into grep -q under pipefail fail at random:\n" + "\n".join(bad)
 
 
-def test_install_library_check_sees_a_library_late_in_a_long_list(tmp_path):
+def test_install_library_check_sees_a_library_listed_first_in_a_long_list(tmp_path):
     """install.sh's libusb check with a fake `ldconfig` whose list is long and names the library first: the check
     must find it every time (piped into `grep -q`, it failed about 1 run in 7)."""
     src = (ROOT / "scripts" / "install.sh").read_text()
