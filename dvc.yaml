@@ -16,6 +16,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/planning
     params:
       - seed
@@ -74,6 +75,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/__init__.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/meshing.py
       - src/brrt/geometry/scene.py
@@ -120,6 +122,7 @@ stages:
       - src/brrt/__init__.py
       - src/brrt/atomic.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/meshing.py
       - src/brrt/reachability
@@ -165,6 +168,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/scene.py
       - src/brrt/learning/__init__.py
@@ -218,6 +222,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/meshing.py
       - src/brrt/geometry/scene.py
@@ -297,6 +302,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/evaluation
       - src/brrt/geometry
       - src/brrt/labelling
@@ -385,6 +391,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/parallel.py
       - src/brrt/evaluation/__init__.py
       - src/brrt/evaluation/ompl_baseline.py
       - src/brrt/labelling

@@ -35,8 +35,6 @@ import sys
 import time
 import warnings
 import zlib
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Callable
 
@@ -101,13 +99,15 @@ def new_problems(scenes: list[tuple[str, str]], n: int, params: dict, data: Path
     the number asked for and the problems; redrawn when ``n`` grows)."""
     from tqdm import tqdm
 
+    from brrt.parallel import process_pool
+
     done = json.loads(cache.read_text()) if cache.is_file() else {}
     settings = synth_settings(params)
     todo = [{"scene": sc, "family": fam, "n": n, "settings": settings,
              "scene_dir": str(data / "synth_scenes" / "scenes" / sc)}
             for sc, fam in scenes if sc not in done or done[sc]["n"] < n]  # fmt: skip
     if todo:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool, \
+        with process_pool(workers) as pool, \
                 tqdm(total=len(todo), desc="new problems", unit="scene") as bar:  # fmt: skip
             for job, probs in zip(todo, pool.map(draw_problems, todo)):
                 done[job["scene"]] = {"n": n, "problems": probs}

@@ -34,8 +34,6 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +45,7 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from brrt.learning.geodesic import nearest_free, voxel_graph  # noqa: E402
+from brrt.parallel import process_pool  # noqa: E402
 from label_shortcut import _label_all, _medoid_labels  # noqa: E402
 
 # ------------------------------------------------------------------------------------------- grid shortest paths
@@ -149,7 +148,7 @@ def exact_paths(ds: Any, idx: np.ndarray, scene_of: dict[str, str], data: Path, 
              "tool_radius": params["robot"]["tool_radius"], "lo": lo.tolist(), "hi": hi.tolist(), "res": res,
              "label_expert": params["label_expert"]} for sc, probs in by_scene.items()]  # fmt: skip
     out, missing = {}, 0
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool, \
+    with process_pool(workers) as pool, \
             tqdm(total=len(jobs), desc="exact shortest paths", unit="scene") as bar:  # fmt: skip
         for r in pool.map(exact_scene_job, jobs):
             out.update({int(i): np.asarray(v) for i, v in r["labels"].items()})

@@ -26,8 +26,6 @@ import dataclasses
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -151,6 +149,8 @@ def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, work
     ``workers`` processes; ``extra`` is merged into every job (``seed``, ``kinds``). Returns id -> record."""
     from tqdm import tqdm
 
+    from brrt.parallel import process_pool
+
     done: dict[str, dict] = {}
     if cache.is_file():
         for line in cache.read_text().splitlines():
@@ -163,8 +163,7 @@ def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, work
             for p in problems if p["id"] not in done]  # fmt: skip
     cache.parent.mkdir(parents=True, exist_ok=True)
     with cache.open("a") as f, tqdm(total=len(todo), desc=desc, unit="problem") as bar:
-        # spawn, not fork: coal/open3d threads do not survive a fork (as in the stage)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        with process_pool(workers) as pool:
             for r in pool.map(label_runs, todo, chunksize=4):
                 f.write(json.dumps(r) + "\n")
                 f.flush()

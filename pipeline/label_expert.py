@@ -25,9 +25,8 @@ import json
 import logging
 import os
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterator, Literal
 
@@ -40,6 +39,7 @@ from brrt.errors import BrrtInputError, ConfigError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
+from brrt.parallel import process_pool
 
 try:
     from _stage import stage_main
@@ -150,8 +150,7 @@ def _run_jobs(jobs: list[dict], workers: int) -> Iterator[tuple[dict, dict]]:
         for job in jobs:
             yield job, label_job(job)
         return
-    # spawn, not fork: coal/open3d threads do not survive a fork (as in brrt.synthesis)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with process_pool(workers) as pool:
         pending = {pool.submit(label_job, job): job for job in jobs}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)

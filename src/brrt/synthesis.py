@@ -21,9 +21,7 @@ import math
 import os
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
 
@@ -32,6 +30,7 @@ from tqdm.auto import tqdm
 
 from brrt.atomic import atomic_directory, atomic_write_json
 from brrt.errors import BrrtInputError
+from brrt.parallel import process_pool
 from brrt.settings import (
     FAMILY_NAMES,
     GridSettings,
@@ -277,8 +276,7 @@ def _map_jobs(settings: SynthSettings, jobs: list[SceneJob], out_root: Path, wor
     if workers <= 1 or len(jobs) <= 1:
         yield from map(_run_job_star, args)
         return
-    # spawn, not fork: open3d and coal hold threads that do not survive a fork.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with process_pool(workers) as pool:
         yield from pool.map(_run_job_star, args, chunksize=1)
 
 

@@ -48,9 +48,8 @@ import tempfile
 import threading
 import time
 import warnings
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
@@ -58,6 +57,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
+from brrt.parallel import process_pool
 
 __all__ = [
     "OURS",
@@ -677,7 +677,7 @@ def run_benchmark(
                 rows.extend(out)
                 bar.update(len(out))
         else:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            with process_pool(workers) as pool:
                 pending = {pool.submit(run_ours_job, j) for j in jobs}
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)

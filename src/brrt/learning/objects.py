@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
@@ -36,6 +34,7 @@ from brrt.errors import BrrtInputError
 from brrt.geometry.meshing import shape_mesh
 from brrt.geometry.scene import Box, Capsule, Cylinder, Sphere
 from brrt.geometry.voxel_grid import GridSpec, occupancy_grid
+from brrt.parallel import process_pool
 
 __all__ = [
     "CLASS_NAMES",
@@ -400,7 +399,7 @@ def _map(jobs: list, workers: int) -> Iterable[np.ndarray]:
     if workers <= 1 or len(jobs) <= 1:
         yield from map(_scan_instance, jobs)
         return
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with process_pool(workers) as pool:
         yield from pool.map(_scan_instance, jobs, chunksize=max(1, len(jobs) // (8 * workers)))
 
 

@@ -34,9 +34,7 @@ import io
 import json
 import os
 import zipfile
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Optional, Union
 
@@ -46,6 +44,7 @@ from scipy.spatial.transform import Rotation
 from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
+from brrt.parallel import process_pool
 
 FORMAT = "brrt-reach-map"
 VERSION = 1
@@ -508,8 +507,7 @@ def _map_chunks(chunks: list[_Chunk], robot: Any, workers: int) -> Iterator[tupl
         for c in chunks:
             yield _run_chunk(c, robot)
         return
-    # spawn, not fork: coal/pinocchio thread pools do not survive a fork
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    with process_pool(workers) as pool:
         yield from pool.map(_run_chunk_star, chunks)
 
 
