@@ -1,0 +1,84 @@
+"""pipeline/_stage.py's portable floating point: the AVX2 switches, set once, the process re-run with them."""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from _stage import NATIVE_SWITCH, PORTABLE_NUMERICS, portable_numerics
+
+PIPELINE = Path(__file__).resolve().parents[2] / "pipeline"
+X86 = platform.machine().lower() in ("x86_64", "amd64")
+
+
+def test_all_switches_are_set_on_x86_64_when_none_is():
+    assert portable_numerics({}, machine="x86_64") == PORTABLE_NUMERICS
+    assert portable_numerics({}, machine="AMD64") == PORTABLE_NUMERICS
+
+
+def test_a_switch_the_user_set_is_kept():
+    missing = portable_numerics({"OPENBLAS_CORETYPE": "SkylakeX"}, machine="x86_64")
+    assert "OPENBLAS_CORETYPE" not in missing
+    assert set(missing) == set(PORTABLE_NUMERICS) - {"OPENBLAS_CORETYPE"}
+
+
+@pytest.mark.parametrize("value, opted_out", [("1", True), ("yes", True), ("0", False), ("", False)])
+def test_brrt_native_simd_opts_out(value, opted_out):
+    missing = portable_numerics({NATIVE_SWITCH: value}, machine="x86_64")
+    assert missing == ({} if opted_out else PORTABLE_NUMERICS)
+
+
+def test_nothing_is_set_off_x86_64():
+    assert portable_numerics({}, machine="aarch64") == {}
+
+
+# numpy first, as the stage scripts import it (through brrt) before _stage's stage_main runs
+SCRIPT = textwrap.dedent(
+    """
+    import os, sys
+    sys.path.insert(0, {pipeline!r})
+    import numpy
+    print("run", os.getpid(), os.environ.get("NPY_DISABLE_CPU_FEATURES"), flush=True)
+    from _stage import ensure_portable_numerics
+    ensure_portable_numerics()
+    from numpy._core._multiarray_umath import __cpu_features__
+    print("numpy", __cpu_features__.get("X86_V4"), __cpu_features__.get("AVX512_ICL"), flush=True)
+    import torch
+    print("torch", torch.backends.cpu.get_cpu_capability(), flush=True)
+    """
+)
+
+
+def _clean_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in PORTABLE_NUMERICS and k != NATIVE_SWITCH}
+    env.update(extra)
+    return env
+
+
+@pytest.mark.skipif(not X86, reason="the switches are x86-64's")
+def test_a_process_that_loaded_numpy_first_runs_again_with_the_switches(tmp_path):
+    script = tmp_path / "stage.py"
+    script.write_text(SCRIPT.format(pipeline=str(PIPELINE)))
+    out = subprocess.run([sys.executable, str(script)], env=_clean_env(), capture_output=True, text=True,
+                         timeout=120, check=True).stdout.splitlines()
+    runs = [line.split(" ", 2) for line in out if line.startswith("run ")]
+    assert [r[2] for r in runs] == ["None", PORTABLE_NUMERICS["NPY_DISABLE_CPU_FEATURES"]]
+    assert runs[0][1] == runs[1][1]  # os.execv: the same process (DVC and a shell wait on that pid)
+    assert "numpy False False" in out  # NumPy's AVX-512 loops are off, on a machine that has them too
+    assert any(line in ("torch AVX2", "torch DEFAULT") for line in out), out
+
+
+@pytest.mark.skipif(not X86, reason="the switches are x86-64's")
+def test_opted_out_the_process_runs_once_and_keeps_the_machines_own(tmp_path):
+    script = tmp_path / "stage.py"
+    script.write_text(SCRIPT.format(pipeline=str(PIPELINE)))
+    out = subprocess.run([sys.executable, str(script)], env=_clean_env(**{NATIVE_SWITCH: "1"}), capture_output=True,
+                         text=True, timeout=120, check=True).stdout.splitlines()
+    runs = [line for line in out if line.startswith("run ")]
+    assert len(runs) == 1 and runs[0].endswith(" None")
