@@ -161,4 +161,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
+
+    _portable.ensure()
     raise SystemExit(main())

@@ -1,0 +1,25 @@
+"""The stages' floating point for the study benchmarks: ``pipeline/_stage.py``'s AVX2 switches.
+
+A study (``finetune_*``, ``label_*``, ``dense_failures``, ``unknown_world``) run as a script calls :func:`ensure`
+before its ``main``, so on a machine with AVX-512 its figures are those of a machine without it, the committed
+draw's, as the stages' outputs are. ``BRRT_NATIVE_SIMD=1`` runs it with each library's own kernels. The timing
+benchmarks (``bench_*``) stay native: they measure what the library costs as it is used.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parents[1]
+
+
+def ensure() -> None:
+    """:func:`_stage.ensure_portable_numerics`: set the switches; re-run the process with them if NumPy, SciPy or
+    PyTorch has loaded already."""
+    for p in (_ROOT / "src", _ROOT / "pipeline"):
+        if str(p) not in sys.path:
+            sys.path.insert(0, str(p))
+    from _stage import ensure_portable_numerics
+
+    ensure_portable_numerics()
