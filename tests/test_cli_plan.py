@@ -16,6 +16,7 @@ from brrt.geometry.scene import Box, Obstacle, Pose, Scene
 from brrt.geometry.scene_io import save_scene, write_point_cloud
 from brrt.planning.collision import SceneChecker
 from brrt.planning.pipeline import RESULT_KEYS
+from brrt.planning.settings import RRTStarSettings
 from brrt.planning.smoothing import dense_path_check
 
 START, GOAL = "0.3,0.25,0.3", "0.6,0.25,0.5"  # either side of the wall, the straight segment blocked
@@ -166,7 +167,9 @@ def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys):
     assert "no path" in err
     r = json.loads(out.read_text())
     assert r["solved"] is False and r["waypoints"] == [] and r["smoothed"] == [] and r["joint_path"] == []
-    assert r["path_length"] is None and r["iterations"] > 0 and 0.25 < r["planning_time_s"] < 1.0
+    assert r["path_length"] is None and r["iterations"] > 0 and r["planning_time_s"] < 1.0
+    # it ends at whichever budget binds first: the 0.3 s limit, or on a fast machine the iteration cap
+    assert r["planning_time_s"] > 0.25 or r["iterations"] == RRTStarSettings().max_iterations, r
     assert set(RESULT_KEYS) <= set(r)
 
 
