@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
              for d in sets for h in HEADS}  # fmt: skip
     out = {"scenes": counts, "runs": a.runs, "seeds": a.seeds, "n_train": {k: int(len(v)) for k, v in sets.items()},
            "n_scenes": n_scenes, "n_val": int(len(split.val)), "n_test": int(len(split.test)),
-           "new_problems_labelled": len(kept), "segment_even_m": float(seg.mean()), "prep_s": prep_s,
+           "new_problems_labelled": int(len(rows(counts[-1]))), "segment_even_m": float(seg.mean()), "prep_s": prep_s,
            "fit_s": fit_s, "power_law": laws, "fits": fits, "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_combined.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")

@@ -128,8 +128,6 @@ def _default_tool_radius(robot_name: str, robot) -> float:
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan one query; the geometry-world path imports neither open3d nor torch (the sensing chain only when
     ``--world sensed`` is asked for on a scene file, a point cloud only through its reader)."""
-    import numpy as np
-
     from brrt.atomic import atomic_write_json
     from brrt.planning.pipeline import (
         PLANNERS,

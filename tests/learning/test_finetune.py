@@ -330,7 +330,6 @@ def test_reverse_augmentation_swaps_start_and_goal_and_reverses_the_labels(ds):
 
 
 def test_segment_offset_and_feature_norm_are_part_of_the_network():
-    from brrt.learning.checkpoint import load_checkpoint
     from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig
 
     cfg = BottleneckNetConfig(backbone=SMALL_BACKBONE, fc_hidden=8, output_offset="segment", feature_norm=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from brrt.geometry.scene import Box, Capsule, Cylinder, Mesh, Obstacle, Pose, Scene, Sphere
-from brrt.planning.problem import BoxDomain, PlanningProblem
+from brrt.planning.problem import BoxDomain
 
 TOOL_R = 0.02
 HOLE_CENTRE = (0.0, 0.2, 0.1)
