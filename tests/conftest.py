@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import platform
 import sys
 from pathlib import Path
 
@@ -11,6 +13,19 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sibling `_stage`
     sys.path.insert(0, str(REPO / "pipeline"))
+
+
+X86_64 = platform.machine().lower() in ("x86_64", "amd64")  # where the AVX2 switches apply
+
+
+def env_without_numerics_switches(**extra: str) -> dict[str, str]:
+    """This process's environment less ``_stage.PORTABLE_NUMERICS`` and ``BRRT_NATIVE_SIMD``, plus ``extra``: for a
+    subprocess that must set the switches itself."""
+    from _stage import NATIVE_SWITCH, PORTABLE_NUMERICS
+
+    env = {k: v for k, v in os.environ.items() if k not in PORTABLE_NUMERICS and k != NATIVE_SWITCH}
+    env.update(extra)
+    return env
 
 
 @pytest.fixture(scope="session")

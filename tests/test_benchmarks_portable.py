@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import ast
-import os
-import platform
 import subprocess
 import sys
 import textwrap
@@ -12,13 +10,13 @@ from pathlib import Path
 
 import pytest
 
-from _stage import NATIVE_SWITCH, PORTABLE_NUMERICS
+from _stage import PORTABLE_NUMERICS
+from tests.conftest import X86_64, env_without_numerics_switches
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 STUDIES = sorted([*BENCH.glob("finetune_*.py"), *BENCH.glob("label_*.py"), BENCH / "dense_failures.py",
                   BENCH / "unknown_world.py"])  # fmt: skip
 TIMINGS = sorted(BENCH.glob("bench_*.py"))
-X86 = platform.machine().lower() in ("x86_64", "amd64")
 
 
 def _main_guard_calls(path: Path) -> list[str]:
@@ -41,13 +39,7 @@ def test_a_timing_benchmark_stays_native(path):
     assert "_portable.ensure" not in _main_guard_calls(path)
 
 
-def _clean_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in PORTABLE_NUMERICS and k != NATIVE_SWITCH}
-    env.update(extra)
-    return env
-
-
-@pytest.mark.skipif(not X86, reason="the switches are x86-64's")
+@pytest.mark.skipif(not X86_64, reason="the switches are x86-64's")
 def test_ensure_reruns_a_script_that_loaded_numpy_with_the_switches(tmp_path):
     script = tmp_path / "study.py"
     script.write_text(textwrap.dedent(f"""
@@ -59,15 +51,15 @@ def test_ensure_reruns_a_script_that_loaded_numpy_with_the_switches(tmp_path):
         _portable.ensure()
         print("done", os.environ["NPY_DISABLE_CPU_FEATURES"], flush=True)
     """))
-    out = subprocess.run([sys.executable, str(script)], env=_clean_env(), capture_output=True, text=True, timeout=120,
-                         check=True).stdout.splitlines()  # fmt: skip
+    out = subprocess.run([sys.executable, str(script)], env=env_without_numerics_switches(), capture_output=True,
+                         text=True, timeout=120, check=True).stdout.splitlines()
     assert out == ["run None", "run avx2", f"done {PORTABLE_NUMERICS['NPY_DISABLE_CPU_FEATURES']}"]
 
 
-@pytest.mark.skipif(not X86, reason="the switches are x86-64's")
+@pytest.mark.skipif(not X86_64, reason="the switches are x86-64's")
 def test_a_study_rerun_keeps_its_command_line(tmp_path):
     """--help after the re-run: the arguments came through, and the script ran its main once."""
-    res = subprocess.run([sys.executable, str(BENCH / "label_noise.py"), "--help"], env=_clean_env(), cwd=tmp_path,
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    res = subprocess.run([sys.executable, str(BENCH / "label_noise.py"), "--help"], env=env_without_numerics_switches(),
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("usage:") == 1

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import platform
 import subprocess
 import sys
 import textwrap
@@ -12,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from _stage import NATIVE_SWITCH, PORTABLE_NUMERICS, portable_numerics
+from tests.conftest import X86_64, env_without_numerics_switches
 
 PIPELINE = Path(__file__).resolve().parents[2] / "pipeline"
-X86 = platform.machine().lower() in ("x86_64", "amd64")
 
 
 def test_all_switches_are_set_on_x86_64_when_none_is():
@@ -55,18 +53,12 @@ SCRIPT = textwrap.dedent(
 )
 
 
-def _clean_env(**extra: str) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in PORTABLE_NUMERICS and k != NATIVE_SWITCH}
-    env.update(extra)
-    return env
-
-
-@pytest.mark.skipif(not X86, reason="the switches are x86-64's")
+@pytest.mark.skipif(not X86_64, reason="the switches are x86-64's")
 def test_a_process_that_loaded_numpy_first_runs_again_with_the_switches(tmp_path):
     script = tmp_path / "stage.py"
     script.write_text(SCRIPT.format(pipeline=str(PIPELINE)))
-    out = subprocess.run([sys.executable, str(script)], env=_clean_env(), capture_output=True, text=True,
-                         timeout=120, check=True).stdout.splitlines()
+    out = subprocess.run([sys.executable, str(script)], env=env_without_numerics_switches(), capture_output=True,
+                         text=True, timeout=120, check=True).stdout.splitlines()
     runs = [line.split(" ", 2) for line in out if line.startswith("run ")]
     assert [r[2] for r in runs] == ["None", PORTABLE_NUMERICS["NPY_DISABLE_CPU_FEATURES"]]
     assert runs[0][1] == runs[1][1]  # os.execv: the same process (DVC and a shell wait on that pid)
@@ -74,11 +66,12 @@ def test_a_process_that_loaded_numpy_first_runs_again_with_the_switches(tmp_path
     assert any(line in ("torch AVX2", "torch DEFAULT") for line in out), out
 
 
-@pytest.mark.skipif(not X86, reason="the switches are x86-64's")
+@pytest.mark.skipif(not X86_64, reason="the switches are x86-64's")
 def test_opted_out_the_process_runs_once_and_keeps_the_machines_own(tmp_path):
     script = tmp_path / "stage.py"
     script.write_text(SCRIPT.format(pipeline=str(PIPELINE)))
-    out = subprocess.run([sys.executable, str(script)], env=_clean_env(**{NATIVE_SWITCH: "1"}), capture_output=True,
-                         text=True, timeout=120, check=True).stdout.splitlines()
+    env = env_without_numerics_switches(**{NATIVE_SWITCH: "1"})
+    out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=120,
+                         check=True).stdout.splitlines()
     runs = [line for line in out if line.startswith("run ")]
     assert len(runs) == 1 and runs[0].endswith(" None")
