@@ -17,6 +17,8 @@ stages:
       - src/brrt/config.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/planning
     params:
       - seed
@@ -76,6 +78,8 @@ stages:
       - src/brrt/__init__.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/meshing.py
       - src/brrt/geometry/scene.py
@@ -123,6 +127,8 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/meshing.py
       - src/brrt/reachability
@@ -169,6 +175,8 @@ stages:
       - src/brrt/config.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/scene.py
       - src/brrt/learning/__init__.py
@@ -223,6 +231,8 @@ stages:
       - src/brrt/config.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/geometry/__init__.py
       - src/brrt/geometry/meshing.py
       - src/brrt/geometry/scene.py
@@ -303,6 +313,8 @@ stages:
       - src/brrt/config.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/evaluation
       - src/brrt/geometry
       - src/brrt/labelling
@@ -392,6 +404,8 @@ stages:
       - src/brrt/config.py
       - src/brrt/errors.py
       - src/brrt/parallel.py
+      - src/brrt/numerics.py
+      - src/brrt/progress.py
       - src/brrt/evaluation/__init__.py
       - src/brrt/evaluation/ompl_baseline.py
       - src/brrt/labelling

@@ -1,4 +1,4 @@
-"""The stages' floating point for the study benchmarks: ``pipeline/_stage.py``'s AVX2 switches.
+"""The stages' floating point for the study benchmarks: :mod:`brrt.numerics`' AVX2 switches.
 
 A study (``finetune_*``, ``label_*``, ``dense_failures``, ``unknown_world``) run as a script calls :func:`ensure`
 before its ``main``, so on a machine with AVX-512 its figures are those of a machine without it, the committed
@@ -11,15 +11,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-_ROOT = Path(__file__).resolve().parents[1]
+_SRC = Path(__file__).resolve().parents[1] / "src"
 
 
 def ensure() -> None:
-    """:func:`_stage.ensure_portable_numerics`: set the switches; re-run the process with them if NumPy, SciPy or
-    PyTorch has loaded already."""
-    for p in (_ROOT / "src", _ROOT / "pipeline"):
-        if str(p) not in sys.path:
-            sys.path.insert(0, str(p))
-    from _stage import ensure_portable_numerics
+    """:func:`brrt.numerics.ensure_portable_numerics`: set the switches; re-run the process with them if NumPy,
+    SciPy or PyTorch has loaded already."""
+    if str(_SRC) not in sys.path:
+        sys.path.insert(0, str(_SRC))
+    from brrt.numerics import ensure_portable_numerics
 
     ensure_portable_numerics()

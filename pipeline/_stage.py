@@ -7,7 +7,7 @@
   output subdir, multirun sweeps under the system temp dir),
 * rejects an override of a key that does not exist with one line naming the key (exit 2),
 * turns :class:`brrt.errors.BrrtInputError` into one line on stderr and exit code 2, no traceback,
-* holds NumPy, OpenBLAS and PyTorch to their AVX2 code paths on x86-64 (:data:`PORTABLE_NUMERICS`), re-executing
+* holds NumPy, OpenBLAS and PyTorch to their AVX2 code paths on x86-64 (:mod:`brrt.numerics`), re-executing
   the stage once with them set, so a machine with AVX-512 gives the same outputs as one without (the same
   ``dvc.lock`` hashes); ``BRRT_NATIVE_SIMD=1`` leaves each library its own choice, and a variable already set is
   kept.
@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import os
-import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -25,46 +24,10 @@ from typing import Any, Callable
 import yaml
 
 from brrt.errors import BrrtInputError
+from brrt.numerics import ensure_portable_numerics
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "params.yaml"
-
-#: Each library's switch to its AVX2 kernels. On a machine with AVX-512 each of them otherwise takes kernels that
-#: round differently (NumPy's AVX-512 loops, OpenBLAS's SkylakeX kernels, ATen's, oneDNN's and MKL's AVX-512
-#: code), and RRT* turns a last-digit difference into other trees: other labels, another network. On a machine
-#: without AVX-512 they change nothing. The NumPy feature names are those of the locked NumPy (2.4).
-PORTABLE_NUMERICS = {
-    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
-    "OPENBLAS_CORETYPE": "Haswell",
-    "ATEN_CPU_CAPABILITY": "avx2",
-    "ONEDNN_MAX_CPU_ISA": "AVX2",
-    "MKL_ENABLE_INSTRUCTIONS": "AVX2",
-}
-NATIVE_SWITCH = "BRRT_NATIVE_SIMD"
-_LOADED_READERS = ("numpy", "scipy", "torch")  # modules that read the switches when they load
-
-
-def portable_numerics(environ: dict[str, str] | os._Environ[str], machine: str | None = None) -> dict[str, str]:
-    """The :data:`PORTABLE_NUMERICS` variables ``environ`` lacks: none off x86-64 or with ``BRRT_NATIVE_SIMD``
-    set (to anything but ``0`` or nothing); a variable the user set keeps its value."""
-    machine = platform.machine() if machine is None else machine
-    if machine.lower() not in ("x86_64", "amd64") or environ.get(NATIVE_SWITCH, "") not in ("", "0"):
-        return {}
-    return {k: v for k, v in PORTABLE_NUMERICS.items() if k not in environ}
-
-
-def ensure_portable_numerics() -> None:
-    """Set the missing :data:`PORTABLE_NUMERICS` variables; if NumPy, SciPy or PyTorch has loaded already (a stage
-    script imports the library first), run the process again from the start with them (``os.execv``, the same
-    command line), so every library, and every worker process, reads them as it loads."""
-    missing = portable_numerics(os.environ)
-    if not missing:
-        return
-    os.environ.update(missing)
-    if any(m in sys.modules for m in _LOADED_READERS):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os.execv(sys.executable, [sys.executable, *sys.orig_argv[1:]])
 
 
 def _known(params: dict, dotted: str) -> bool:

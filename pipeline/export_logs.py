@@ -26,7 +26,6 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-from tqdm.auto import tqdm
 
 from brrt.atomic import atomic_directory, atomic_write_json
 from brrt.config import from_mapping
@@ -40,6 +39,7 @@ from brrt.logs.export import (
     select_runs,
     summarize,
 )
+from brrt.progress import progress_bar
 
 try:
     from _stage import stage_main
@@ -88,7 +88,8 @@ def run(cfg: dict, repo: Path) -> dict:
     by_id = {str(p["id"]): p for p in problems}
     records = {}
     with atomic_directory(data / "logs") as out:
-        for spec in tqdm(runs, desc="export_logs", unit="run", disable=None):
+        bar = progress_bar(len(runs), "export_logs", "run")
+        for spec in runs:
             problem = by_id[spec.problem]
             scene = load_scene_data(synth / "scenes" / str(problem["scene"]))
             domain = reach_map
@@ -101,6 +102,8 @@ def run(cfg: dict, repo: Path) -> dict:
                                             convert=settings.check)  # fmt: skip
             records[spec.name]["mcap"]["path"] = f"{cfg['paths']['data']}/logs/{spec.name}.mcap"
             records[spec.name]["rrd"]["path"] = f"{cfg['paths']['data']}/logs/{spec.name}.rrd"
+            bar.update(1)
+        bar.close()
         report = summarize(records)
         report.update(robot=robot_name, settings=json.loads(json.dumps(asdict(settings))))
         if settings.check and not report["all_checks_ok"]:

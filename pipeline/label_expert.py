@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Any, Iterator, Literal
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from brrt.atomic import atomic_directory, atomic_write_json, dumps_json
 from brrt.config import from_mapping
@@ -40,6 +39,7 @@ from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
 from brrt.parallel import process_pool
+from brrt.progress import progress_bar
 
 try:
     from _stage import stage_main
@@ -247,7 +247,7 @@ def label_expert(
             )  # fmt: skip
     n_cached = len(results)
     workers = max(1, min(s.workers, os.cpu_count() or 1))
-    bar = tqdm(total=len(todo), desc="label_expert", unit="problem", disable=None if progress is None else not progress)
+    bar = progress_bar(len(todo), "label_expert", "problem", progress)
     for job, res in _run_jobs(todo, workers):
         rec = job["problem"]
         atomic_write_json(

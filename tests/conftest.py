@@ -19,9 +19,9 @@ X86_64 = platform.machine().lower() in ("x86_64", "amd64")  # where the AVX2 swi
 
 
 def env_without_numerics_switches(**extra: str) -> dict[str, str]:
-    """This process's environment less ``_stage.PORTABLE_NUMERICS`` and ``BRRT_NATIVE_SIMD``, plus ``extra``: for a
-    subprocess that must set the switches itself."""
-    from _stage import NATIVE_SWITCH, PORTABLE_NUMERICS
+    """This process's environment less ``brrt.numerics.PORTABLE_NUMERICS`` and ``BRRT_NATIVE_SIMD``, plus
+    ``extra``: for a subprocess that must set the switches itself."""
+    from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS
 
     env = {k: v for k, v in os.environ.items() if k not in PORTABLE_NUMERICS and k != NATIVE_SWITCH}
     env.update(extra)

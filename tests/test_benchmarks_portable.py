@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from _stage import PORTABLE_NUMERICS
+from brrt.numerics import PORTABLE_NUMERICS
 from tests.conftest import X86_64, env_without_numerics_switches
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"

@@ -26,11 +26,11 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from brrt.atomic import atomic_directory, atomic_write_json
 from brrt.errors import BrrtInputError
 from brrt.parallel import process_pool
+from brrt.progress import progress_bar
 from brrt.settings import (
     FAMILY_NAMES,
     GridSettings,
@@ -358,7 +358,7 @@ def synthesize(
     t0 = time.perf_counter()
     records: list[dict[str, Any]] = []
     with atomic_directory(out_dir) as tmp:
-        bar = tqdm(total=len(jobs), desc="synth_scenes", unit="scene", disable=None if progress is None else not progress)
+        bar = progress_bar(len(jobs), "synth_scenes", "scene", progress)
         for rec in _map_jobs(settings, jobs, tmp, workers):
             records.append(rec)
             bar.update(1)

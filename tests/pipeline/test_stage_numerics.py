@@ -1,4 +1,4 @@
-"""pipeline/_stage.py's portable floating point: the AVX2 switches, set once, the process re-run with them."""
+"""brrt.numerics, as pipeline/_stage.py uses it: the AVX2 switches, set once, the process re-run with them."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from _stage import NATIVE_SWITCH, PORTABLE_NUMERICS, portable_numerics
+from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, portable_numerics
 from tests.conftest import X86_64, env_without_numerics_switches
 
 PIPELINE = Path(__file__).resolve().parents[2] / "pipeline"
@@ -75,3 +75,10 @@ def test_opted_out_the_process_runs_once_and_keeps_the_machines_own(tmp_path):
                          check=True).stdout.splitlines()
     runs = [line for line in out if line.startswith("run ")]
     assert len(runs) == 1 and runs[0].endswith(" None")
+
+
+def test_the_switch_module_loads_no_numerics_library():
+    # a script calls it before NumPy or PyTorch loads, so the switches apply without a re-run
+    code = "import sys, brrt.numerics; print(sorted(m for m in ('numpy', 'scipy', 'torch') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert out.stdout.strip() == "[]"

@@ -54,10 +54,10 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.parallel import process_pool
+from brrt.progress import progress_bar
 
 __all__ = [
     "OURS",
@@ -655,7 +655,7 @@ def run_benchmark(
     jobs = _jobs(problems, s, **common)  # type: ignore[arg-type]
     rows: list[dict[str, Any]] = []
     total = len(jobs) * (len(ours) + len(ompl))
-    bar = tqdm(total=total, desc="evaluate", unit="run", disable=None if progress is None else not progress)
+    bar = progress_bar(total, "evaluate", "run", progress)
     lock = threading.Lock()
     workers = max(1, min(s.workers, os.cpu_count() or 1))
 

@@ -50,7 +50,6 @@ import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import TensorDataset
-from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.labelling.dataset import LabelDataset, LabelFrame
@@ -58,6 +57,7 @@ from brrt.learning.metrics import baseline_errors, matched_error
 from brrt.learning.train import deterministic, resolve_device
 from brrt.learning.heatmap import BottleneckModel, HeatmapNet, HeatmapNetConfig
 from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNet, VoxNetConfig
+from brrt.progress import progress_bar
 
 __all__ = [
     "FinetuneSettings",
@@ -416,7 +416,7 @@ def fit(
         opt = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
         gen = torch.Generator().manual_seed(int(seed))
         n = len(tr)
-        bar = tqdm(total=epochs, desc="finetune", unit="epoch", disable=None if progress is None else not progress)
+        bar = progress_bar(epochs, "finetune", "epoch", progress)
         for epoch in range(1, epochs + 1):
             t0 = time.perf_counter()
             runner.train()

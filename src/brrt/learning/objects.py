@@ -28,13 +28,13 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError
 from brrt.geometry.meshing import shape_mesh
 from brrt.geometry.scene import Box, Capsule, Cylinder, Sphere
 from brrt.geometry.voxel_grid import GridSpec, occupancy_grid
 from brrt.parallel import process_pool
+from brrt.progress import progress_bar
 
 __all__ = [
     "CLASS_NAMES",
@@ -434,7 +434,7 @@ def make_object_dataset(
     jobs = [(name, int(seeds[c, i]), int(views), config) for c, name in enumerate(names) for i in range(n_per_class)]
     workers = max(1, min(int(workers), os.cpu_count() or 1))
     out = np.empty((len(jobs) * views, 1, *config.grid_shape), dtype=np.float32)
-    with tqdm(total=len(jobs), desc="objects", unit="obj", disable=None if progress is None else not progress) as bar:
+    with progress_bar(len(jobs), "objects", "obj", progress) as bar:
         for i, grids in enumerate(_map(jobs, workers)):
             out[i * views : (i + 1) * views, 0] = grids
             bar.update(1)

@@ -27,9 +27,9 @@ import numpy as np
 import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, Subset, TensorDataset
-from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
+from brrt.progress import progress_bar
 
 __all__ = [
     "PretrainSettings",
@@ -170,8 +170,8 @@ def _check_common(epochs: int, batch_size: int, lr: float) -> None:
 
 
 def _bar(total: int, desc: str, progress: bool | None):
-    # progress None: tqdm decides (off when stderr is not a TTY)
-    return tqdm(total=total, desc=desc, unit="batch", leave=False, disable=None if progress is None else not progress)
+    # progress None: a tqdm bar on a TTY, plain log lines otherwise (brrt.progress)
+    return progress_bar(total, desc, "batch", progress, leave=False)
 
 
 # ------------------------------------------------------------------------------------------ classifier

@@ -41,10 +41,10 @@ from typing import Any, Iterator, Mapping, Optional, Union
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
-from tqdm.auto import tqdm
 
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.parallel import process_pool
+from brrt.progress import progress_bar
 
 FORMAT = "brrt-reach-map"
 VERSION = 1
@@ -542,8 +542,8 @@ def compute_reach_map(
 ) -> ReachMap:
     """The reach map of ``robot`` (a :class:`RobotModel`) at the settings' fixed tool orientation.
 
-    ``workers`` processes share the fixed chunks (the result does not depend on it); ``progress``: a tqdm bar
-    over chunks (``None``: only on a TTY).
+    ``workers`` processes share the fixed chunks (the result does not depend on it); ``progress``: a
+    :func:`brrt.progress.progress_bar` over chunks (``None``: a bar on a TTY, log lines otherwise).
     """
     R = parse_orientation(settings.orientation, robot)
     grid = reach_grid(robot, settings)
@@ -563,8 +563,7 @@ def compute_reach_map(
     workers = max(1, min(int(workers), len(chunks), os.cpu_count() or 1))
     ok = np.zeros(grid.shape, dtype=bool)
     Q = np.zeros(grid.shape + (robot.nq,))
-    bar = tqdm(total=int(cand.sum()), desc=f"reach map {robot.name}", unit="voxel",
-               disable=None if progress is None else not progress)  # fmt: skip
+    bar = progress_bar(int(cand.sum()), f"reach map {robot.name}", "voxel", progress)
     for (a, b), (ok_c, Q_c) in zip(ranges, _map_chunks(chunks, robot, workers)):
         ok[a:b] = ok_c
         Q[a:b] = Q_c

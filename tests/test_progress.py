@@ -1,0 +1,78 @@
+"""brrt.progress: a tqdm bar on a terminal, plain lines in a log."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+from tqdm import tqdm
+
+from brrt.progress import LogLines, progress_bar
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_log_gets_a_line_per_interval_and_one_at_the_end():
+    out, clock = io.StringIO(), _Clock()
+    bar = LogLines(100, "evaluate", "run", interval_s=30, stream=out, clock=clock)
+    for _ in range(10):  # 10 runs in 20 s: no line yet
+        clock.t += 2
+        bar.update(1)
+    assert out.getvalue() == ""
+    for _ in range(10):  # 10 more in another 20 s: one line, at 30 s
+        clock.t += 2
+        bar.update(1)
+    clock.t += 60
+    bar.update(80)
+    bar.close()
+    bar.close()  # the count has not moved since the last line: no repeat
+    assert out.getvalue().splitlines() == [
+        "evaluate: 15/100 run (15 %), 30 s elapsed, about 170 s left",
+        "evaluate: 100/100 run (100 %), 100 s elapsed",
+    ]
+
+
+def test_the_last_line_is_not_repeated_and_a_transient_counter_leaves_none():
+    out, clock = io.StringIO(), _Clock()
+    with LogLines(4, "fit", "batch", interval_s=1, stream=out, clock=clock) as bar:
+        clock.t = 5
+        bar.update(4)  # written here (interval passed), so close writes nothing more
+    assert out.getvalue().splitlines() == ["fit: 4/4 batch (100 %), 5 s elapsed"]
+    out = io.StringIO()
+    with LogLines(4, "fit", "batch", interval_s=10, leave=False, stream=out, clock=clock) as bar:
+        bar.update(4)
+    assert out.getvalue() == ""
+
+
+def test_an_unknown_total_gives_a_count_without_a_percentage():
+    clock = _Clock()
+    bar = LogLines(None, "scan", "point", stream=io.StringIO(), clock=clock)
+    clock.t = 3
+    bar.update(7)
+    assert bar.line() == "scan: 7 point, 3 s elapsed"
+
+
+def test_progress_bar_picks_by_terminal_and_by_request():
+    assert isinstance(progress_bar(3, "x", "u", stream=io.StringIO()), LogLines)
+    assert isinstance(progress_bar(3, "x", "u", stream=_Tty()), tqdm)
+    assert isinstance(progress_bar(3, "x", "u", True, stream=io.StringIO()), tqdm)
+    off = progress_bar(3, "x", "u", False, stream=_Tty())
+    off.update(2)
+    off.close()
+    assert not isinstance(off, (LogLines, tqdm)) and off.n == 2
+
+
+def test_a_nonpositive_interval_is_refused():
+    with pytest.raises(ValueError, match="interval_s"):
+        LogLines(3, "x", "u", interval_s=0)
