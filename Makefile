@@ -21,7 +21,7 @@ run: install                  ## the whole pipeline on the default profile (DVC)
 test: install                 ## the fast default test suite
 	$(BIN)/pytest -q
 
-lint: install                 ## pyflakes checks (ruff; pyproject.toml's [tool.ruff])
+lint: install                 ## pyflakes checks and line length (ruff; pyproject.toml's [tool.ruff])
 	$(BIN)/ruff check src pipeline benchmarks tests
 
 test-slow: install            ## slow and end-to-end tests

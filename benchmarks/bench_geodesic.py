@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 
-def _random_problems(n: int, seed: int = 0) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray, float]:
+def _random_problems(n: int,
+                     seed: int = 0) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray, float]:
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
@@ -48,7 +49,8 @@ def _eval_problems(data: Path, n: int) -> tuple[list[tuple[np.ndarray, np.ndarra
     ds = load_label_dataset(data / "labels" / "eval")
     sg = ds.starts_goals_m()
     g = ds.meta["grid"]
-    return [(ds.grid(i), sg[i, 0], sg[i, 1]) for i in range(min(n, len(ds)))], np.asarray(g["origin"]), float(g["voxel_size"])
+    return ([(ds.grid(i), sg[i, 0], sg[i, 1]) for i in range(min(n, len(ds)))], np.asarray(g["origin"]),
+            float(g["voxel_size"]))
 
 
 def time_kernel(problems: list, origin: np.ndarray, voxel: float, tool_radius: float, native: bool,

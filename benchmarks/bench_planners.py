@@ -1,7 +1,9 @@
 """Our RRT* (and b-RRT*) vs OMPL's RRTstar / RRTConnect on narrow-passage problems, same collision checker.
 
-    .venv/bin/python benchmarks/bench_planners.py            # full: 3 families x 3 scenes x 2 problems + 2 synthetic, 10 seeds
-    .venv/bin/python benchmarks/bench_planners.py --quick    # 1 scene x 1 problem per family + synthetic, 3 seeds, 3 s limit
+    .venv/bin/python benchmarks/bench_planners.py            # full: 3 families x 3 scenes x 2 problems + 2 synthetic,
+                                                             # 10 seeds
+    .venv/bin/python benchmarks/bench_planners.py --quick    # 1 scene x 1 problem per family + synthetic, 3 seeds,
+                                                             # 3 s limit
 
 Problems: for each of the paper's families (``elongated_human``, ``narrow_circular``, ``short_cluttered``),
 ``--scenes`` scenes from ``generate_scene(family, default_rng(s))`` and ``--problems`` problems per scene from
@@ -219,8 +221,8 @@ def _pooled_tree_ratio(per_problem: list[tuple[np.ndarray, np.ndarray]]) -> floa
 def tree_ratio_stats(runs: dict[str, dict[str, list[dict[str, Any]]]], names: list[str],
                      brrt: str = "brrt_bRRTstar") -> dict[str, Any]:
     """b-RRT* (oracle; the planner ``brrt``) / RRT* tree size at the first path: the ratio of the medians pooled
-    over the problems' runs, the median of the per-problem ratios, and a two-level bootstrap 95 % interval of the pooled ratio
-    (problems resampled, then each chosen problem's seeds, independently per planner; ``N_BOOT`` draws,
+    over the problems' runs, the median of the per-problem ratios, and a two-level bootstrap 95 % interval of the
+    pooled ratio (problems resampled, then each chosen problem's seeds, independently per planner; ``N_BOOT`` draws,
     ``default_rng(0)``). A failed run counts at the tree it had grown when it stopped (a lower bound)."""
     per = [(np.array([r["tree_size"] for r in runs[n][brrt]], dtype=float),
             np.array([r["tree_size"] for r in runs[n]["brrt_RRTstar"]], dtype=float)) for n in names]

@@ -1,7 +1,8 @@
 """Why evaluated paths fail the independent dense check: the true surface they cut was seen by the sensor, or not.
 
     .venv/bin/python benchmarks/dense_failures.py        # reads the evaluate stage's runs (after `dvc repro`)
-    .venv/bin/python benchmarks/dense_failures.py --runs data/evaluate_sweeps/runs_p0.3_0.5.jsonl --out-name dense_failures_p0.3_0.5
+    .venv/bin/python benchmarks/dense_failures.py --runs data/evaluate_sweeps/runs_p0.3_0.5.jsonl \\
+        --out-name dense_failures_p0.3_0.5
 
 In the sensed world every planner avoids the OctoMap built from the camera's cloud; the evaluate stage then checks
 each returned raw path against the exact obstacles (``dense_free``). This script takes every run whose path fails

@@ -113,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--scenes", default="162,486", help="new training scenes added, one data set each (default "
-                    f"162,486; at most {CACHED_SCENES}: the first k of finetune_problems.py's cached new scenes)")  # fmt: skip
+                    f"162,486; at most {CACHED_SCENES}: the first k of finetune_problems.py's cached new "
+                    "scenes)")  # fmt: skip
     ap.add_argument("--runs", type=int, default=4, help="expert runs per new problem (finetune_problems' default 4)")
     ap.add_argument("--seeds", type=int, default=3, help="fits per data and head (default 3)")
     ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling if not cached")

@@ -89,7 +89,8 @@ def lattice_fields(ds: Any, lat: Lattice, tool_radius: float, chunk: int = 64, t
     gf = GeodesicFields(np.asarray(g["origin"]), float(g["voxel_size"]), tool_radius, tau)
     sg = ds.starts_goals_m()
     out = on_lattice(ds, lat, lambda i: gf.fields(ds.grid(i), sg[i, 0], sg[i, 1]), chunk)
-    cost = {"grid_ms": 1000.0 * gf.prepare_s / max(gf.n_prepare, 1), "query_ms": 1000.0 * gf.query_s / max(gf.n_query, 1),
+    cost = {"grid_ms": 1000.0 * gf.prepare_s / max(gf.n_prepare, 1),
+            "query_ms": 1000.0 * gf.query_s / max(gf.n_query, 1),
             "n_grids": gf.n_prepare, "n_queries": gf.n_query, "kernel": "native" if gf.native else "scipy"}  # fmt: skip
     return out, cost
 
@@ -240,11 +241,11 @@ def render(out: dict) -> list[str]:
     more = (f", of them {out['n_train_new']} in {out['scenes']} new training scenes (4-run labels)"
             if out.get("scenes") else "")
     lines = [
-        f"# Geodesic fields for the heatmap head ({out['n_train']} train{more} / {out['n_val']} val / {out['n_test']} test "
-        f"problems; {out['n_eval']} evaluation problems)", "",
+        f"# Geodesic fields for the heatmap head ({out['n_train']} train{more} / {out['n_val']} val / "
+        f"{out['n_test']} test problems; {out['n_eval']} evaluation problems)", "",
         f"Written by `benchmarks/finetune_geodesic.py {flags}`: per head the mean of {out['seeds']} fit(s), the "
-        f"range in brackets, each fit early-stopped (patience {out.get('patience', 10)}) within {out.get('epochs', 40)} "
-        "epochs; \"averaged\": the ratio of the fits' mean prediction. Val loss: "
+        f"range in brackets, each fit early-stopped (patience {out.get('patience', 10)}) within "
+        f"{out.get('epochs', 40)} epochs; \"averaged\": the ratio of the fits' mean prediction. Val loss: "
         + LOSS_NAMES[out.get("loss", "mse")] + " (early stopping's)."
         + " Ratios: matched error over `segment_even`'s on the same problems; test: the stage's test "
         "split, by family; eval: `data/labels/eval`."
@@ -265,7 +266,8 @@ def render(out: dict) -> list[str]:
     graph = " and graph" if c.get("kernel", "scipy") == "scipy" else ""
     lines += ["", f"Fields, on one core: {c['grid_ms']:.0f} ms per scene (distance transform{graph}, "
               f"{c['n_grids']} scenes) and {c['query_ms']:.0f} ms per problem (two Dijkstra searches, "
-              f"{c['n_queries']} problems; the {c.get('kernel', 'scipy')} kernel), on top of the network's inference; tau = {out['tau']} m. Fit times: "
+              f"{c['n_queries']} problems; the {c.get('kernel', 'scipy')} kernel), on top of the network's inference; "
+              f"tau = {out['tau']} m. Fit times: "
               + ", ".join(f"{n} {np.mean([f['fit_time_s'] for f in r['fits']]):.0f} s"
                           for n, r in out["heads"].items()) + "."]  # fmt: skip
     return lines
@@ -311,7 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     n, n_ev = len(ds), len(ev)
     if a.reverse:  # the reversed problems as rows n.. of the same lattices, standardized like the forward ones
         ds_r, ev_r = reversed_dataset(ds), reversed_dataset(ev)
-        lr, lr_ev = Lattice(ds_r, voxnet, train, stats=lat.stats), Lattice(ev_r, voxnet, np.arange(n_ev), stats=lat.stats)
+        lr, lr_ev = (Lattice(ds_r, voxnet, train, stats=lat.stats),
+                     Lattice(ev_r, voxnet, np.arange(n_ev), stats=lat.stats))
         fr, _ = lattice_fields(ds_r, lr, tool_radius, tau=a.tau)
         fr_ev, _ = lattice_fields(ev_r, lr_ev, tool_radius, tau=a.tau)
         lat, lat_ev = stack(lat, lr), stack(lat_ev, lr_ev)
@@ -323,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     te, ev_idx = torch.from_numpy(split.test), torch.arange(n_ev)
     scores, fam_te, fam_ev, seg_m = scorer(ds, ev, split.test)
 
-    out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
+    out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience,
+                           "n_train": len(train), "n_val": len(split.val),
                            "loss": a.loss,
                            "scenes": a.scenes, "n_train_new": n_new * (2 if a.reverse else 1),
                            "n_test": len(split.test), "n_eval": n_ev, "tau": a.tau, "fields": list(FIELDS),
@@ -352,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"{fit['eval_ratios']['all']:.3f}"
                   + (f", with TTA {fit['tta_test_ratios']['all']:.3f} / {fit['tta_eval_ratios']['all']:.3f}"
                      if a.reverse else "")
-                  + f", best epoch {fit['best_epoch']} of {fit['epochs_run']}, {fit['fit_time_s']:.0f} s", flush=True)  # fmt: skip
+                  + f", best epoch {fit['best_epoch']} of {fit['epochs_run']}, {fit['fit_time_s']:.0f} s",
+                  flush=True)  # fmt: skip
         ens = {}
         for key in preds[0]:
             ens.update(scores(np.mean([p[key][0] for p in preds], 0), np.mean([p[key][1] for p in preds], 0), key))

@@ -64,8 +64,8 @@ def _fit(ds, voxnet, s: FinetuneSettings, split: SceneSplit, seeds: int, b: floa
         epochs.append(int(h["epochs_run"]))
     t = np.asarray(test)
     return {"best_val_loss": float(np.mean(val)), "val_losses": val, "test_error_m": float(t.mean()),
-            "test_errors_m": test, "ratio": float(t.mean() / b), "ratio_range": [float(t.min() / b), float(t.max() / b)],
-            "epochs_run": epochs}  # fmt: skip
+            "test_errors_m": test, "ratio": float(t.mean() / b),
+            "ratio_range": [float(t.min() / b), float(t.max() / b)], "epochs_run": epochs}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
                "time_s": time.perf_counter() - t0}  # fmt: skip
         rows.append(row)
         print(f"{name:44s} val {row['best_val_loss']:.5f}  test {row['test_error_m']:.4f} m  ratio {row['ratio']:.3f}"
-              f" ({row['ratio_range'][0]:.3f}-{row['ratio_range'][1]:.3f}; {row['time_s']:.0f} s)", flush=True)  # fmt: skip
+              f" ({row['ratio_range'][0]:.3f}-{row['ratio_range'][1]:.3f}; {row['time_s']:.0f} s)",
+              flush=True)  # fmt: skip
     curve = []
     gi = ds.grid_index
     for k in [int(v) for v in a.per_scene.split(",") if v.strip()]:
@@ -108,19 +109,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k} per scene ({len(keep)} problems): val {c['best_val_loss']:.5f}  test {c['test_error_m']:.4f} m  "
               f"ratio {c['ratio']:.3f} ({c['ratio_range'][0]:.3f}-{c['ratio_range'][1]:.3f})", flush=True)  # fmt: skip
     out = {"n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
-           "seeds": a.seeds, "labels_settings_key": ds.meta.get("settings_key"), "rows": rows, "per_scene": curve}  # fmt: skip
+           "seeds": a.seeds, "labels_settings_key": ds.meta.get("settings_key"), "rows": rows,
+           "per_scene": curve}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_heads.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
-        f"# Fine-tuning heads (frozen features; {out['n_train']} train / {out['n_val']} val / {out['n_test']} test problems)",
-        "", f"Written by `benchmarks/finetune_heads.py --seeds {a.seeds}`: each row is the mean of {a.seeds} fits (new layers "
-        "initialized and batches shuffled by seeds 0, 1, ...; the same split), the range over them in brackets. "
-        "Chosen on `val loss`; the test columns are for reading only.", "",
+        f"# Fine-tuning heads (frozen features; {out['n_train']} train / {out['n_val']} val / "
+        f"{out['n_test']} test problems)",
+        "", f"Written by `benchmarks/finetune_heads.py --seeds {a.seeds}`: each row is the mean of {a.seeds} fits "
+        "(new layers initialized and batches shuffled by seeds 0, 1, ...; the same split), the range over them "
+        "in brackets. Chosen on `val loss`; the test columns are for reading only.", "",
         "| variant | val loss | test error (m) | / segment_even | start/goal-only fit (m) |", "|---|---|---|---|---|",
     ]  # fmt: skip
     for row in rows:
-        lines.append(f"| {row['variant']} | {row['best_val_loss']:.5f} | {row['test_error_m']:.4f} | {row['ratio']:.3f} "
-                     f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] | {row['linear_start_goal_m']:.4f} |")  # fmt: skip
+        lines.append(f"| {row['variant']} | {row['best_val_loss']:.5f} | {row['test_error_m']:.4f} | "
+                     f"{row['ratio']:.3f} [{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] | "
+                     f"{row['linear_start_goal_m']:.4f} |")  # fmt: skip
     if curve:
         n_sc = len(np.unique(gi[split.train]))
         lines += ["", f"## The default settings on fewer problems per training scene ({n_sc} scenes)", "",

@@ -216,7 +216,8 @@ def main(argv: list[str] | None = None) -> int:
         fit = {**fit, "test_error_m": float(err.mean()), "ratios": _family_ratios(err, seg, fam)}
         fits.append(fit)
         print(f"seed {seed}: test {fit['test_error_m']:.4f} m, ratio {fit['ratios']['all']:.3f}, "
-              f"best epoch {fit['best_epoch']} of {fit['epochs_run']}, {fit['fit_time_s']:.0f} s", flush=True)  # fmt: skip
+              f"best epoch {fit['best_epoch']} of {fit['epochs_run']}, {fit['fit_time_s']:.0f} s",
+              flush=True)  # fmt: skip
     stage_model = load_predictor(a.data / "finetune" / "model.pt").model
     stage_pred = ds.denormalize(predict_normalized(stage_model, ds, split.test)).reshape(-1, k, 3)
     stage_err = matched_error(stage_pred, labels_te)

@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="fits per row (seeds of the new layers and batch order)")
     ap.add_argument("--spread", type=float, default=0.0,
                     help="start hypothesis j this far to the side of the segment (normalized units; 0: 2 cm noise)")
-    ap.add_argument("--eps", type=float, default=EPS, help=f"relaxed winner-takes-all weight of the losers (default {EPS})")
+    ap.add_argument("--eps", type=float, default=EPS,
+                    help=f"relaxed winner-takes-all weight of the losers (default {EPS})")
     a = ap.parse_args(argv)
     ks = [int(v) for v in a.k.split(",") if v.strip()]
     lams = [float(v) for v in a.lambdas.split(",") if v.strip()]
@@ -162,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
     s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
     if not (s.frame == "problem" and s.output_offset == "segment"):
         raise SystemExit("finetune_modes.py builds the stage's problem-frame, segment-offset head: "
-                         f"conf/finetune/default.yaml has frame {s.frame!r}, output_offset {s.output_offset!r}")  # fmt: skip
+                         f"conf/finetune/default.yaml has frame {s.frame!r}, "
+                         f"output_offset {s.output_offset!r}")  # fmt: skip
     ds = load_label_dataset(a.data / "labels" / "train")
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
@@ -186,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
                 head, h = fit_one(k, lam, s.seed + seed, feats, s, voxnet, stats, a.spread, a.eps)
                 fits.append({**h, **score(head, feats, ds, split.test)})
             row = {"k": k, "lambda": lam, "fits": fits, "time_s": time.perf_counter() - t0,
-                   **{m: float(np.mean([f[m] for f in fits])) for m in ("top1_m", "best_of_k_m", "classifier_acc")}}  # fmt: skip
+                   **{m: float(np.mean([f[m] for f in fits]))
+                      for m in ("top1_m", "best_of_k_m", "classifier_acc")}}  # fmt: skip
             row["top1_ratio"], row["best_of_k_ratio"] = row["top1_m"] / b, row["best_of_k_m"] / b
             rows.append(row)
             print(f"K {k} lambda {lam:g}: top1 {row['top1_m']:.4f} m ({row['top1_ratio']:.3f}), best of K "
@@ -197,14 +200,15 @@ def main(argv: list[str] | None = None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "finetune_modes.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [f"# K-hypothesis heads ({out['n_train']} train / {out['n_val']} val / {out['n_test']} test problems)", "",
-             f"Written by `benchmarks/finetune_modes.py --k {a.k} --lambdas {a.lambdas} --seeds {a.seeds} --spread {a.spread:g} --eps {a.eps:g}`: the stage's "
-             f"head with K hypotheses and a mode classifier, relaxed winner-takes-all (eps {a.eps:g}); each row the mean of "
+             f"Written by `benchmarks/finetune_modes.py --k {a.k} --lambdas {a.lambdas} --seeds {a.seeds} "
+             f"--spread {a.spread:g} --eps {a.eps:g}`: the stage's head with K hypotheses and a mode classifier, "
+             f"relaxed winner-takes-all (eps {a.eps:g}); each row the mean of "
              f"{a.seeds} fits. Errors in m on the test split, ratios to `segment_even` ({b:.4f} m).", "",
              "| K | lambda | top-1 (deployed) | / segment_even | best of K (oracle choice) | / segment_even | "
              "classifier picks the best |", "|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for r in rows:
-        lines.append(f"| {r['k']} | {r['lambda']:g} | {r['top1_m']:.4f} | {r['top1_ratio']:.3f} | {r['best_of_k_m']:.4f} "
-                     f"| {r['best_of_k_ratio']:.3f} | {r['classifier_acc']:.0%} |")  # fmt: skip
+        lines.append(f"| {r['k']} | {r['lambda']:g} | {r['top1_m']:.4f} | {r['top1_ratio']:.3f} | "
+                     f"{r['best_of_k_m']:.4f} | {r['best_of_k_ratio']:.3f} | {r['classifier_acc']:.0%} |")  # fmt: skip
     (a.out / "finetune_modes.md").write_text("\n".join(lines) + "\n")
     return 0
 

@@ -119,11 +119,13 @@ def render(out: dict) -> list[str]:
         lines.append(f"| {n['set']} | {n['seed']} | {n['best_val_loss']:.5f} | {n['test_ratio']:.3f} | "
                      f"{n['eval_ratio']:.3f} | " + " | ".join(cells) + " |")  # fmt: skip
     lines += ["", "Mean over the fits of each training set:", "",
-              "| training set | test ratio | eval ratio | " + " | ".join(f"{f}: tree | points inside" for f in fams) + " |",
+              "| training set | test ratio | eval ratio | "
+              + " | ".join(f"{f}: tree | points inside" for f in fams) + " |",
               "|---|---:|---:|" + "---:|---:|" * len(fams)]  # fmt: skip
     for name, m in out["means"].items():
         lines.append(f"| {name} | {m['test_ratio']:.3f} | {m['eval_ratio']:.3f} | "
-                     + " | ".join(f"{pct(m[f]['tree'])} | {100 * m[f]['blocked_share']:.0f} %" for f in fams) + " |")  # fmt: skip
+                     + " | ".join(f"{pct(m[f]['tree'])} | {100 * m[f]['blocked_share']:.0f} %" for f in fams)
+                     + " |")  # fmt: skip
     ref = out["reference"]
     lines += ["", "The same runs with the expert labels (oracle) and random free points; RRT\\*'s median tree:", "",
               "| family | RRT\\* median tree | oracle: tree | random: tree |", "|---|---:|---:|---:|"]  # fmt: skip
@@ -131,7 +133,8 @@ def render(out: dict) -> list[str]:
         r = ref[f]
         lines.append(f"| {f} | {r['rrt_star_median_tree']:.0f} | {pct(r['b_rrt_star_oracle']['tree'][0])} | "
                      f"{pct(r['b_rrt_star_random']['tree'][0])} |")  # fmt: skip
-    lines += ["", f"Rank correlation over all {len(out['networks'])} networks (Spearman) of the test ratio with the tree "
+    lines += ["",
+              f"Rank correlation over all {len(out['networks'])} networks (Spearman) of the test ratio with the tree "
               "reduction (negative: networks that fit the labels better make smaller trees), and of the eval ratio "
               "with it:", "", "| family | test ratio | eval ratio |", "|---|---:|---:|"]  # fmt: skip
     for f in fams:
@@ -166,8 +169,10 @@ def main(argv: list[str] | None = None) -> int:
     val, test = tensor_dataset(ds, split.val), tensor_dataset(ds, split.test)
     synth = a.data / "synth_scenes"
     problems = load_eval_problems(synth, families, ev.n_problems_per_family)
-    common = dict(synth_dir=synth, robot=str(params["robot"]["name"]), tool_radius=float(params["robot"]["tool_radius"]),
-                  octree_resolution=float(json.loads((synth / "manifest.json").read_text()).get("octree_resolution", 0.02)),
+    common = dict(synth_dir=synth, robot=str(params["robot"]["name"]),
+                  tool_radius=float(params["robot"]["tool_radius"]),
+                  octree_resolution=float(json.loads((synth / "manifest.json").read_text())
+                                          .get("octree_resolution", 0.02)),
                   reach_map_path=a.data / "reachability" / "reach_map.npz", progress=False)  # fmt: skip
     t0 = time.perf_counter()
     ref_planners = ("rrt_star", "b_rrt_star_oracle", "b_rrt_star_random")

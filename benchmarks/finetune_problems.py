@@ -192,8 +192,8 @@ def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int
     return root, json.loads((synth / "problems.json").read_text())["train"], t_synth
 
 
-def scene_lever(n_scenes: int, params: dict, data: Path, work: Path, runs: int,
-                workers: int) -> tuple[list[dict], dict[str, np.ndarray], list[str], dict[str, dict], float, float]:  # fmt: skip
+def scene_lever(n_scenes: int, params: dict, data: Path, work: Path, runs: int, workers: int
+                ) -> tuple[list[dict], dict[str, np.ndarray], list[str], dict[str, dict], float, float]:  # fmt: skip
     """The new training scenes (:func:`new_scenes`) labelled by the stage's expert with ``runs`` runs (cached in
     ``work``). Their problem ids and scene names repeat the stage's (the same ``synth_scenes`` naming), so both
     are tagged ``s<NEW_SCENES_SEED>:``, the scene as the problem's ``key_scene``. Returns the problems, the grids
@@ -273,7 +273,8 @@ def fit_frozen(big: Any, voxnet: Any, s: Any, train: np.ndarray, split: Any, see
 
     t0 = time.perf_counter()
     model, hist = _train_one("frozen", big, voxnet, dataclasses.replace(s, seed=seed),
-                             SceneSplit(train, split.val, split.test), s.epochs, s.patience, progress=False)  # fmt: skip
+                             SceneSplit(train, split.val, split.test), s.epochs, s.patience,
+                             progress=False)  # fmt: skip
     pred = big.denormalize(predict_normalized(model, big, split.test)).reshape(len(split.test), -1, 3)
     return pred, {"epochs_run": int(hist["epochs_run"]), "fit_s": time.perf_counter() - t0}
 

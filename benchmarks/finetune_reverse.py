@@ -171,7 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=ROOT / "data")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--seeds", type=int, default=3, help="fits per training set (seeds 0, 1, ...; default 3)")
-    ap.add_argument("--head", choices=("dense", "heatmap"), default="dense", help="the stage's head to fit (default dense)")
+    ap.add_argument("--head", choices=("dense", "heatmap"), default="dense",
+                    help="the stage's head to fit (default dense)")
     ap.add_argument("--expert-runs", type=int, default=16, help="expert runs per direction on the test split (0 skips)")
     ap.add_argument("--seed", type=int, default=1000, help="seed of those runs (not the stage's; default 1000)")
     ap.add_argument("--workers", type=int, default=2, help="processes for the expert runs")
@@ -212,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
             fits.append(row)
             print(f"{name:11s} seed {seed}: val {row['best_val_loss']:.5f}  ratio {row['forward']['ratios']['all']:.3f}"
                   f"  with TTA {row['tta']['ratios']['all']:.3f}  gap {row['reversal_gap_m']:.3f} m  "
-                  f"(best epoch {row['best_epoch']} of {row['epochs_run']}, {row['fit_time_s']:.0f} s)", flush=True)  # fmt: skip
+                  f"(best epoch {row['best_epoch']} of {row['epochs_run']}, {row['fit_time_s']:.0f} s)",
+                  flush=True)  # fmt: skip
     summary = {}
     for name in sets:
         rows = [f for f in fits if f["set"] == name]
@@ -223,7 +225,8 @@ def main(argv: list[str] | None = None) -> int:
                      for g in groups} for how in ("forward", "tta")},
         }  # fmt: skip
     out = {"head": a.head, "seeds": a.seeds, "n_train": int(len(split.train)), "n_val": int(len(split.val)),
-           "n_test": int(len(split.test)), "mirror_augment": bool(s.mirror_augment), "segment_even_m": float(seg.mean()),
+           "n_test": int(len(split.test)), "mirror_augment": bool(s.mirror_augment),
+           "segment_even_m": float(seg.mean()),
            "labels_settings_key": ds.meta.get("settings_key"), "fits": fits, "summary": summary,
            "expert": expert, "families": groups, "sets": list(sets),
            "n_test_by_family": {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}}  # fmt: skip

@@ -207,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
                "ratio_range": [float(e.min() / seg), float(e.max() / seg)], "epochs_run": r["epochs_run"]}  # fmt: skip
         scenes.append(row)
         print(f"{row['n_train']:4d} problems ({row['n_scenes']} scenes): ratio {row['ratio']:.3f} "
-              f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] ({time.perf_counter() - t0:.0f} s)", flush=True)
+              f"[{row['ratio_range'][0]:.3f}, {row['ratio_range'][1]:.3f}] ({time.perf_counter() - t0:.0f} s)",
+              flush=True)
     ns = np.array([r["n_train"] for r in scenes], float)
     rs = np.array([r["ratio"] for r in scenes])
     fits = {"no floor": power_law_n(ns, rs, 0.0, 0.5)}
@@ -247,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
             if n == R and n_differ_16 == 0:  # the stage's labels: the whole-set row's fits, same and stage alike
                 full = scenes[-1]["test_errors_m"]
                 r = {"test_error_m": {"same": float(np.mean(full)), "stage": float(np.mean(full))},
-                     "test_errors_m": {"same": full, "stage": full}, "epochs_run": scenes[-1]["epochs_run"]}  # fmt: skip
+                     "test_errors_m": {"same": full, "stage": full},
+                     "epochs_run": scenes[-1]["epochs_run"]}  # fmt: skip
             else:
                 r = _fits(ds_n, voxnet, s, split, a.seeds, [("same", ds_n), ("stage", ds)], cache, done,
                           f"runs:{n}")
@@ -257,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
                    "epochs_run": r["epochs_run"]}  # fmt: skip
             runs_rows.append(row)
             print(f"labels of {n:2d} runs: ratio {row['ratio_same']:.3f} on their own test labels "
-                  f"(segment_even {seg_n:.4f} m), {row['ratio_stage']:.3f} on the stage's ({time.perf_counter() - t0:.0f} s)",
+                  f"(segment_even {seg_n:.4f} m), {row['ratio_stage']:.3f} on the stage's "
+                  f"({time.perf_counter() - t0:.0f} s)",
                   flush=True)  # fmt: skip
 
     out = {"n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
@@ -292,10 +295,12 @@ def main(argv: list[str] | None = None) -> int:
         lines += ["", "## Less noisy labels (medoid of the solved runs among each problem's first n expert runs)", "",
                   f"Labels of 16 runs differ from the stage's on {n_differ_16} of {len(ds)} problems.", "",
                   "| runs per problem | test error, own labels (m) | segment_even, own labels (m) | / segment_even "
-                  "| test error, the stage's labels (m) | / segment_even (stage's) |", "|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+                  "| test error, the stage's labels (m) | / segment_even (stage's) |",
+                  "|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
         for r in runs_rows:
             lines.append(f"| {r['runs']} | {r['test_error_m_same']:.4f} | {r['segment_even_m_same']:.4f} | "
-                         f"{r['ratio_same']:.3f} | {r['test_error_m_stage']:.4f} | {r['ratio_stage']:.3f} |")  # fmt: skip
+                         f"{r['ratio_same']:.3f} | {r['test_error_m_stage']:.4f} | "
+                         f"{r['ratio_stage']:.3f} |")  # fmt: skip
     (a.out / "finetune_scaling.md").write_text("\n".join(lines) + "\n")
     return 0
 

@@ -36,8 +36,9 @@ are kept under ``data/benchmarks/finetune_views/fits/`` (keyed by its fields, la
 rerun, or one with more seeds, reads the fits it already has instead of fitting them again.
 
 Cost on 2 cores without AVX-512: the scenes 9-10 min the first time (cached after), labels under a minute from
-the stage's cache, a dense fit about 1 min, a fields-only fit 4-6 min, the expert 2-3 min; with ``--scenes 486`` the new scenes' five-camera grids about 30 min the first time
-and a fields-only fit 15-20 min. Writes ``reports/finetune_views.{json,md}``; nothing is asserted.
+the stage's cache, a dense fit about 1 min, a fields-only fit 4-6 min, the expert 2-3 min; with ``--scenes 486``
+the new scenes' five-camera grids about 30 min the first time and a fields-only fit 15-20 min. Writes
+``reports/finetune_views.{json,md}``; nothing is asserted.
 """
 
 from __future__ import annotations
@@ -209,9 +210,11 @@ def render(out: dict) -> list[str]:
     lines = [f"# The network's grid from one camera or from five ({out['n_train']} train{more} / {out['n_val']} val / "
              f"{out['n_test']} test problems; {out['n_eval']} evaluation problems)", "",
              f"Written by `benchmarks/finetune_views.py {flags}`: the stage's "
-             "scenes (and with `--scenes`, `finetune_problems.py`'s new ones) with the 32³ grid traced from the primary camera (`sensor.grid_views: primary`, the stage's) or "
+             "scenes (and with `--scenes`, `finetune_problems.py`'s new ones) with the 32³ grid traced from the "
+             "primary camera (`sensor.grid_views: primary`, the stage's) or "
              "from all five cameras of the rig (`all`), or the geodesic fields of both (`both`); the same problems "
-             "and labels. Per head the mean of the fits, the range in brackets; \"averaged\": the ratio of the fits' mean prediction. Ratios: matched error over "
+             "and labels. Per head the mean of the fits, the range in brackets; \"averaged\": the ratio of the fits' "
+             "mean prediction. Ratios: matched error over "
              "`segment_even`'s; test: the stage's test split, by family; eval: the 60 evaluation problems.", "",
              "| grid | head | val loss | " + " | ".join(f"test: {g}" for g in groups) + " | eval |",
              "|---|---|---:|" + "---:|" * (len(groups) + 1)]  # fmt: skip
@@ -283,7 +286,8 @@ def main(argv: list[str] | None = None) -> int:
         sets = {"primary": (big, ev), "all": (views_new_scenes(big, sets["all"][0], a.data, views, a.workers),
                                               sets["all"][1])}  # fmt: skip
         split, n_new = SceneSplit(np.concatenate([split.train, new_rows]), split.val, split.test), len(new_rows)
-    out: dict[str, Any] = {"seeds": a.seeds, "first_seed": a.first_seed, "epochs": a.epochs, "n_train": int(len(split.train)),
+    out: dict[str, Any] = {"seeds": a.seeds, "first_seed": a.first_seed, "epochs": a.epochs,
+                           "n_train": int(len(split.train)),
                            "scenes": a.scenes, "n_train_new": n_new,
                            "n_val": int(len(split.val)), "n_test": int(len(split.test)), "n_eval": len(ev),
                            "segment_even_m": seg_m, "test_groups": ["all", *sorted(set(fam_te.tolist()))],

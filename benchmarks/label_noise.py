@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     while n <= half:
         for method in ("medoid", "cluster") if n > 1 else ("single run",):
             meth = "medoid" if method == "single run" else method
-            A = [combine([r for r in rr if r["run"] < n], meth, k, s["consensus_radius"], s["min_separation"]) for rr in runs]
+            A = [combine([r for r in rr if r["run"] < n], meth, k, s["consensus_radius"],
+                         s["min_separation"]) for rr in runs]  # fmt: skip
             B = [combine([r for r in rr if half <= r["run"] < half + n], meth, k, s["consensus_radius"],
                          s["min_separation"]) for rr in runs]  # fmt: skip
             ok = np.array([x is not None and y is not None for x, y in zip(A, B)])
@@ -88,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
                                     "segment_even_m": float(e[fam[ok] == f].mean())}
                                 for f in sorted(set(fam[ok]))}}  # fmt: skip
             rows.append(row)
-            print(f"runs {n:2d} {method:10s} set-to-set {row['set_to_set_m']:.3f} m, segment_even {row['segment_even_m']:.3f} m,"
-                  f" ratio {row['ratio']:.2f} (floor {row['ratio'] / 2:.2f}), {row['n_problems']} problems")  # fmt: skip
+            print(f"runs {n:2d} {method:10s} set-to-set {row['set_to_set_m']:.3f} m, "
+                  f"segment_even {row['segment_even_m']:.3f} m, ratio {row['ratio']:.2f} "
+                  f"(floor {row['ratio'] / 2:.2f}), {row['n_problems']} problems")  # fmt: skip
         n *= 2
     out = {"split": a.split, "runs_per_problem": R, "settings_key": meta["settings_key"], "rows": rows}
     a.out.mkdir(parents=True, exist_ok=True)

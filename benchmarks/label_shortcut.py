@@ -254,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         "first path (the stage's labels, reproduced to "
         f"{dev:.1g} m) and on that path shortcut. Label noise: medoid of runs 0-{R // 2 - 1} against medoid of runs "
         f"{R // 2}-{R - 1}, matched distance. Fine-tune: the stage's settings, frozen features, the stage's split "
-        f"({out['n_train']} / {out['n_val']} / {out['n_test']}), the mean of {a.seeds} fit(s) (seeds of the new layers), "
+        f"({out['n_train']} / {out['n_val']} / {out['n_test']}), the mean of {a.seeds} fit(s) "
+        "(seeds of the new layers), "
         "their range in brackets; the baseline is scored on the same labels. `floor`: half the label noise over the "
         "baseline, the least test ratio any predictor could reach on labels that noisy (see `label_noise.md`).", "",
         "| labels | label noise, half to half (m) | segment_even (m) | floor | fine-tuned test error (m) | ratio |",
@@ -263,7 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         lines.append(f"| {r['labels']} | {r['half_to_half_m']:.3f} | {r['segment_even_m']:.4f} | "
                      f"{r['half_to_half_m'] / 2 / r['segment_even_m']:.2f} | {r['test_error_m']:.4f} "
-                     f"[{min(r['test_errors_m']):.4f}, {max(r['test_errors_m']):.4f}] | {r['ratio']:.3f} |")  # fmt: skip
+                     f"[{min(r['test_errors_m']):.4f}, {max(r['test_errors_m']):.4f}] | "
+                     f"{r['ratio']:.3f} |")  # fmt: skip
     (a.out / "label_shortcut.md").write_text("\n".join(lines) + "\n")
     return 0
 

@@ -22,7 +22,8 @@ Per variant and family it reports problems whose start or goal is not free in th
 draws problems valid in its own map, so they count only for the other variants), solved runs, solved runs that
 pass the dense check, median tree size, unknown leaves per scene, and ``coverage``: the share of points sampled on
 the true obstacle surfaces (one per 2 cm squared, ``dense_failures.surface_samples``) inside the grid box that lie
-in an occupied leaf of the map (1 is what a planner needs to be safe whatever it does). Writes ``reports/unknown_world.{json,md}``. Nothing is asserted.
+in an occupied leaf of the map (1 is what a planner needs to be safe whatever it does). Writes
+``reports/unknown_world.{json,md}``. Nothing is asserted.
 """
 
 from __future__ import annotations
@@ -139,16 +140,19 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"command": " ".join([".venv/bin/python benchmarks/unknown_world.py",
                                  *(sys.argv[1:] if argv is None else argv)]),
             "seconds": time.time() - t0, "seeds": a.seeds, "time_limit_s": a.time_limit, "octree_resolution": res,
-            "problems_per_family": a.problems, "ceiling_camera": CEILING_VIEW.__dict__, "folded_q": list(UR5_FOLDED)}  # fmt: skip
+            "problems_per_family": a.problems, "ceiling_camera": CEILING_VIEW.__dict__,
+            "folded_q": list(UR5_FOLDED)}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / "unknown_world.json").write_text(json.dumps({"meta": meta, "variants": table}, indent=1) + "\n")
     lines = ["# RRT* in conservative sensed maps", "",
-             f"Command: `{meta['command']}` ({meta['seconds']:.0f} s). Each eval scene re-sensed per variant, octree at "
+             f"Command: `{meta['command']}` ({meta['seconds']:.0f} s). Each eval scene re-sensed per variant, "
+             "octree at "
              f"{res:g} m; goal-biased RRT*, {a.seeds} seed(s), {a.time_limit:g} s limit; a solved raw path is "
              "`dense ok` when it clears the true geometry; `coverage`: share of true-surface samples in an occupied "
              "leaf.", "",
              "| variant | family | problems | invalid (start or goal not free) | solved / runs | dense ok / solved | "
-             "median tree | unknown leaves / scene | coverage |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+             "median tree | unknown leaves / scene | coverage |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for name, per in table.items():
         for fam, st in per.items():
             tree = "–" if st["median_tree"] is None else f"{st['median_tree']:.0f}"

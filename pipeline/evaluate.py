@@ -158,7 +158,8 @@ def evaluate(
         "date": datetime.now().isoformat(timespec="seconds"),
     }
     doc = write_report(rows, summary, meta, json_path=paths["json"], md_path=paths["md"],  # type: ignore[arg-type]
-                       tree_csv=paths["tree_csv"], time_csv=paths["time_csv"], figures_dir=paths["figures"])  # fmt: skip
+                       tree_csv=paths["tree_csv"], time_csv=paths["time_csv"],
+                       figures_dir=paths["figures"])  # fmt: skip
     ov = summary["overall"]
     log.info("evaluate: %d runs in %.0f s; overall learned b-RRT* tree size reduction %s, time reduction %s; "
              "dense check %d passed, %d failed", len(rows), meta["total_time_s"], ov["tree_size_reduction"],

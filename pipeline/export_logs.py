@@ -2,7 +2,8 @@
 
     python pipeline/export_logs.py                                   # as `dvc repro export_logs` runs it
     python pipeline/export_logs.py export_logs.per_family=2          # Hydra overrides over params.yaml
-    python pipeline/export_logs.py 'export_logs.runs=[{problem: eval-narrow_circular-0000-000, planner: rrt_star, seed: 3}]'
+    python pipeline/export_logs.py \\
+        'export_logs.runs=[{problem: eval-narrow_circular-0000-000, planner: rrt_star, seed: 3}]'
 
 Selection (``export_logs.runs``, or when empty the first ``export_logs.per_family`` held-out problems of each
 family times ``export_logs.planners`` at ``export_logs.seed``); each run is re-planned deterministically

@@ -103,7 +103,8 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
         try:
             tool_radius = float(cfg["robot"]["tool_radius"])
         except (KeyError, TypeError, ValueError):
-            raise ConfigError("config key 'robot.tool_radius' (a length in m) is needed by 'finetune.geodesic'") from None
+            raise ConfigError("config key 'robot.tool_radius' (a length in m) is needed by "
+                              "'finetune.geodesic'") from None
     voxnet = _load_voxnet(data / "pretrain" / "voxnet.pt")
     torch.set_num_threads(s.threads)
 

@@ -72,9 +72,11 @@ class LabelExpertSettings:
 
     def __post_init__(self) -> None:
         if self.consensus not in ("medoid", "cluster"):
-            raise ConfigError(f"config key 'label_expert.consensus' must be 'medoid' or 'cluster', got {self.consensus!r}")
+            raise ConfigError("config key 'label_expert.consensus' must be 'medoid' or 'cluster', "
+                              f"got {self.consensus!r}")
         if not self.consensus_radius > 0:
-            raise ConfigError(f"config key 'label_expert.consensus_radius' must be positive, got {self.consensus_radius}")
+            raise ConfigError("config key 'label_expert.consensus_radius' must be positive, "
+                              f"got {self.consensus_radius}")
         if self.runs_per_problem < 1:
             raise ConfigError(f"config key 'label_expert.runs_per_problem' must be >= 1, got {self.runs_per_problem}")
         if self.workers < 1:
@@ -162,7 +164,8 @@ def _summary(values: list[float]) -> dict[str, Any]:
     a = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
     if a.size == 0:
         return {"n": 0, "mean": None, "median": None, "min": None, "max": None}
-    return {"n": int(a.size), "mean": float(a.mean()), "median": float(np.median(a)), "min": float(a.min()), "max": float(a.max())}
+    return {"n": int(a.size), "mean": float(a.mean()), "median": float(np.median(a)), "min": float(a.min()),
+            "max": float(a.max())}
 
 
 def _group_stats(items: list[tuple[dict, dict]], tool_radius: float) -> dict[str, Any]:
@@ -274,12 +277,14 @@ def label_expert(
                 if sid not in grids:
                     g, gspec = load_grid(synth_dir / "scenes" / sid)
                     if gspec != spec:
-                        raise BrrtInputError(f"{synth_dir / 'scenes' / sid / 'grid.json'}: grid differs from the manifest's")
+                        raise BrrtInputError(f"{synth_dir / 'scenes' / sid / 'grid.json'}: grid differs from "
+                                             "the manifest's")
                     grids[sid] = g
                 entries.append(
                     LabelEntry(
                         problem_id=p["id"], scene_id=sid, family=p["family"], start=p["start"], goal=p["goal"],
-                        labels=np.asarray(r["labels"], dtype=float), label_clearance=np.asarray(r["label_clearance"], dtype=float),
+                        labels=np.asarray(r["labels"], dtype=float),
+                        label_clearance=np.asarray(r["label_clearance"], dtype=float),
                         path_length=float(r["path_length"]), tree_size=int(r["tree_size"]),
                     )
                 )  # fmt: skip
@@ -305,7 +310,8 @@ def label_expert(
     report["n_failed"] = len(report["failures"])
     report["settings"] = {**asdict(s), "tool_radius": float(tool_radius), "domain_id": domain_id, "settings_key": key}
     report["timings"] = {
-        "note": "wall-clock seconds (the only non-deterministic part); per problem as first computed, cached ones included",
+        "note": "wall-clock seconds (the only non-deterministic part); per problem as first computed, "
+                "cached ones included",
         "total_s": time.perf_counter() - t0,
         "n_planned": len(todo),
         "n_cached": n_cached,

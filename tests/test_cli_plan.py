@@ -110,7 +110,8 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     outs = []
     for i, seed in enumerate(("4", "4", "5")):
         out = tmp_path / f"r{i}.json"
-        rc, said, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--seed", seed, "--out", str(out))
+        rc, said, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--seed", seed,
+                            "--out", str(out))
         assert rc == 0, err
         outs.append(json.loads(out.read_text()))
         # the summary line gives the search time in the unit that shows it (ms below a second)
@@ -138,7 +139,8 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
                      "--out", str(out))  # fmt: skip
     assert rc == 0, err
     p = json.loads(out.read_text())
-    assert p["bottlenecks_given"] == given and p["bottlenecks_moved_m"][0] == 0.0 and min(p["bottlenecks_moved_m"][1:]) > 0
+    assert (p["bottlenecks_given"] == given and p["bottlenecks_moved_m"][0] == 0.0
+            and min(p["bottlenecks_moved_m"][1:]) > 0)
 
 
 def test_plan_scene_moves_bottlenecks_out_of_obstacles_when_asked():

@@ -73,7 +73,8 @@ def test_the_report_has_a_row_per_training_set_and_scoring(fr):
     summary = {name: {"best_val_loss": 0.0125, "reversal_gap_m": 0.1, "forward": cell, "tta": cell}
                for name in ("forward only", "+ reversed")}  # fmt: skip
     out = {"head": "dense", "seeds": 3, "n_train": 810, "n_val": 90, "n_test": 100, "segment_even_m": 0.2168,
-           "families": fams, "sets": ["forward only", "+ reversed"], "n_test_by_family": {"all": 100, "narrow_circular": 35},
+           "families": fams, "sets": ["forward only", "+ reversed"],
+           "n_test_by_family": {"all": 100, "narrow_circular": 35},
            "summary": summary,
            "expert": {"runs": 16, "seed": 1000, "planning_time_s": 300.0,
                       "medoid_of_1": {"n_both_solved": 90, "forward": 0.606, "reversed": 0.784},

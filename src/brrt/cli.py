@@ -182,7 +182,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if cloud and kind == "geometry":
         raise BrrtInputError(f"--world geometry: {scene_path} is a point cloud, which is a sensed world")
     if kind == "geometry" and margin:
-        raise BrrtInputError("--sensed-margin: the safety margin applies to a sensed world only (the geometry is exact)")
+        raise BrrtInputError("--sensed-margin: the safety margin applies to a sensed world only "
+                             "(the geometry is exact)")
     if kind == "geometry" and args.single_camera:
         raise BrrtInputError("--single-camera: only a sensed world is sensed with cameras")
     if args.unknown == "occupied" and (cloud or kind == "geometry"):
@@ -238,7 +239,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                                     facing_yaw_deg(scene, grid_spec(grid)))  # fmt: skip
             world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
                                  octree=sensed.octree,
-                                 margin=default_sensed_margin(octree.resolution) if margin is None else margin)  # fmt: skip
+                                 margin=(default_sensed_margin(octree.resolution) if margin is None
+                                         else margin))  # fmt: skip
 
     if predictor is not None:
         from brrt.learning.predict import sense_grid
@@ -376,8 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="geometry (exact obstacles, default for scene files) or sensed (simulated camera -> "
                         "OctoMap; always for point clouds)")  # fmt: skip
     p.add_argument("--sensed-margin", default="auto", metavar="M|auto",
-                   help="sensed world: plan with the tool sphere inflated by M m against the octree (auto, the default: "
-                        "max(half an octree leaf, 1.5 depth-noise sigma), 1 cm for the UR5)")  # fmt: skip
+                   help="sensed world: plan with the tool sphere inflated by M m against the octree (auto, the "
+                        "default: max(half an octree leaf, 1.5 depth-noise sigma), 1 cm for the UR5)")  # fmt: skip
     p.add_argument("--single-camera", action="store_true",
                    help="--world sensed on a scene file: sense with the paper's one camera only, not the fused rig")
     p.add_argument("--unknown", default=None, choices=("free", "occupied"),
@@ -395,7 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("predict", help="predict the bottleneck points of a query with a fine-tuned network")
-    p.add_argument("scene", help="scene file: brrt .json or MoveIt planning-scene .yaml (sensed with the robot at home)")
+    p.add_argument("scene",
+                   help="scene file: brrt .json or MoveIt planning-scene .yaml (sensed with the robot at home)")
     p.add_argument("--start", required=True, metavar="X,Y,Z", help="tool-sphere centre at the start (base frame, m)")
     p.add_argument("--goal", required=True, metavar="X,Y,Z", help="tool-sphere centre at the goal (base frame, m)")
     p.add_argument("--model", required=True, metavar="CKPT", help="fine-tuned checkpoint (data/finetune/model.pt)")

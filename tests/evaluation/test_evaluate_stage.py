@@ -80,7 +80,8 @@ def _cfg(tmp: Path, **over) -> dict:
     ev = yaml.safe_load((REPO / "conf" / "evaluate" / "default.yaml").read_text())
     ev.update(families=[FAMILY], n_problems_per_family=2, n_seeds=2, time_limit_s=30.0, max_iterations=4000,
               domain="workspace_box", workers=1, n_bootstrap=200, arm_check=False,
-              sensed_margin=0.0)  # a perfect "sensor" (the boxes filled with points): no margin; 16 cm hole  # fmt: skip
+              # a perfect "sensor" (the boxes filled with points): no margin; 16 cm hole
+              sensed_margin=0.0)  # fmt: skip
     ev.update(over)
     return {"evaluate": ev, "robot": {"name": "ur5", "tool_radius": TOOL_R},
             "paths": {"data": str(tmp / "data"), "reports": str(tmp / "reports")}}  # fmt: skip

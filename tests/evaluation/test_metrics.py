@@ -16,7 +16,8 @@ def test_bootstrap_interval_contains_the_median_and_is_deterministic():
     assert a == b
     assert a["median"] == pytest.approx(float(np.median(v)))
     assert a["ci_low"] < a["median"] < a["ci_high"]
-    assert a["ci_high"] - a["ci_low"] < 0.5 * (np.quantile(v, 0.75) - np.quantile(v, 0.25))  # an interval for the median, not the spread
+    # an interval for the median, not the spread
+    assert a["ci_high"] - a["ci_low"] < 0.5 * (np.quantile(v, 0.75) - np.quantile(v, 0.25))
     assert a["n"] == 60
 
 

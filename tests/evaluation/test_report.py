@@ -127,6 +127,8 @@ def test_report_on_a_synthetic_table(tmp_path):
 
 
 def test_verdict_words():
-    assert verdict({"value": 0.9, "ci_low": 0.8, "ci_high": 0.95}, 0.87).startswith("meets (by 3 pp; paper's value inside")
-    assert verdict({"value": 0.5, "ci_low": 0.4, "ci_high": 0.6}, 0.96).startswith("misses (by 46 pp; paper's value outside")
+    assert verdict({"value": 0.9, "ci_low": 0.8, "ci_high": 0.95}, 0.87).startswith(
+        "meets (by 3 pp; paper's value inside")
+    assert verdict({"value": 0.5, "ci_low": 0.4, "ci_high": 0.6}, 0.96).startswith(
+        "misses (by 46 pp; paper's value outside")
     assert verdict({"value": None}, 0.5) == "–"

@@ -119,8 +119,10 @@ def test_pruned_full_cube_is_one_leaf_and_coal_rebuild() -> None:
     tree = coal_octree(data)
     assert len(tree.toBoxes()) == 512
     req = coal.CollisionRequest()
-    near = coal.collide(tree, coal.Transform3s(), coal.Sphere(0.05), coal.Transform3s(np.eye(3), np.array([0.4, 0.4, 0.82])), req, coal.CollisionResult())
-    far = coal.collide(tree, coal.Transform3s(), coal.Sphere(0.05), coal.Transform3s(np.eye(3), np.array([0.4, 0.4, 0.9])), req, coal.CollisionResult())
+    near = coal.collide(tree, coal.Transform3s(), coal.Sphere(0.05),
+                        coal.Transform3s(np.eye(3), np.array([0.4, 0.4, 0.82])), req, coal.CollisionResult())
+    far = coal.collide(tree, coal.Transform3s(), coal.Sphere(0.05),
+                       coal.Transform3s(np.eye(3), np.array([0.4, 0.4, 0.9])), req, coal.CollisionResult())
     assert near and not far
 
 

@@ -140,7 +140,8 @@ def test_label_problem_puts_a_label_at_the_hole():
 def test_several_runs_label_from_the_medoid_run():
     scene = wall_with_hole()
     settings = ExpertSettings(max_iterations=20000, time_limit_s=30.0)
-    res = label_problem({"start": START, "goal": GOAL}, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(1), runs=3)
+    res = label_problem({"start": START, "goal": GOAL}, scene, DOMAIN, TOOL_R, settings, np.random.default_rng(1),
+                        runs=3)
     assert res.success and res.n_runs == 3 and res.n_solved == 3 and res.chosen_run in (0, 1, 2)
     assert np.linalg.norm(res.labels - np.asarray(HOLE_CENTRE), axis=1).min() <= 2 * TOOL_R
 

@@ -38,17 +38,20 @@ def _make_synth(data: Path) -> None:
         "eval-narrow_circular-0000": wall_with_hole("eval-narrow_circular-0000", hole=0.18),
     }
     s1 = scenes["train-narrow_circular-0001"]
-    scenes["train-narrow_circular-0001"] = Scene(s1.obstacles + tuple(cage(CAGED_GOAL)), name=s1.name, metadata=s1.metadata)
+    scenes["train-narrow_circular-0001"] = Scene(s1.obstacles + tuple(cage(CAGED_GOAL)), name=s1.name,
+                                                 metadata=s1.metadata)
     for sid, sc in scenes.items():
         (root / "scenes" / sid).mkdir(parents=True)
         save_scene(sc, root / "scenes" / sid / "scene.json")
         save_grid(root / "scenes" / sid, rng.uniform(-1, 1, (32, 32, 32)).astype(np.float32), SPEC)
     # the start region lies partly outside the workspace box (as in the arc family): the box domain grows
-    ends = [((0.3, 0.25, 0.1), (0.7, -0.25, 0.5)), ((0.15, -0.2, 0.4), (0.75, 0.2, 0.2)), ((0.3, 0.0, 0.3), (0.7, 0.1, 0.35))]
+    ends = [((0.3, 0.25, 0.1), (0.7, -0.25, 0.5)), ((0.15, -0.2, 0.4), (0.75, 0.2, 0.2)),
+            ((0.3, 0.0, 0.3), (0.7, 0.1, 0.35))]
     probs = {"train": [], "eval": []}
     for split, sid, (a, b), n in [
         ("train", "train-narrow_circular-0000", ends[0], 0), ("train", "train-narrow_circular-0000", ends[1], 1),
-        ("train", "train-narrow_circular-0001", ((0.3, 0.0, 0.3), (0.7, -0.25, 0.5)), 0), ("train", "train-narrow_circular-0001", (ends[0][0], CAGED_GOAL), 1),
+        ("train", "train-narrow_circular-0001", ((0.3, 0.0, 0.3), (0.7, -0.25, 0.5)), 0),
+        ("train", "train-narrow_circular-0001", (ends[0][0], CAGED_GOAL), 1),
         ("eval", "eval-narrow_circular-0000", ends[0], 0), ("eval", "eval-narrow_circular-0000", ends[2], 1),
     ]:  # fmt: skip
         probs[split].append(
@@ -63,11 +66,13 @@ def _cfg(tmp: Path, **over) -> dict:
     le = yaml.safe_load((REPO / "conf" / "label_expert" / "default.yaml").read_text())
     le.update(domain="workspace_box", workers=1, max_iterations=3000, time_limit_s=60.0)
     le.update(over)
-    return {"label_expert": le, "robot": {"tool_radius": TOOL_R}, "paths": {"data": str(tmp / "data"), "reports": str(tmp / "reports")}}
+    return {"label_expert": le, "robot": {"tool_radius": TOOL_R},
+            "paths": {"data": str(tmp / "data"), "reports": str(tmp / "reports")}}
 
 
 def _digest(d: Path) -> dict[str, str]:
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*")) if p.is_file()}
+    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(d.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture
@@ -93,7 +98,8 @@ def test_stage_outputs_failures_and_report(synth):
     assert len(train) == 3 and len(ev) == 2  # the caged problem is excluded
     assert "train-narrow_circular-0001-001" not in train.problem_ids.tolist()
     assert train.meta["failures"] == ["train-narrow_circular-0001-001"] and ev.meta["failures"] == []
-    assert train.grids.shape == (2, 32, 32, 32) and train.grid_index.tolist() == [0, 0, 1] and ev.grids.shape == (1, 32, 32, 32)
+    assert (train.grids.shape == (2, 32, 32, 32) and train.grid_index.tolist() == [0, 0, 1]
+            and ev.grids.shape == (1, 32, 32, 32))
     assert train.targets.shape == (3, 9) and np.all(np.abs(train.targets) < 1)
     # the labels are the expert's in metres: one of them at the hole of each wall
     d = np.linalg.norm(train.labels_m() - np.asarray(HOLE_CENTRE), axis=2).min(axis=1)
@@ -119,7 +125,8 @@ def test_output_is_deterministic_and_independent_of_workers(tmp_path):
         _make_synth(tmp_path / name / "data")
         label_expert.run(_cfg(tmp_path / name, workers=workers), tmp_path / name)
         outs.append(_digest(tmp_path / name / "data" / "labels"))
-    assert outs[0] == outs[1] and set(outs[0]) == {"train/labels.npz", "train/meta.json", "eval/labels.npz", "eval/meta.json"}
+    assert outs[0] == outs[1] and set(outs[0]) == {"train/labels.npz", "train/meta.json", "eval/labels.npz",
+                                                   "eval/meta.json"}
 
 
 def test_resume_skips_done_problems_and_gives_identical_output(synth, monkeypatch):

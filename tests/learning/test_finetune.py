@@ -346,7 +346,8 @@ def test_segment_offset_and_feature_norm_are_part_of_the_network():
         h0 = net.head(feat, cond.expand(5, 6)).clone()
         net.set_feature_stats(feat.mean(0), feat.std(0))
         h1 = net.head(feat, cond.expand(5, 6))
-        want = net.out(torch.cat([net.hidden((feat - feat.mean(0)) / feat.std(0).clamp(min=1e-3)), cond.expand(5, 6)], 1))
+        want = net.out(torch.cat([net.hidden((feat - feat.mean(0)) / feat.std(0).clamp(min=1e-3)),
+                                  cond.expand(5, 6)], 1))
     assert not torch.allclose(h1, h0) and torch.allclose(h1 - net.offset(cond.expand(5, 6)), want, atol=1e-5)
     assert torch.allclose(net.feat_std, feat.std(0).clamp(min=1e-3))
     with pytest.raises(ConfigError):
@@ -365,7 +366,8 @@ def test_segment_offset_mirror_and_feature_norm_train_and_round_trip(ds, tmp_pat
     mid = float(matched_error(midpoint_baseline(ds.starts_goals_m()[sp.test]), ds.labels_m()[sp.test]).mean())
     assert res["test_error_m"] < mid
     path = tmp_path / "m.pt"
-    save_checkpoint(path, model, model.config, {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3})
+    save_checkpoint(path, model, model.config,
+                    {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3})
     p = load_predictor(path)
     i = int(sp.test[0])
     got = p.predict(ds.grid(i), ds.starts_goals_m()[i, 0], ds.starts_goals_m()[i, 1])
@@ -395,7 +397,8 @@ def test_problem_frame_trains_with_cached_features_and_the_checkpoint_predicts_t
         plain = model.head(model.features(t.tensors[0]).flatten(1), t.tensors[1])
     assert torch.allclose(whole, head) and not torch.allclose(whole, plain)
     path = tmp_path / "m.pt"
-    save_checkpoint(path, model, model.config, {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3})
+    save_checkpoint(path, model, model.config,
+                    {"label_frame": ds.frame.to_dict(), "grid": SPEC.to_dict(), "n_labels": 3})
     p = load_predictor(path)
     i = int(sp.test[0])
     got = p.predict(ds.grid(i), ds.starts_goals_m()[i, 0], ds.starts_goals_m()[i, 1])

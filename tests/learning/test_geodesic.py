@@ -83,7 +83,8 @@ def test_graph_links_26_neighbours_with_their_distances():
     centre = np.ravel_multi_index((1, 1, 1), free.shape)
     row = g.getrow(centre)
     assert row.nnz == 26
-    assert sorted(np.round(row.data / 0.1, 6).tolist()) == sorted([1.0] * 6 + [round(2 ** 0.5, 6)] * 12 + [round(3 ** 0.5, 6)] * 8)
+    assert sorted(np.round(row.data / 0.1, 6).tolist()) == sorted([1.0] * 6 + [round(2 ** 0.5, 6)] * 12
+                                                                  + [round(3 ** 0.5, 6)] * 8)
     free[1, 1, 1] = False
     assert voxel_graph(free, 0.1).getrow(centre).nnz == 0  # a blocked voxel has no edges
 

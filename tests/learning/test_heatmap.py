@@ -84,7 +84,8 @@ def test_heatmap_fine_tune_keeps_the_convolutions_frozen_finds_the_hole_and_roun
     vox = tiny_voxnet()
     model, res = finetune(ds, vox, s)
     assert isinstance(model, HeatmapNet) and res["feature_cache"]
-    assert all(torch.equal(a, b) for a, b in zip(model.features.state_dict().values(), vox.features.state_dict().values()))
+    assert all(torch.equal(a, b)
+               for a, b in zip(model.features.state_dict().values(), vox.features.state_dict().values()))
     assert not torch.equal(model.feat_std, torch.ones_like(model.feat_std))  # standardization set from training
     assert res["trainable_params"] < res["params"]
     sp = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
@@ -223,7 +224,8 @@ def test_geodesic_fine_tune_finds_the_hole_better_keeps_the_convolutions_frozen_
     h = ds.frame.half_extent
     assert model.config.geodesic_tool_radius == pytest.approx(0.05 / h)
     assert model.config.geodesic_tau == pytest.approx(0.12 / h)
-    assert all(torch.equal(a, b) for a, b in zip(model.features.state_dict().values(), vox.features.state_dict().values()))
+    assert all(torch.equal(a, b)
+               for a, b in zip(model.features.state_dict().values(), vox.features.state_dict().values()))
     assert model.feat_std.shape == (4 + 4,) and float(model.feat_std[4:].min()) > 1e-3  # the fields standardized too
     # the hole is where the short paths run: the fields find it better than the tiny convolutions alone
     assert res["test_error_m"] < 0.6 * plain["test_error_m"]

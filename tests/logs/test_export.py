@@ -131,7 +131,8 @@ def test_the_logged_tree_and_path_are_plan_scenes(exported, scene_dir, ur5):
                   settings={"max_iterations": SETTINGS.max_iterations})  # fmt: skip
     result, tree_pos, tree_par = plan_with_tree(data.scene, PROBLEM["start"], PROBLEM["goal"], **kwargs)
     plain = plan_scene(data.scene, PROBLEM["start"], PROBLEM["goal"], **kwargs)
-    assert result["waypoints"] == plain["waypoints"] and result["smoothed"] == plain["smoothed"]  # keeping the tree changes nothing
+    # keeping the tree changes nothing
+    assert result["waypoints"] == plain["waypoints"] and result["smoothed"] == plain["smoothed"]
     assert len(tree_pos) == len(tree_par) == result["final_tree_size"] == rec["tree_vertices"]
     msgs = read_mcap(out / f"{spec.name}.mcap")
     tree = msgs["/plan/tree"][0][1].entities[0].lines[0]
@@ -163,7 +164,8 @@ def test_learned_run_shows_predicted_vs_expert_bottlenecks(scene_dir, ur5, tmp_p
                      tmp_path, tool_radius=0.05, predictor=_Stub(), expert=expert)  # fmt: skip
     assert rec["solved"] and rec["bottlenecks_predicted_source"] == "learned" and rec["n_expert"] == 2
     msgs = read_mcap(tmp_path / f"{spec.name}.mcap")
-    pred = [(s.pose.position.x, s.pose.position.y) for s in msgs["/plan/bottlenecks/predicted"][0][1].entities[0].spheres]
+    pred = [(s.pose.position.x, s.pose.position.y)
+            for s in msgs["/plan/bottlenecks/predicted"][0][1].entities[0].spheres]
     exp = [(s.pose.position.x, s.pose.position.y) for s in msgs["/plan/bottlenecks/expert"][0][1].entities[0].spheres]
     np.testing.assert_allclose(pred, np.asarray(PASSAGE)[:, :2] + 0.001)
     np.testing.assert_allclose(exp, expert[PROBLEM["id"]][:, :2])

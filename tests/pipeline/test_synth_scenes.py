@@ -18,12 +18,14 @@ from brrt.scenes.problems import Problem
 
 
 def _digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*")) if p.is_file()}
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
 
 
 def _small(cfg: dict, tmp: Path, name: str, workers: int) -> dict:
     cfg = json.loads(json.dumps(cfg))
-    cfg["scene"].update(n_train=4, n_eval_per_family=1, problems_per_scene=2, train_families=["narrow_circular", "random_clutter"])
+    cfg["scene"].update(n_train=4, n_eval_per_family=1, problems_per_scene=2,
+                        train_families=["narrow_circular", "random_clutter"])
     cfg["paths"] = {"data": str(tmp / name / "data"), "reports": str(tmp / name / "reports")}
     cfg["workers"] = workers
     return cfg

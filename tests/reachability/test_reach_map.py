@@ -175,7 +175,8 @@ def test_bad_maps_are_rejected():
     with pytest.raises(BrrtInputError, match="joint solutions"):
         ReachMap(origin=m.origin, resolution=0.1, reachable=m.reachable, rotation=np.eye(3), robot="x", q=m.q[:2])
     with pytest.raises(BrrtInputError, match="bool"):
-        ReachMap(origin=m.origin, resolution=0.1, reachable=m.reachable.astype(int), rotation=np.eye(3), robot="x", q=m.q)
+        ReachMap(origin=m.origin, resolution=0.1, reachable=m.reachable.astype(int), rotation=np.eye(3), robot="x",
+                 q=m.q)
     with pytest.raises(BrrtInputError, match="no reachable voxel"):
         ReachMap(origin=m.origin, resolution=0.1, reachable=np.zeros((2, 2, 2), bool), rotation=np.eye(3), robot="x",
                  q=np.zeros((0, 6))).sample(np.random.default_rng(0), 3)  # fmt: skip
@@ -230,7 +231,8 @@ def test_orientation_settings(ur5):
 
 def test_a_different_orientation_gives_a_different_map(ur5, coarse):
     down = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # tool z pointing down
-    m = compute_reach_map(ur5, ReachSettings(resolution=0.1, orientation=tuple(down.ravel()), n_restarts=2), progress=False)
+    m = compute_reach_map(ur5, ReachSettings(resolution=0.1, orientation=tuple(down.ravel()), n_restarts=2),
+                          progress=False)
     assert np.allclose(m.rotation, down)
     T = ur5.tool_pose_batch(m.q.astype(np.float64))
     assert np.abs(T[:, :3, :3] - down).max() < 5e-3 and np.abs(T[:, :3, 3] - m.points()).max() < 1e-3

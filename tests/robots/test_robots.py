@@ -83,7 +83,8 @@ def test_urdf_path_with_continuous_joints_gets_finite_limits(tmp_path):
         """<robot name="two_link">
   <link name="base_link"/>
   <link name="a"><collision><origin xyz="0 0 0.25"/><geometry><box size="0.05 0.05 0.5"/></geometry></collision></link>
-  <link name="b"><collision><origin xyz="0 0 0.2"/><geometry><cylinder radius="0.02" length="0.4"/></geometry></collision></link>
+  <link name="b"><collision><origin xyz="0 0 0.2"/><geometry><cylinder radius="0.02" length="0.4"/></geometry>"""
+        """</collision></link>
   <link name="tool0"/>
   <joint name="j1" type="continuous"><parent link="base_link"/><child link="a"/><axis xyz="0 0 1"/></joint>
   <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.5"/><axis xyz="0 1 0"/>
@@ -262,7 +263,8 @@ def test_primitive_link_meshes_match_the_collision_geometry_volumes():
     shapes = [g.geometry for g in abb.collision_model.geometryObjects]
     assert shapes
     for geom, kind in [(coal.Box(0.2, 0.4, 0.6), "box"), (coal.Cylinder(0.1, 1.0), "cyl"),
-                       (coal.Sphere(0.2), "sphere"), (coal.Capsule(0.1, 0.4), "capsule"), *[(g, "abb") for g in shapes]]:
+                       (coal.Sphere(0.2), "sphere"), (coal.Capsule(0.1, 0.4), "capsule"),
+                       *[(g, "abb") for g in shapes]]:
         v, f = _geometry_mesh(geom, kind)
         # closed, outward, and within 3 % of the exact volume (the mesh is inscribed)
         assert _volume(v, f) == pytest.approx(geom.computeVolume(), rel=0.03), kind

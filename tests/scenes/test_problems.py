@@ -292,7 +292,8 @@ def test_required_passage_sampling_is_deterministic_and_a_subset_of_the_rule(par
 
 def test_require_passage_is_ignored_without_passages(params, reachable):
     sc, ch = _setup("random_clutter", 1, params)
-    assert _sample(sc, ch, params, reachable, seed=2, require_passage=True) == _sample(sc, ch, params, reachable, seed=2)
+    assert (_sample(sc, ch, params, reachable, seed=2, require_passage=True)
+            == _sample(sc, ch, params, reachable, seed=2))
 
 
 def test_connectivity_sees_a_way_round_an_unlisted_opening(params):

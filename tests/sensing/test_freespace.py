@@ -61,7 +61,8 @@ def test_any_camera_frees_a_leaf_and_the_robots_own_volume_is_free():
     only_front = unknown_voxels(lo, hi, 0.02, [front])
     both = unknown_voxels(lo, hi, 0.02, [front, back])
     assert only_front[:, 2].min() > 2.0  # everything behind the surface at z = 2
-    assert set(np.round(both[:, 2], 2)) == set(np.round(only_front[(only_front[:, 2] > 2.0) & (only_front[:, 2] < 3.0), 2], 2))
+    assert (set(np.round(both[:, 2], 2))
+            == set(np.round(only_front[(only_front[:, 2] > 2.0) & (only_front[:, 2] < 3.0), 2], 2)))
     # a "link" (a closed cube) around z = 2.5: its inside and its padding are the robot's, not unknown
     v = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (2.4, 2.6)])
     f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],

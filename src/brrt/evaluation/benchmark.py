@@ -26,9 +26,9 @@ against that octree and the true scene) or ``geometry`` (the exact obstacles). I
 ours and OMPL's, plans with the tool sphere inflated by ``sensed_margin`` (``null``: derived from the octree
 resolution, :func:`brrt.planning.pipeline.default_sensed_margin`): the octree is an estimate of the surfaces. A
 problem whose start or goal is clear of the octree for the real sphere but not by the margin is an invalid run
-with ``invalid_reason`` "start_in_margin" / "goal_in_margin" (counted and listed in the report, never dropped). Every returned raw path (and our
-smoothed one) is checked again, independently, against the TRUE scene geometry with
-:func:`~brrt.planning.smoothing.dense_path_check`; in the sensed world a failure there may be the sensor's
+with ``invalid_reason`` "start_in_margin" / "goal_in_margin" (counted and listed in the report, never dropped).
+Every returned raw path (and our smoothed one) is checked again, independently, against the TRUE scene geometry
+with :func:`~brrt.planning.smoothing.dense_path_check`; in the sensed world a failure there may be the sensor's
 fault (an occluded obstacle face), in the geometry world it is a planner bug.
 
 Rows (:func:`run_benchmark`) are plain JSON dicts in a fixed order (family, problem, seed index, planner);
@@ -388,7 +388,8 @@ def _base_row(job: Mapping[str, Any], planner: str) -> dict[str, Any]:
     return {
         "family": job["family"], "problem": job["id"], "scene": job["scene"], "seed_index": int(job["k"]),
         "seed": int(job["seed"]), "planner": planner, "world": job["settings"]["world"], "valid": True,
-        "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None, "bottlenecks_moved_m": None,
+        "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None,
+        "bottlenecks_moved_m": None,
         "bottlenecks_blocked": None,
         "sensed_margin": float(job.get("sensed_margin", 0.0)),
     }  # fmt: skip
@@ -526,9 +527,9 @@ def run_ompl_jobs(jobs: Sequence[Mapping[str, Any]], seed: int) -> Iterator[dict
                     if not checker.point_free(p):
                         if world.kind == "sensed" and world.margin > 0 and _checker(
                                 _world(job["scene_dir"], "sensed", float(job["octree_resolution"])), r).point_free(p):
-                            raise BrrtInputError(f"{what} {list(p)} is within the safety margin: the tool sphere (radius "
-                                                 f"{r:g} m) is clear of the sensed octree but not by the margin "
-                                                 f"{world.margin:g} m")  # fmt: skip
+                            raise BrrtInputError(f"{what} {list(p)} is within the safety margin: the tool sphere "
+                                                 f"(radius {r:g} m) is clear of the sensed octree but not by the "
+                                                 f"margin {world.margin:g} m")  # fmt: skip
                         raise BrrtInputError(f"{what} {list(p)} is in collision")
                 problem = PlanningProblem(job["start"], job["goal"], box)
                 st = OmplSettings(planner=OMPL[planner], range=s["step"], goal_bias=s["rrt_p_goal"],

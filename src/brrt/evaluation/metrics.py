@@ -252,7 +252,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], famili
         {k: r.get(k) for k in ("family", "problem", "seed_index", "planner", "dense_smoothed_min_clearance")}
         for r in rows if r.get("solved") and r.get("dense_free") is True and r.get("dense_smoothed_free") is False
     ]
-    invalid = sorted({(r["family"], r["problem"], r["planner"], r.get("error", "")) for r in rows if not r.get("valid", True)})
+    invalid = sorted({(r["family"], r["problem"], r["planner"], r.get("error", "")) for r in rows
+                      if not r.get("valid", True)})
     return {
         "families": fams,
         "overall": overall,
@@ -266,7 +267,8 @@ def summarize(rows: Sequence[Mapping[str, Any]], planners: Sequence[str], famili
 
 def _margin(rows: Sequence[Mapping[str, Any]]) -> Optional[float]:
     """The sensed world's safety margin the runs planned with (None: geometry world, or rows without it)."""
-    ms = sorted({float(r["sensed_margin"]) for r in rows if r.get("world") == "sensed" and r.get("sensed_margin") is not None})
+    ms = sorted({float(r["sensed_margin"]) for r in rows
+                 if r.get("world") == "sensed" and r.get("sensed_margin") is not None})
     return ms[0] if len(ms) == 1 else (max(ms) if ms else None)
 
 

@@ -151,7 +151,8 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
             f"{f(get('rrt_star', 'checks_per_vertex'), '{:.2f}')} / "
             f"{f(get('b_rrt_star_learned', 'checks_per_vertex'), '{:.2f}')} / "
             f"{f(get('b_rrt_star_oracle', 'checks_per_vertex'), '{:.2f}')} | "
-            f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / {f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} | "
+            f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / "
+            f"{f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} | "
             f"{last_cell(get)} |"
         )  # fmt: skip
     L.append("")
@@ -185,7 +186,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
     L: list[str] = [
         "# Evaluation: b-RRT* against RRT* (Patil, Rout & Kalaichelvi)",
         "",
-        f"World **{s['world']}** (tool sphere against {'the sensed OctoMap' if s['world'] == 'sensed' else 'the exact obstacles'}), "
+        f"World **{s['world']}** (tool sphere against "
+        f"{'the sensed OctoMap' if s['world'] == 'sensed' else 'the exact obstacles'}), "
         f"domain {s['domain']}, {s['n_seeds']} seeds per problem and planner, time limit {s['time_limit_s']:g} s, "
         f"max {s['max_iterations']} iterations, step {s['step']:g} m; RRT* goal bias {s['rrt_p_goal']:g}; b-RRT* "
         f"p_goal {s['p_goal']:g}, p_bottleneck {s['p_bottleneck']:g}, sigma {s['sigma']:g}. "
@@ -222,7 +224,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
                 succ = f"{_frac(sv)} / {_frac(sr)}"
                 L.append(f"| {name} | {LABEL[p]} | {_red_cell(r['tree_size'])} | {_red_cell(r['time'])} | {succ} |")
     L += ["", "## Per planner (medians, 95 % bootstrap intervals)", "",
-          "| family | planner | success | tree size | planning time (s) | path length (m) | dense check passed | arm free |",
+          "| family | planner | success | tree size | planning time (s) | path length (m) | "
+          "dense check passed | arm free |",
           "|---|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for name, g in groups:
         for p in planners:
@@ -236,7 +239,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
                 f"{_ci(st['planning_time_s'])} | {_ci(st['path_length'])} | {dc['passed']}/{dc['checked']} | {armc} |"
             )
     L += ["", "OMPL's planners are references: same checker (exact swept-sphere edges unless `ompl_motion=discrete`), "
-          "their own random generator; RRTstar stops at its first solution; no arm check (`arm free` –).", ""]  # fmt: skip
+          "their own random generator; RRTstar stops at its first solution; no arm check (`arm free` –).",
+          ""]  # fmt: skip
     if summary.get("limits"):
         L += _limits_markdown(summary["limits"], float(s["time_limit_s"]), int(s["max_iterations"]),
                               float(s.get("project_radius", 0.0) or 0.0))  # fmt: skip
@@ -250,7 +254,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
         where = ("In the sensed world the planner only knows what the camera saw: a path through an occluded part "
                  "of an obstacle fails here without a planner bug. In the geometry world every failure is a bug.")
         L += [f"**{len(fails)} of {n_checked} raw paths fail** the dense check (least clearance below 0). {where}", "",
-              "| family | problem | seed | planner | least clearance (m) | at |", "|---|---|---:|---|---:|---|"]  # fmt: skip
+              "| family | problem | seed | planner | least clearance (m) | at |",
+              "|---|---|---:|---|---:|---|"]  # fmt: skip
         for f in fails[:200]:
             at = "–" if f.get("dense_where") is None else ", ".join(f"{v:.3f}" for v in f["dense_where"])
             L.append(f"| {f['family']} | {f['problem']} | {f['seed_index']} | {f['planner']} | "
@@ -259,13 +264,14 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
             L.append(f"| … {len(fails) - 200} more in evaluate.json | | | | | |")
     so = summary.get("dense_check_failures_smoothed_only") or []
     if so:
-        L += ["", f"{len(so)} smoothed paths fail the dense check while their raw path passes (listed in evaluate.json)."]
+        L += ["", f"{len(so)} smoothed paths fail the dense check while their raw path passes "
+                  "(listed in evaluate.json)."]
     margin = summary.get("sensed_margin", meta.get("sensed_margin"))
     if meta.get("settings", {}).get("world") == "sensed" and margin is not None:
         views = meta.get("sensor_views")
         rig = f" (the fused cloud of {views} cameras)" if views else ""
-        L += ["", f"Sensed world: the planners check the tool sphere (radius {meta.get('tool_radius')} m) inflated by a "
-              f"safety margin of {margin:g} m against each scene's octree{rig}, {meta.get('octree_resolution')} m "
+        L += ["", f"Sensed world: the planners check the tool sphere (radius {meta.get('tool_radius')} m) inflated by "
+              f"a safety margin of {margin:g} m against each scene's octree{rig}, {meta.get('octree_resolution')} m "
               "leaves; the dense check uses the real radius against the true geometry."]  # fmt: skip
     reasons = summary.get("invalid_reasons") or {}
     if reasons:
@@ -364,9 +370,10 @@ def write_report(
     if figures_dir is not None:
         fams = list(summary["families"])
         fig = Path(figures_dir)
-        atomic_write_bytes(fig / "tree_size.png", box_plot_png(rows, "tree_size", fams, planners, "tree size (vertices)",
-                                                               "Tree size per family (cf. the paper's Fig. 8)"))  # fmt: skip
-        atomic_write_bytes(fig / "planning_time.png", box_plot_png(rows, "planning_time_s", fams, planners,
-                                                                   "planning time (s)",
-                                                                   "Planning time per family (cf. the paper's Fig. 9)"))  # fmt: skip
+        atomic_write_bytes(fig / "tree_size.png",
+                           box_plot_png(rows, "tree_size", fams, planners, "tree size (vertices)",
+                                        "Tree size per family (cf. the paper's Fig. 8)"))  # fmt: skip
+        atomic_write_bytes(fig / "planning_time.png",
+                           box_plot_png(rows, "planning_time_s", fams, planners, "planning time (s)",
+                                        "Planning time per family (cf. the paper's Fig. 9)"))  # fmt: skip
     return doc

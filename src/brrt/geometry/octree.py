@@ -306,7 +306,8 @@ def octree_leaves(source: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise BrrtInputError(f"{where}: header says {f.size} nodes, the tree has {n_nodes}")
     codes = np.asarray(leaf_code, dtype=np.uint64)
     depth = np.asarray(leaf_depth, dtype=np.int64)
-    prefix = np.stack([_compact3(codes >> np.uint64(a)) for a in range(3)], axis=1) if codes.size else np.zeros((0, 3), np.int64)
+    prefix = (np.stack([_compact3(codes >> np.uint64(a)) for a in range(3)], axis=1) if codes.size
+              else np.zeros((0, 3), np.int64))
     sizes = f.resolution * np.exp2(TREE_DEPTH - depth)
     # OctoMap keyToCoord at depth d: (floor(key_offset / 2^(16-d)) + 0.5) * node_size, key_offset = key - 32768
     centers = (prefix - np.exp2(depth - 1)[:, None] + 0.5) * sizes[:, None]

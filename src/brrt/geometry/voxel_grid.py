@@ -175,7 +175,8 @@ class GridSpec:
     @classmethod
     def from_dict(cls, data: Any, where: str = "grid spec") -> "GridSpec":
         if not isinstance(data, dict):
-            raise BrrtInputError(f"{where}: expected an object with keys {sorted(_DICT_KEYS)}, got {type(data).__name__}")
+            raise BrrtInputError(f"{where}: expected an object with keys {sorted(_DICT_KEYS)}, "
+                                 f"got {type(data).__name__}")
         keys = set(data)
         if keys != _DICT_KEYS:
             extra, missing = sorted(keys - _DICT_KEYS), sorted(_DICT_KEYS - keys)

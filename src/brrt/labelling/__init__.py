@@ -1,4 +1,5 @@
-"""Expert bottleneck labels (:mod:`brrt.labelling.bottlenecks`) and the label dataset (:mod:`brrt.labelling.dataset`)."""
+"""Expert bottleneck labels (:mod:`brrt.labelling.bottlenecks`) and the label dataset
+(:mod:`brrt.labelling.dataset`)."""
 
 from brrt.labelling.bottlenecks import (
     ExpertSettings,
@@ -9,7 +10,14 @@ from brrt.labelling.bottlenecks import (
     select_bottleneck_indices,
     select_bottlenecks,
 )
-from brrt.labelling.dataset import LabelDataset, LabelEntry, LabelFrame, build_label_dataset, load_label_dataset, save_label_dataset
+from brrt.labelling.dataset import (
+    LabelDataset,
+    LabelEntry,
+    LabelFrame,
+    build_label_dataset,
+    load_label_dataset,
+    save_label_dataset,
+)
 
 __all__ = [
     "ExpertSettings",

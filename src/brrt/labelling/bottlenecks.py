@@ -133,7 +133,8 @@ def select_bottleneck_indices(s: Any, clearance: Any, k: int = 3, min_separation
     s = np.asarray(s, dtype=np.float64)
     c = np.asarray(clearance, dtype=np.float64)
     if s.ndim != 1 or c.shape != s.shape or len(s) == 0:
-        raise BrrtInputError(f"select_bottlenecks: s and clearance must be equal-length 1-D arrays, got {s.shape}, {c.shape}")
+        raise BrrtInputError("select_bottlenecks: s and clearance must be equal-length 1-D arrays, "
+                             f"got {s.shape}, {c.shape}")
     if np.any(np.isnan(c)):
         raise BrrtInputError("select_bottlenecks: NaN clearance")
     k = int(k)
@@ -361,7 +362,8 @@ def consensus_labels(
             alive_runs = run[alive]
             support = np.array([len(np.unique(alive_runs[row])) for row in nb])
             spread = np.array([D[i, np.flatnonzero(alive)][row].sum() for i, row in zip(cand, nb)])
-            best = sorted(range(len(cand)), key=lambda j: (-support[j], round(float(spread[j]), 12), cl[cand[j]], cand[j]))[0]
+            best = sorted(range(len(cand)),
+                          key=lambda j: (-support[j], round(float(spread[j]), 12), cl[cand[j]], cand[j]))[0]
             i = int(cand[best])
             members = np.flatnonzero(alive & near[i])
             chosen.append(i)

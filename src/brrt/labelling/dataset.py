@@ -210,7 +210,8 @@ def build_label_dataset(
     for i, e in enumerate(entries):
         lab = np.asarray(e.labels, dtype=np.float64)
         if lab.shape != (k, 3):
-            raise BrrtInputError(f"label dataset: problem {e.problem_id!r} has labels of shape {lab.shape}, expected ({k}, 3)")
+            raise BrrtInputError(f"label dataset: problem {e.problem_id!r} has labels of shape {lab.shape}, "
+                                 f"expected ({k}, 3)")
         inputs[i, :3], inputs[i, 3:] = e.start, e.goal
         targets[i] = lab.reshape(-1)
         clear[i] = np.asarray(e.label_clearance, dtype=np.float64)
@@ -295,7 +296,8 @@ def load_label_dataset(path: str | Path, split: str | None = None) -> LabelDatas
         raise BrrtInputError(f"{npz}: not a valid .npz ({exc})") from exc
     n = len(arrays["inputs"])
     if arrays["inputs"].shape != (n, 6) or len(arrays["targets"]) != n or arrays["targets"].shape[1] % 3:
-        raise BrrtInputError(f"{npz}: inconsistent shapes inputs {arrays['inputs'].shape}, targets {arrays['targets'].shape}")
+        raise BrrtInputError(f"{npz}: inconsistent shapes inputs {arrays['inputs'].shape}, "
+                             f"targets {arrays['targets'].shape}")
     gi = arrays["grid_index"]
     if len(gi) != n or (n and (gi.min() < 0 or gi.max() >= len(arrays["grids"]))):
         raise BrrtInputError(f"{npz}: grid_index out of range for {len(arrays['grids'])} grids")

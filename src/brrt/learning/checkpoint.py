@@ -69,7 +69,8 @@ def _model_type(model: nn.Module) -> str:
     for name, (cls, _) in MODEL_TYPES.items():
         if type(model) is cls:
             return name
-    raise BrrtInputError(f"save_checkpoint: unsupported model type {type(model).__name__} (known: {sorted(MODEL_TYPES)})")
+    raise BrrtInputError(f"save_checkpoint: unsupported model type {type(model).__name__} "
+                         f"(known: {sorted(MODEL_TYPES)})")
 
 
 def save_checkpoint(path: str | os.PathLike, model: nn.Module, config: Any = None, extra: dict | None = None) -> Path:
@@ -82,7 +83,8 @@ def save_checkpoint(path: str | os.PathLike, model: nn.Module, config: Any = Non
     config = config if config is not None else getattr(model, "config", None)
     expected = MODEL_TYPES[model_type][1]
     if not isinstance(config, expected):
-        raise BrrtInputError(f"save_checkpoint: a {model_type} needs a {expected.__name__}, got {type(config).__name__}")
+        raise BrrtInputError(f"save_checkpoint: a {model_type} needs a {expected.__name__}, "
+                             f"got {type(config).__name__}")
     if config != getattr(model, "config", config):
         raise BrrtInputError("save_checkpoint: config differs from the model's own config")
     payload = {

@@ -137,8 +137,10 @@ class FinetuneSettings:
         if self.geodesic and self.head != "heatmap":
             raise ConfigError(f"config key 'finetune.geodesic' needs 'finetune.head' heatmap, got {self.head!r} "
                               "(conf/finetune/geodesic.yaml sets both)")  # fmt: skip
-        if not (isinstance(self.geodesic_tau, (int, float)) and math.isfinite(self.geodesic_tau) and self.geodesic_tau > 0):
-            raise ConfigError(f"config key 'finetune.geodesic_tau' must be a positive length in m, got {self.geodesic_tau!r}")
+        if not (isinstance(self.geodesic_tau, (int, float)) and math.isfinite(self.geodesic_tau)
+                and self.geodesic_tau > 0):
+            raise ConfigError("config key 'finetune.geodesic_tau' must be a positive length in m, "
+                              f"got {self.geodesic_tau!r}")
         if self.output_offset not in ("none", "segment"):
             raise ConfigError(f"config key 'finetune.output_offset': 'none' or 'segment', got {self.output_offset!r}")
         for name in ("epochs", "patience", "batch_size", "fc_hidden", "threads", "ablation_epochs",
@@ -288,9 +290,9 @@ def build_model(mode: str, voxnet: Optional[VoxNet], s: FinetuneSettings, *, n_o
     bb = voxnet.config if voxnet is not None else (backbone or VoxNetConfig())
     cls: type[BottleneckNet] | type[HeatmapNet]
     if s.head == "heatmap":
-        cls, cfg = HeatmapNet, HeatmapNetConfig(backbone=bb, cond_dim=6, n_outputs=int(n_outputs), width=s.heatmap_width,
-                                                freeze_features=(mode == "frozen"), feature_norm=bool(s.feature_norm),
-                                                **geo)  # fmt: skip
+        cls, cfg = HeatmapNet, HeatmapNetConfig(backbone=bb, cond_dim=6, n_outputs=int(n_outputs),
+                                                width=s.heatmap_width, freeze_features=(mode == "frozen"),
+                                                feature_norm=bool(s.feature_norm), **geo)  # fmt: skip
     else:
         cls, cfg = BottleneckNet, BottleneckNetConfig(
             backbone=bb,
@@ -638,7 +640,8 @@ def run_ablations(
                 "reverse_augment": bool(s.reverse_augment),
             }
             log.info("ablation %s: test error %.4f m (%d problems, %d epochs, %.0f s)", name,
-                     out[name]["test_error_m"], len(sp.train), out[name]["epochs_run"], out[name]["train_time_s"])  # fmt: skip
+                     out[name]["test_error_m"], len(sp.train), out[name]["epochs_run"],
+                     out[name]["train_time_s"])  # fmt: skip
     return out
 
 

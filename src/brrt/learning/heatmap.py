@@ -66,7 +66,8 @@ def lattice_size(config: VoxNetConfig) -> tuple[int, int, int]:
                  for n in config.in_shape)  # type: ignore[return-value]  # fmt: skip
 
 
-def cell_centres(n: int, grid_n: int, conv1_kernel: int = 5, conv1_stride: int = 2, conv2_kernel: int = 3) -> torch.Tensor:
+def cell_centres(n: int, grid_n: int, conv1_kernel: int = 5, conv1_stride: int = 2,
+                 conv2_kernel: int = 3) -> torch.Tensor:
     """Normalized coordinates (the grid box is [-1, 1]) of the ``n`` cells of conv2's output along one axis.
 
     Without padding, cell j of conv2 covers conv1 cells j .. j + k2 - 1, centred on conv1 cell j + (k2 - 1) / 2,
@@ -148,9 +149,11 @@ class HeatmapNetConfig:
         if not isinstance(self.backbone, VoxNetConfig):
             raise ConfigError(f"HeatmapNetConfig.backbone: expected a VoxNetConfig, got {self.backbone!r}")
         if self.frame != "problem":
-            raise ConfigError(f"HeatmapNetConfig.frame: the heatmap head works in the problem frame only, got {self.frame!r}")
+            raise ConfigError("HeatmapNetConfig.frame: the heatmap head works in the problem frame only, "
+                              f"got {self.frame!r}")
         if self.cond_dim != 6:
-            raise ConfigError(f"HeatmapNetConfig.cond_dim: the heatmap head needs the start and goal (6), got {self.cond_dim!r}")
+            raise ConfigError("HeatmapNetConfig.cond_dim: the heatmap head needs the start and goal (6), "
+                              f"got {self.cond_dim!r}")
         for name in ("n_outputs", "width"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -163,8 +166,9 @@ class HeatmapNetConfig:
             raise ConfigError(f"HeatmapNetConfig: the grid {self.backbone.in_shape} is too small for the convolutions")
         b = self.backbone
         if self.geodesic and (b.conv1_kernel, b.conv1_stride, b.conv2_kernel) != (5, 2, 3):
-            raise ConfigError("HeatmapNetConfig.geodesic: the fields are pooled onto VoxNet's lattice (conv1 5³ stride 2, "
-                              f"conv2 3³), not conv1 {b.conv1_kernel}³ stride {b.conv1_stride}, conv2 {b.conv2_kernel}³")
+            raise ConfigError("HeatmapNetConfig.geodesic: the fields are pooled onto VoxNet's lattice "
+                              "(conv1 5³ stride 2, conv2 3³), not conv1 "
+                              f"{b.conv1_kernel}³ stride {b.conv1_stride}, conv2 {b.conv2_kernel}³")
 
     @property
     def lattice_channels(self) -> int:
@@ -261,7 +265,8 @@ class HeatmapNet(nn.Module):
         c = cond.detach().to("cpu", torch.float32)
         origin, rot = problem_frame(c) if frame is None else (frame[0].detach().to("cpu", torch.float32),
                                                               frame[1].detach().to("cpu", torch.float32))  # fmt: skip
-        keys = [hashlib.blake2b(g[i].tobytes() + c[i].numpy().tobytes(), digest_size=16).digest() for i in range(len(g))]
+        keys = [hashlib.blake2b(g[i].tobytes() + c[i].numpy().tobytes(), digest_size=16).digest()
+                for i in range(len(g))]
         todo = [i for i, k in enumerate(keys) if k not in self._field_memo]
         if todo:
             cn = c.numpy().astype(np.float64)

@@ -74,7 +74,8 @@ class ObjectScanConfig:
         if not need < self.distance_factor[0] <= self.distance_factor[1]:
             raise BrrtInputError(f"object scan distance_factor: need {need:.2f} < lo <= hi, got {self.distance_factor}")
         if not 1.0 <= self.fill_voxels <= min(self.grid_shape):
-            raise BrrtInputError(f"object scan fill_voxels: must be in [1, {min(self.grid_shape)}], got {self.fill_voxels}")
+            raise BrrtInputError(f"object scan fill_voxels: must be in [1, {min(self.grid_shape)}], "
+                                 f"got {self.fill_voxels}")
         if not 0.0 < self.voxel_range[0] <= self.voxel_range[1]:
             raise BrrtInputError(f"object scan voxel_range: need 0 < lo <= hi, got {self.voxel_range}")
 
@@ -185,7 +186,8 @@ def _tree(rng: np.random.Generator) -> list[Part]:
             rr = crown_r * (_u(rng, 0.75, 1.0) if i == 0 else _u(rng, 0.45, 0.75))
             off = np.zeros(2) if i == 0 else rng.uniform(-0.6, 0.6, 2) * crown_r
             hz = rr * _u(rng, 0.8, 1.3)
-            parts.append(_ellipsoid((rr, rr * _u(rng, 0.85, 1.15), hz), (off[0], off[1], trunk_h + hz * _u(rng, 0.7, 1.1))))
+            parts.append(_ellipsoid((rr, rr * _u(rng, 0.85, 1.15), hz),
+                                    (off[0], off[1], trunk_h + hz * _u(rng, 0.7, 1.1))))
     else:  # conifer: a cone, sometimes two stacked
         ch = crown_r * _u(rng, 1.8, 3.2)
         parts.append(_cone(crown_r, ch, (0, 0, trunk_h * 0.6)))

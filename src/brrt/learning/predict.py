@@ -65,8 +65,8 @@ class Predictor:
         shape = tuple(self.model.config.backbone.in_shape)
         g = np.asarray(grids, dtype=np.float32)
         if g.ndim != 4 or tuple(g.shape[1:]) != shape:
-            raise BrrtInputError(f"{self.source or 'model'}: expected grids of shape (B, {', '.join(map(str, shape))}), "
-                                 f"got {g.shape}")  # fmt: skip
+            raise BrrtInputError(f"{self.source or 'model'}: expected grids of shape "
+                                 f"(B, {', '.join(map(str, shape))}), got {g.shape}")  # fmt: skip
         if not np.all(np.isfinite(g)):
             raise BrrtInputError("grid: non-finite values")
         return g
@@ -130,7 +130,8 @@ def load_predictor(path: str | os.PathLike) -> Predictor:
     if k < 1 or 3 * k != config.n_outputs:
         raise BrrtInputError(f"{path}: {config.n_outputs} outputs do not hold {k} xyz points")
     if spec is not None and tuple(spec.shape) != tuple(config.backbone.in_shape):
-        raise BrrtInputError(f"{path}: grid shape {spec.shape} differs from the network input {config.backbone.in_shape}")
+        raise BrrtInputError(f"{path}: grid shape {spec.shape} differs from the network input "
+                             f"{config.backbone.in_shape}")
     if config.cond_dim != 6:
         raise BrrtInputError(f"{path}: the network takes {config.cond_dim} condition numbers, expected 6 (start, goal)")
     model.eval()

@@ -427,7 +427,8 @@ def export_run(
 
     ``predictor``: anything with ``predict_on(grid, spec, start, goal) -> (k, 3)`` (a :class:`brrt.learning.
     predict.Predictor`), needed by ``b_rrt_star_learned``; ``expert``: problem id -> (k, 3) labels (the oracle's points,
-    else the scene's passages); ``domain``: the sampling domain (default the robot's workspace box). A planning input error (say, an endpoint inside the sensed octree) is recorded as the
+    else the scene's passages); ``domain``: the sampling domain (default the robot's workspace box). A planning
+    input error (say, an endpoint inside the sensed octree) is recorded as the
     run's ``error`` and the logs then hold the scene without a plan."""
     from brrt.planning.pipeline import geometry_world, sensed_world
 

@@ -217,7 +217,8 @@ class ArmCollisionChecker:
         if Q.ndim == 1:
             Q = Q[None]
         if Q.ndim != 2 or Q.shape[1] != self.robot.nq or not np.all(np.isfinite(Q)):
-            raise BrrtInputError(f"ArmCollisionChecker.check: expected a finite (M, {self.robot.nq}) array, got {Q.shape}")
+            raise BrrtInputError(f"ArmCollisionChecker.check: expected a finite (M, {self.robot.nq}) array, "
+                                 f"got {Q.shape}")
         if len(Q) == 0:
             return ArmCheckResult(True, -1, "", "")
         S, rows = interpolate_joints(Q, self.max_joint_step)

@@ -773,7 +773,8 @@ class OctreeChecker(_BroadPhaseChecker):
             except ImportError as exc:  # pragma: no cover
                 raise ImportError("OctreeChecker needs coal for a non-fcl octree") from exc
             if not isinstance(octree, coal.OcTree):
-                raise BrrtInputError(f"OctreeChecker: expected a coal.OcTree or fcl.OcTree, got {type(octree).__name__}")
+                raise BrrtInputError("OctreeChecker: expected a coal.OcTree or fcl.OcTree, "
+                                     f"got {type(octree).__name__}")
             self._coal = coal
             self._backend = "coal"
             self._tree_obj = coal.CollisionObject(octree, coal.Transform3s())

@@ -1,9 +1,9 @@
 """Nearest-neighbour index over a growing tree of 3D points, preallocated and vectorised.
 
 Squared distances to a query q are ranked as ``|p|^2 - 2 p.q`` (one BLAS mat-vec over the whole tree with the
-homogeneous query ``(q, 1)``, ``|p|^2`` cached per point), then the few winners' exact distances are recomputed. This is a few microseconds
-for trees of thousands of vertices, far below a per-node Python loop, and below a KD-tree's per-query Python
-overhead up to ~2e4 vertices (the planner's default iteration budget).
+homogeneous query ``(q, 1)``, ``|p|^2`` cached per point), then the few winners' exact distances are recomputed.
+This is a few microseconds for trees of thousands of vertices, far below a per-node Python loop, and below a
+KD-tree's per-query Python overhead up to ~2e4 vertices (the planner's default iteration budget).
 """
 
 from __future__ import annotations

@@ -264,7 +264,8 @@ def plan_scene(
     the sampler's (:class:`GoalBiasedSettings` or :class:`BottleneckSettings`); unknown keys are errors.
     ``smoothed`` is the smoothed path resampled every ``path_spacing`` m, and ``joint_path[i]`` puts the tool at
     ``smoothed[i]``; it starts from the start's IK solution, or from up to ``start_branches - 1`` other IK
-    branches there when the path cannot be followed continuously from that one. Raises :class:`BrrtInputError` for bad input (see the module notes).
+    branches there when the path cannot be followed continuously from that one. Raises :class:`BrrtInputError`
+    for bad input (see the module notes).
     """
     from brrt.planning.rrt_star import solve
     from brrt.planning.samplers import BottleneckSampler, GoalBiasedSampler, project_to_free
@@ -303,7 +304,8 @@ def plan_scene(
     checker = planning_checker(world, r)
     for what, p in (("start", p_start), ("goal", p_goal)):
         if not checker.point_free(p):
-            if world.kind == "sensed" and world.margin > 0 and planning_checker(replace(world, margin=0.0), r).point_free(p):
+            if world.kind == "sensed" and world.margin > 0 and planning_checker(
+                    replace(world, margin=0.0), r).point_free(p):
                 raise BrrtInputError(
                     f"{what} {np.round(p, 4).tolist()} is within the safety margin: the tool sphere (radius {r:g} m) "
                     f"is clear of the sensed octree but not by the margin {world.margin:g} m"

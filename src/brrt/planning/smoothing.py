@@ -33,7 +33,8 @@ def _as_path(path: np.ndarray) -> np.ndarray:
     return p
 
 
-def shortcut(path: np.ndarray, checker: CollisionChecker, rng: np.random.Generator, iterations: int = 100) -> np.ndarray:
+def shortcut(path: np.ndarray, checker: CollisionChecker, rng: np.random.Generator,
+             iterations: int = 100) -> np.ndarray:
     """Random shortcutting: pick two waypoints ``i < j - 1``; drop the ones between if ``i -> j`` is free."""
     p = [row for row in _as_path(path)]
     for _ in range(int(iterations)):

@@ -119,7 +119,8 @@ def _robot_from_urdf(path: Path, *, name: str | None = None, q_home=None, source
     if model.nq == 0:
         raise BrrtInputError(f"{path}: URDF has no movable joints")
     tool = "tool0" if model.existFrame("tool0") else model.frames[len(model.frames) - 1].name
-    return RobotModel(name or model.name or path.stem, model, geom, tool_frame=tool, q_home=q_home, source=source or str(path))
+    return RobotModel(name or model.name or path.stem, model, geom, tool_frame=tool, q_home=q_home,
+                      source=source or str(path))
 
 
 @functools.lru_cache(maxsize=None)

@@ -386,7 +386,8 @@ class RobotModel:
             repr((_REACH_CACHE_VERSION, self.nq, self.q_lower.tolist(), self.q_upper.tolist(),
                   [str(p) for p in self.model.jointPlacements], self.tool_frame)).encode()
         ).hexdigest()[:20]
-        cache = Path(os.environ.get("BRRT_CACHE_DIR", Path.home() / ".cache" / "brrt")) / f"reach-{self.name}-{key}.json"
+        cache = (Path(os.environ.get("BRRT_CACHE_DIR", Path.home() / ".cache" / "brrt"))
+                 / f"reach-{self.name}-{key}.json")
         try:
             data = json.loads(cache.read_text())
             return {k: (np.asarray(v) if isinstance(v, list) else v) for k, v in data.items()}

@@ -500,7 +500,8 @@ def _narrow_circular(rng: np.random.Generator, p: FamilyParams) -> dict[str, Any
             widths.append(2 * hr)
         dm = 0.5 * (d1 + d2)  # mid-plane between the walls: free by construction
         (ua, za, _), (ub, zb, _) = holes
-        path = [hole_point(d1 - ext, ua, za), hole_point(dm, ua, za), hole_point(dm, ub, zb), hole_point(d2 + ext, ub, zb)]
+        path = [hole_point(d1 - ext, ua, za), hole_point(dm, ua, za), hole_point(dm, ub, zb),
+                hole_point(d2 + ext, ub, zb)]
         for (u, z, hr), d in zip(holes, (d1, d2)):
             plugs.append(_plug(hole_point(d, u, z), hole_point(d, u, z), hr, path))
         near, far = d1 - 0.5 * t, d2 + 0.5 * t

@@ -307,9 +307,9 @@ def _passage_plugs(scene: Scene, checker: Any) -> list[Plug]:
     ``passage_plugs`` (``[{"a": [x, y, z], "b": [x, y, z], "radius": rho, "path": [[x, y, z], ...]}, ...]``:
     every opening the generator made, reachable or not, each closed by the points within ``rho`` of the segment
     ``a -> b``; ``path``, optional, a polyline through the opening that is free for the tool by construction)
-    where the scene has it; else a ball of radius ``passage_widths[i] / 2`` round each of the ``passages``; else (older scenes) a
-    ball round each passage whose radius is its distance to the nearest obstacle surface (clearance + tool
-    radius, from ``checker.clearances``).
+    where the scene has it; else a ball of radius ``passage_widths[i] / 2`` round each of the ``passages``; else
+    (older scenes) a ball round each passage whose radius is its distance to the nearest obstacle surface
+    (clearance + tool radius, from ``checker.clearances``).
     """
     meta = scene.metadata or {}
     plugs = meta.get("passage_plugs")
@@ -325,7 +325,8 @@ def _passage_plugs(scene: Scene, checker: Any) -> list[Plug]:
                 path = None if path is None else np.array(
                     [_xyz(q, f"{what} 'passage_plugs'[{i}].path") for q in path], dtype=float).reshape(-1, 3)
             except (KeyError, TypeError, AttributeError) as exc:
-                raise BrrtInputError(f"{what} 'passage_plugs'[{i}]: expected {{'a', 'b', 'radius'}}, got {pl!r}") from exc
+                raise BrrtInputError(f"{what} 'passage_plugs'[{i}]: expected {{'a', 'b', 'radius'}}, "
+                                     f"got {pl!r}") from exc
             if not (math.isfinite(rad) and rad > 0):
                 raise BrrtInputError(f"{what} 'passage_plugs'[{i}].radius: expected a positive number, got {rad!r}")
             out.append((a, b, rad, path))

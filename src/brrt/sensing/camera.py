@@ -214,7 +214,8 @@ def _check_meshes(meshes: MeshList, what: str) -> list[tuple[str, np.ndarray, np
         v = np.asarray(v, dtype=np.float64)
         f = np.asarray(f)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
-            raise BrrtInputError(f"{what} {name!r}: expected vertices (N, 3) and faces (M, 3), got {v.shape}, {f.shape}")
+            raise BrrtInputError(f"{what} {name!r}: expected vertices (N, 3) and faces (M, 3), "
+                                 f"got {v.shape}, {f.shape}")
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
             raise BrrtInputError(f"{what} {name!r}: face index out of range")
         if not np.all(np.isfinite(v)):

@@ -110,5 +110,6 @@ def write_previews(data_dir: Path, records: list[dict[str, Any]], figures_dir: P
         written.append(cloud_png(figures_dir / f"{family}_cloud.png", points, colors, title=title,
                                  problems=rec["problems"], passages=scene.metadata.get("passages", ())))
         written.append(grid_slices_png(figures_dir / f"{family}_grid.png", grid, spec, title=f"{title}: 32³ grid"))
-        written.append(Path(preview_scene_png(scene, figures_dir / f"{family}_scene.png", problems=[Problem.from_dict(p) for p in rec["problems"]])))
+        written.append(Path(preview_scene_png(scene, figures_dir / f"{family}_scene.png",
+                                              problems=[Problem.from_dict(p) for p in rec["problems"]])))
     return written
