@@ -1,6 +1,6 @@
 """Would less noisy labels help the fine-tune? Labels from shortcut expert paths against the stage's raw-path labels.
 
-    .venv/bin/python benchmarks/label_shortcut.py [--workers 2] [--seeds 1]   # after `dvc repro finetune`
+    .venv/bin/python benchmarks/label_shortcut.py [--workers 2] [--seeds 1] [--head dense|heatmap|geodesic]
 
 For every training problem this replans the ``label_expert`` stage's expert runs (the same settings, seeds and
 reach map, so the raw-path labels come out as the stage's: checked against ``data/labels/train``), and labels each
@@ -14,7 +14,9 @@ run twice by the stage's rules (clearance profile, three separated low-clearance
 It reports, for both label sets, the label noise as ``benchmarks/label_noise.py`` measures it (the medoid of runs
 ``0 .. R/2 - 1`` against the medoid of runs ``R/2 .. R - 1``, matched distance) and the fine-tune of the stage's
 settings (``conf/finetune/default.yaml``, frozen features, no ablations, the stage's split) on each: test error,
-the ``segment_even`` baseline on the same labels, their ratio. Per-problem results are cached in
+the ``segment_even`` baseline on the same labels, their ratio. ``--head heatmap`` / ``geodesic`` fits the stage's
+conf group of that name instead (``-S finetune=geodesic``: the heatmap head with the geodesic fields) and writes
+``reports/label_shortcut_<head>.{json,md}``. Per-problem results are cached in
 ``data/benchmarks/label_shortcut/train.jsonl`` (an interrupted run resumes). About 20 min for the labels on 2
 cores, then 2-4 min per fit. Writes ``reports/label_shortcut.{json,md}``; nothing is asserted.
 """
@@ -199,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--workers", type=int, default=2, help="labelling processes (default 2)")
     ap.add_argument("--seeds", type=int, default=1, help="fits per label set (initialization seeds; default 1)")
+    ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default="dense",
+                    help="the fine-tune: the stage's default (dense) or the conf group finetune=heatmap / geodesic")
     a = ap.parse_args(argv)
     if a.workers < 1 or a.seeds < 1:
         ap.error("--workers and --seeds must be >= 1")
@@ -217,8 +221,14 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"the replanned raw labels differ from data/labels/train by up to {dev:.3g} m: "
                          "re-run `dvc repro label_expert` (or the params changed since)")  # fmt: skip
     ok = np.array([rec[i]["shortcut"] is not None for i in ids])
-    conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
-    s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
+    if a.head == "dense":
+        conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
+        s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
+    else:
+        from finetune_reverse import settings  # the conf group composed as `-S finetune=<head>` does
+
+        s = settings(a.head)
+    tool_radius = float(params["robot"]["tool_radius"])
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
     R, min_sep = int(params["label_expert"]["runs_per_problem"]), float(params["label_expert"]["min_separation"])
@@ -234,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         errs, t1 = [], time.perf_counter()
         for k in range(a.seeds):
             _, h = _train_one("frozen", dk, voxnet, dataclasses.replace(s, seed=s.seed + k), split, s.epochs,
-                              s.patience, progress=False)  # fmt: skip
+                              s.patience, progress=False, tool_radius=tool_radius)  # fmt: skip
             errs.append(float(h["test_error_m"]))
         row = {"labels": kind, "half_to_half_m": noise, "noise_problems": n_noise, "segment_even_m": seg,
                "test_errors_m": errs, "test_error_m": float(np.mean(errs)), "ratio": float(np.mean(errs) / seg),
@@ -242,18 +252,23 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(f"{kind:8s} half-to-half {noise:.3f} m  segment_even {seg:.4f} m  test {row['test_error_m']:.4f} m  "
               f"ratio {row['ratio']:.3f}", flush=True)  # fmt: skip
-    out = {"n_problems": len(ids), "n_shortcut_labelled": int(ok.sum()), "runs_per_problem": R, "seeds": a.seeds,
+    out = {"head": a.head, "n_problems": len(ids), "n_shortcut_labelled": int(ok.sum()), "runs_per_problem": R,
+           "seeds": a.seeds,
            "n_train": int(len(split.train)), "n_val": int(len(split.val)), "n_test": int(len(split.test)),
            "raw_vs_stage_max_m": dev, "label_time_s": label_s, "labels_settings_key": ds.meta.get("settings_key"),
            "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "label_shortcut.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    stem = "label_shortcut" if a.head == "dense" else f"label_shortcut_{a.head}"
+    (a.out / f"{stem}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
         f"# Labels from shortcut expert paths ({len(ids)} training problems, {R} expert runs each)", "",
-        f"Written by `benchmarks/label_shortcut.py --seeds {a.seeds}`. The same expert runs labelled on their raw "
+        f"Written by `benchmarks/label_shortcut.py --seeds {a.seeds}"
+        + (f" --head {a.head}" if a.head != "dense" else "") + "`. The same expert runs labelled on their raw "
         "first path (the stage's labels, reproduced to "
         f"{dev:.1g} m) and on that path shortcut. Label noise: medoid of runs 0-{R // 2 - 1} against medoid of runs "
-        f"{R // 2}-{R - 1}, matched distance. Fine-tune: the stage's settings, frozen features, the stage's split "
+        f"{R // 2}-{R - 1}, matched distance. Fine-tune: the stage's settings"
+        + ("" if a.head == "dense" else f" with the conf group `finetune={a.head}`")
+        + ", frozen features, the stage's split "
         f"({out['n_train']} / {out['n_val']} / {out['n_test']}), the mean of {a.seeds} fit(s) "
         "(seeds of the new layers), "
         "their range in brackets; the baseline is scored on the same labels. `floor`: half the label noise over the "
@@ -266,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
                      f"{r['half_to_half_m'] / 2 / r['segment_even_m']:.2f} | {r['test_error_m']:.4f} "
                      f"[{min(r['test_errors_m']):.4f}, {max(r['test_errors_m']):.4f}] | "
                      f"{r['ratio']:.3f} |")  # fmt: skip
-    (a.out / "label_shortcut.md").write_text("\n".join(lines) + "\n")
+    (a.out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     return 0
 
 
