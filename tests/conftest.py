@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import platform
 import sys
 from pathlib import Path
 
@@ -15,7 +14,9 @@ if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sib
     sys.path.insert(0, str(REPO / "pipeline"))
 
 
-X86_64 = platform.machine().lower() in ("x86_64", "amd64")  # where the AVX2 switches apply
+from brrt.numerics import is_x86_64  # noqa: E402
+
+X86_64 = is_x86_64()  # where the AVX2 switches apply
 
 
 def env_without_numerics_switches(**extra: str) -> dict[str, str]:

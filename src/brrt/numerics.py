@@ -30,13 +30,18 @@ PORTABLE_NUMERICS = {
 #: Set to anything but ``0`` or nothing, it leaves every library its own choice.
 NATIVE_SWITCH = "BRRT_NATIVE_SIMD"
 _LOADED_READERS = ("numpy", "scipy", "torch")  # modules that read the switches when they load
+_X86_64 = ("x86_64", "amd64")  # platform.machine() of x86-64 (Linux, macOS / Windows)
+
+
+def is_x86_64(machine: str | None = None) -> bool:
+    """Whether ``machine`` (default: this one's ``platform.machine()``) is x86-64, where the switches apply."""
+    return (platform.machine() if machine is None else machine).lower() in _X86_64
 
 
 def portable_numerics(environ: dict[str, str] | os._Environ[str], machine: str | None = None) -> dict[str, str]:
     """The :data:`PORTABLE_NUMERICS` variables ``environ`` lacks: none off x86-64 or with ``BRRT_NATIVE_SIMD``
     set (to anything but ``0`` or nothing); a variable the user set keeps its value."""
-    machine = platform.machine() if machine is None else machine
-    if machine.lower() not in ("x86_64", "amd64") or environ.get(NATIVE_SWITCH, "") not in ("", "0"):
+    if not is_x86_64(machine) or environ.get(NATIVE_SWITCH, "") not in ("", "0"):
         return {}
     return {k: v for k, v in PORTABLE_NUMERICS.items() if k not in environ}
 

@@ -5,7 +5,10 @@ not a terminal (``dvc repro > log``, CI, a batch job), tqdm would hide its bar; 
 one plain line every ``interval_s`` seconds and one at the end, so a log shows how far a 25-minute stage has come
 and how long it has left::
 
-    evaluate: 540/1800 run (30 %), 452 s elapsed, about 1055 s left
+    evaluate 1/2, our planners: 540/1200 run (45 %), 312 s elapsed, about 381 s left
+
+The estimate is linear in the count, so work whose items differ in cost counts each kind on its own counter (as
+``evaluate`` counts our planners' runs and OMPL's).
 """
 
 from __future__ import annotations

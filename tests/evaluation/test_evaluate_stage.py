@@ -12,7 +12,7 @@ import yaml
 import evaluate
 from brrt.atomic import atomic_write_json
 from brrt.errors import BrrtInputError
-from brrt.evaluation.benchmark import PLANNERS, EvaluateSettings, read_runs
+from brrt.evaluation.benchmark import PLANNERS, EvaluateSettings, interleave_families, read_runs
 from brrt.geometry.octree import write_octree
 from brrt.geometry.scene_io import save_scene, write_point_cloud
 from brrt.geometry.voxel_grid import GridSpec, save_grid
@@ -148,6 +148,36 @@ def test_results_do_not_depend_on_the_worker_count(evaluated, tmp_path):
     two = [{k: r[k] for k in keys} for r in read_runs(tmp / "data" / "evaluate_sweeps" / "runs_w2.jsonl")]
     assert one == two
     assert (tmp / "reports" / "sweeps" / "evaluate_w2.json").is_file()
+
+
+def test_families_are_interleaved_each_in_its_own_order():
+    jobs = [{"family": f, "i": i} for f, n in (("a", 3), ("b", 1), ("c", 2)) for i in range(n)]
+    got = [(j["family"], j["i"]) for j in interleave_families(jobs)]
+    assert got == [("a", 0), ("b", 0), ("c", 0), ("a", 1), ("c", 1), ("a", 2)]
+    assert interleave_families([]) == []
+
+
+def test_our_planners_and_ompl_count_their_own_runs(evaluated, monkeypatch):
+    import brrt.evaluation.benchmark as bm
+
+    bars = []
+    real = bm.progress_bar
+
+    def recording(total, desc, unit, progress=None, **kw):
+        bars.append((desc, total, real(total, desc, unit, False, **kw)))
+        return bars[-1][2]
+
+    monkeypatch.setattr(bm, "progress_bar", recording)
+    tmp, _ = evaluated
+    cfg = _cfg(tmp, planners=["rrt_star", "b_rrt_star_oracle", "ompl_rrt_connect"], n_seeds=1, n_bootstrap=20,
+               output_suffix="phases")  # fmt: skip
+    evaluate.run(cfg, Path("/"))
+    # two problems, one seed: 2 x 2 runs of ours first, then 2 of OMPL, each phase to its end
+    assert [(d, n, b.n) for d, n, b in bars if d.startswith("evaluate")] == [
+        ("evaluate 1/2, our planners", 4, 4), ("evaluate 2/2, OMPL", 2, 2)]
+    bars.clear()
+    evaluate.run(_cfg(tmp, planners=["rrt_star"], n_seeds=1, n_bootstrap=20, output_suffix="phases1"), Path("/"))
+    assert [(d, n, b.n) for d, n, b in bars if d.startswith("evaluate")] == [("evaluate 1/1, our planners", 2, 2)]
 
 
 def test_sweep_outputs_are_separate():

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, portable_numerics
+from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, is_x86_64, portable_numerics
 from tests.conftest import X86_64, env_without_numerics_switches
 
 PIPELINE = Path(__file__).resolve().parents[2] / "pipeline"
@@ -34,6 +34,11 @@ def test_brrt_native_simd_opts_out(value, opted_out):
 
 def test_nothing_is_set_off_x86_64():
     assert portable_numerics({}, machine="aarch64") == {}
+
+
+def test_x86_64_is_named_as_linux_and_windows_name_it():
+    assert is_x86_64("x86_64") and is_x86_64("AMD64")
+    assert not is_x86_64("aarch64") and not is_x86_64("arm64") and not is_x86_64("i686")
 
 
 # numpy first, as the stage scripts import it (through brrt) before _stage's stage_main runs

@@ -612,6 +612,16 @@ def _jobs(problems: Sequence[Mapping[str, Any]], s: EvaluateSettings, *, synth_d
     return jobs
 
 
+def interleave_families(jobs: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """``jobs`` with their families taken in turn (the first job of each family, then the second of each, ...),
+    each family's jobs in their own order: a run's cost depends mostly on its family."""
+    by_family: dict[str, list[Mapping[str, Any]]] = {}
+    for j in jobs:
+        by_family.setdefault(str(j["family"]), []).append(j)
+    queues = list(by_family.values())
+    return [q[i] for i in range(max((len(q) for q in queues), default=0)) for q in queues if i < len(q)]
+
+
 def _sort_key(order: Mapping[str, int]) -> Callable[[Mapping[str, Any]], tuple]:
     fam = {f: i for i, f in enumerate(FAMILIES)}
     pl = {p: i for i, p in enumerate(PLANNERS)}
@@ -655,8 +665,14 @@ def run_benchmark(
                   reach_map_path=reach_map_path, bottlenecks=per)  # fmt: skip
     jobs = _jobs(problems, s, **common)  # type: ignore[arg-type]
     rows: list[dict[str, Any]] = []
-    total = len(jobs) * (len(ours) + len(ompl))
-    bar = progress_bar(total, "evaluate", "run", progress)
+    # one counter per phase: our planners' runs take milliseconds to seconds, OMPL's last ones their whole budget,
+    # so one linear estimate over both would promise far too little time left
+    n_phases = int(bool(ours)) + int(bool(ompl))
+
+    def phase_bar(i: int, what: str, planners: Sequence[str]) -> Any:
+        return progress_bar(len(jobs) * len(planners), f"evaluate {i}/{n_phases}, {what}", "run", progress)
+
+    bar = phase_bar(1, "our planners", ours) if ours else phase_bar(1, "OMPL", ompl)
     lock = threading.Lock()
     workers = max(1, min(s.workers, os.cpu_count() or 1))
 
@@ -679,7 +695,9 @@ def run_benchmark(
                 bar.update(len(out))
         else:
             with process_pool(workers) as pool:
-                pending = {pool.submit(run_ours_job, j) for j in jobs}
+                # families in turn, so the counter's linear estimate holds (each run has its own seed: the order
+                # changes no result, and the rows are sorted below)
+                pending = {pool.submit(run_ours_job, j) for j in interleave_families(jobs)}
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for fut in done:
@@ -687,6 +705,10 @@ def run_benchmark(
                         rows.extend(out)
                         bar.update(len(out))
     if ompl:
+        if ours:
+            bar.close()
+            bar = phase_bar(2, "OMPL", ompl)
+
         def on_row(row: dict[str, Any]) -> None:
             with lock:
                 rows.append(row)
