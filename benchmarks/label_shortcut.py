@@ -191,10 +191,9 @@ def _half_noise(rec: dict[str, dict], ids: list[str], kind: str, R: int, k: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    from brrt.config import from_mapping
     from brrt.labelling.dataset import load_label_dataset
     from brrt.learning.checkpoint import load_checkpoint
-    from brrt.learning.finetune import FinetuneSettings, _baselines, _train_one, scene_split
+    from brrt.learning.finetune import _baselines, _train_one, scene_split
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
@@ -221,13 +220,9 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"the replanned raw labels differ from data/labels/train by up to {dev:.3g} m: "
                          "re-run `dvc repro label_expert` (or the params changed since)")  # fmt: skip
     ok = np.array([rec[i]["shortcut"] is not None for i in ids])
-    if a.head == "dense":
-        conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
-        s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
-    else:
-        from finetune_reverse import settings  # the conf group composed as `-S finetune=<head>` does
+    from finetune_reverse import settings  # conf/ composed as the stage's params are (`-S finetune=<head>`)
 
-        s = settings(a.head)
+    s = settings(a.head)
     tool_radius = float(params["robot"]["tool_radius"])
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")

@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 import yaml
 
+from brrt.numerics import is_x86_64
+
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sibling `_stage`
     sys.path.insert(0, str(REPO / "pipeline"))
 
-
-from brrt.numerics import is_x86_64  # noqa: E402
 
 X86_64 = is_x86_64()  # where the AVX2 switches apply
 
