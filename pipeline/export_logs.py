@@ -27,7 +27,6 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-
 from brrt.atomic import atomic_directory, atomic_write_json
 from brrt.config import from_mapping
 from brrt.errors import BrrtInputError

@@ -11,8 +11,9 @@ path become the labels (``brrt.labelling.bottlenecks``). Problems run in spawned
 from ``(label_expert.seed, problem id)``, so results do not depend on the number of workers.
 
 Resumable: every finished problem is cached as ``<paths.data>/.work/label_expert/<settings hash>/<id>.json``
-(outside the stage's DVC output, which DVC deletes before a run). A re-run with the same settings, scenes and
-reach map skips cached problems. Problems without a path within the budget are recorded and excluded.
+(outside the stage's DVC output, which DVC deletes before a run). A re-run with the same settings, scenes, reach
+map and numerics switches (``brrt.numerics``) skips cached problems. Problems without a path within the budget are
+recorded and excluded.
 
 Writes ``data/labels/{train,eval}/labels.npz + meta.json`` (``brrt.labelling.dataset``) and
 ``reports/labels.json``.
@@ -38,6 +39,7 @@ from brrt.errors import BrrtInputError, ConfigError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
+from brrt.numerics import numerics_switches
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
 
@@ -124,11 +126,14 @@ def code_hash() -> str:
 
 def settings_key(s: LabelExpertSettings, tool_radius: float, domain_id: str) -> str:
     """Hash of everything that changes a problem's result except the problem and its scene (checked per file):
-    the settings (less ``workers``: results do not depend on it), tool radius, domain and :func:`code_hash`."""
+    the settings (less ``workers``: results do not depend on it), tool radius, domain, :func:`code_hash` and the
+    numerics switches in force (:func:`brrt.numerics.numerics_switches`: with ``BRRT_NATIVE_SIMD=1`` on a machine
+    with AVX-512 the same problem plans other trees)."""
     d = {k: v for k, v in asdict(s).items() if k != "workers"}
     blob = dumps_json(
-        {"v": CACHE_VERSION, "settings": d, "tool_radius": float(tool_radius), "domain": domain_id, "code": code_hash()}
-    )
+        {"v": CACHE_VERSION, "settings": d, "tool_radius": float(tool_radius), "domain": domain_id, "code": code_hash(),
+         "numerics": numerics_switches()}
+    )  # fmt: skip
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
 
 

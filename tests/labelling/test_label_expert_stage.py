@@ -157,6 +157,20 @@ def test_resume_skips_done_problems_and_gives_identical_output(synth, monkeypatc
     assert rep["timings"]["n_planned"] == 6 and len(calls) == 6 * runs
 
 
+def test_the_cache_key_changes_with_the_numerics_switches(monkeypatch):
+    le = yaml.safe_load((REPO / "conf" / "label_expert" / "default.yaml").read_text())
+    s = from_mapping(label_expert.LabelExpertSettings, le, "label_expert")
+    monkeypatch.delenv("BRRT_NATIVE_SIMD", raising=False)
+    portable = label_expert.settings_key(s, TOOL_R, "reach_map:abc")
+    monkeypatch.setenv("BRRT_NATIVE_SIMD", "1")  # the libraries' own kernels: on AVX-512, other trees
+    native = label_expert.settings_key(s, TOOL_R, "reach_map:abc")
+    monkeypatch.delenv("BRRT_NATIVE_SIMD")
+    assert native != portable and label_expert.settings_key(s, TOOL_R, "reach_map:abc") == portable
+    # workers change no result, so they are not in the key
+    s2 = from_mapping(label_expert.LabelExpertSettings, {**le, "workers": 7}, "label_expert")
+    assert label_expert.settings_key(s2, TOOL_R, "reach_map:abc") == portable
+
+
 def test_missing_reach_map_and_mismatched_tool_radius_are_clear_errors(synth):
     with pytest.raises(BrrtInputError, match="reach map missing; run the reachability stage"):
         label_expert.run(_cfg(synth, domain="reach_map"), synth)

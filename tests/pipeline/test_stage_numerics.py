@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, is_x86_64, portable_numerics
+from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, is_x86_64, numerics_switches, portable_numerics
 from tests.conftest import X86_64, env_without_numerics_switches
 
 PIPELINE = Path(__file__).resolve().parents[2] / "pipeline"
@@ -34,6 +34,15 @@ def test_brrt_native_simd_opts_out(value, opted_out):
 
 def test_nothing_is_set_off_x86_64():
     assert portable_numerics({}, machine="aarch64") == {}
+
+
+def test_the_switches_in_force_name_every_switch_and_unset_ones_as_none():
+    env = {"OPENBLAS_CORETYPE": "SkylakeX", NATIVE_SWITCH: "1", "UNRELATED": "x"}
+    got = numerics_switches(env)
+    assert set(got) == {*PORTABLE_NUMERICS, NATIVE_SWITCH}
+    assert got["OPENBLAS_CORETYPE"] == "SkylakeX" and got[NATIVE_SWITCH] == "1"
+    assert all(got[k] is None for k in PORTABLE_NUMERICS if k != "OPENBLAS_CORETYPE")
+    assert numerics_switches({**env, "UNRELATED": "y"}) == got and numerics_switches({}) != got
 
 
 def test_x86_64_is_named_as_linux_and_windows_name_it():

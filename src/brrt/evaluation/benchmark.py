@@ -695,8 +695,8 @@ def run_benchmark(
                 bar.update(len(out))
         else:
             with process_pool(workers) as pool:
-                # families in turn, so the counter's linear estimate holds (each run has its own seed: the order
-                # changes no result, and the rows are sorted below)
+                # families in turn, so the counter's linear estimate holds (each run has its own seed, so the order
+                # changes no tree while the iteration budget ends the searches, as it does ours; rows sorted below)
                 pending = {pool.submit(run_ours_job, j) for j in interleave_families(jobs)}
                 while pending:
                     done, pending = wait(pending, return_when=FIRST_COMPLETED)
