@@ -196,9 +196,13 @@ def main(argv: list[str] | None = None) -> int:
     box = None if not g else (np.asarray(g["origin"], float),
                               np.asarray(g["origin"], float) + np.asarray(g["shape"], float) * float(g["voxel_size"]))
     cache = SceneCache(a.synth, a.sample, seen_radius, box)
-    from tqdm import tqdm
+    from brrt.progress import progress_bar
 
-    failures = [classify(r, cache, a.spacing) for r in tqdm(failing, desc="failing paths", unit="path")]
+    failures = []
+    with progress_bar(len(failing), "failing paths", "path") as bar:
+        for r in failing:
+            failures.append(classify(r, cache, a.spacing))
+            bar.update(1)
     summary = summarise(checked, failures)
     args_s = " ".join(sys.argv[1:] if argv is None else argv)
     rel = lambda p: str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p)  # noqa: E731

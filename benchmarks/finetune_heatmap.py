@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 import torch
 import yaml
-from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
@@ -51,6 +50,7 @@ from brrt.learning.heatmap import HeatmapHead, cell_centres  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.predict import load_predictor  # noqa: E402
 from brrt.learning.voxnet import problem_frame, problem_grid  # noqa: E402
+from brrt.progress import progress_bar  # noqa: E402
 
 N_FEATURE_LAYERS = 5  # conv1, LeakyReLU, dropout, conv2, LeakyReLU: conv2's output before the pool
 
@@ -152,8 +152,9 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
     head = HeatmapHead(lat.channels, lat.coords, lat.k, width)
     opt = torch.optim.Adam(head.parameters(), lr=1e-3, weight_decay=1e-4)
     best, best_state, best_epoch, since, t1 = float("inf"), None, 0, 0, time.perf_counter()
-    bar = tqdm(range(1, epochs + 1), desc=f"heatmap fit, seed {seed}", unit="epoch", leave=False)
-    for epoch in bar:
+    bar = progress_bar(epochs, f"heatmap fit, seed {seed}", "epoch", leave=False)
+    postfix = getattr(bar, "set_postfix", None)  # a tqdm bar on a terminal shows the losses; log lines do not
+    for epoch in range(1, epochs + 1):
         head.train()
         for b in samples[torch.randperm(len(samples), generator=gen)].split(32):
             i, m = b[:, 0], b[:, 1].bool()
@@ -167,7 +168,9 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
             value.backward()
             opt.step()
         val_loss = float(point_loss(lat.run(head, va_idx), lat.q[va_idx], loss))
-        bar.set_postfix(val=f"{val_loss:.5f}", best=f"{min(best, val_loss):.5f}")
+        bar.update(1)
+        if postfix is not None:
+            postfix(val=f"{val_loss:.5f}", best=f"{min(best, val_loss):.5f}")
         if val_loss < best:
             best, best_epoch, since = val_loss, epoch, 0
             best_state = {key: v.clone() for key, v in head.state_dict().items()}

@@ -97,9 +97,8 @@ def new_problems(scenes: list[tuple[str, str]], n: int, params: dict, data: Path
                  workers: int) -> dict[str, list[dict]]:  # fmt: skip
     """scene id -> its ``n`` new problems, fewer where the scene gives no more (cached in ``cache``: scene id ->
     the number asked for and the problems; redrawn when ``n`` grows)."""
-    from tqdm import tqdm
-
     from brrt.parallel import process_pool
+    from brrt.progress import progress_bar
 
     done = json.loads(cache.read_text()) if cache.is_file() else {}
     settings = synth_settings(params)
@@ -108,7 +107,7 @@ def new_problems(scenes: list[tuple[str, str]], n: int, params: dict, data: Path
             for sc, fam in scenes if sc not in done or done[sc]["n"] < n]  # fmt: skip
     if todo:
         with process_pool(workers) as pool, \
-                tqdm(total=len(todo), desc="new problems", unit="scene") as bar:  # fmt: skip
+                progress_bar(len(todo), "new problems", "scene") as bar:  # fmt: skip
             for job, probs in zip(todo, pool.map(draw_problems, todo)):
                 done[job["scene"]] = {"n": n, "problems": probs}
                 bar.update(1)

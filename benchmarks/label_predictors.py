@@ -135,7 +135,7 @@ def exact_scene_job(job: dict) -> dict:
 
 def exact_paths(ds: Any, idx: np.ndarray, scene_of: dict[str, str], data: Path, params: dict, res: float,
                 workers: int) -> tuple[dict[int, np.ndarray], int]:  # fmt: skip
-    from tqdm import tqdm
+    from brrt.progress import progress_bar
 
     g = ds.meta["grid"]
     lo = np.asarray(g["origin"], dtype=np.float64)
@@ -149,7 +149,7 @@ def exact_paths(ds: Any, idx: np.ndarray, scene_of: dict[str, str], data: Path, 
              "label_expert": params["label_expert"]} for sc, probs in by_scene.items()]  # fmt: skip
     out, missing = {}, 0
     with process_pool(workers) as pool, \
-            tqdm(total=len(jobs), desc="exact shortest paths", unit="scene") as bar:  # fmt: skip
+            progress_bar(len(jobs), "exact shortest paths", "scene") as bar:  # fmt: skip
         for r in pool.map(exact_scene_job, jobs):
             out.update({int(i): np.asarray(v) for i, v in r["labels"].items()})
             missing += r["missing"]

@@ -149,9 +149,8 @@ def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, work
                extra: dict | None = None, desc: str = "label_shortcut") -> dict[str, dict]:  # fmt: skip
     """``label_runs`` on every problem not yet in ``cache`` (a JSON-lines file, appended as results come), in
     ``workers`` processes; ``extra`` is merged into every job (``seed``, ``kinds``). Returns id -> record."""
-    from tqdm import tqdm
-
     from brrt.parallel import process_pool
+    from brrt.progress import progress_bar
 
     done: dict[str, dict] = {}
     if cache.is_file():
@@ -164,7 +163,7 @@ def _label_all(problems: list[dict], params: dict, data: Path, cache: Path, work
              "reach_map": str(data / "reachability" / "reach_map.npz"), **(extra or {})}
             for p in problems if p["id"] not in done]  # fmt: skip
     cache.parent.mkdir(parents=True, exist_ok=True)
-    with cache.open("a") as f, tqdm(total=len(todo), desc=desc, unit="problem") as bar:
+    with cache.open("a") as f, progress_bar(len(todo), desc, "problem") as bar:
         with process_pool(workers) as pool:
             for r in pool.map(label_runs, todo, chunksize=4):
                 f.write(json.dumps(r) + "\n")
