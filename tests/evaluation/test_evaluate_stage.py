@@ -12,7 +12,7 @@ import yaml
 import evaluate
 from brrt.atomic import atomic_write_json
 from brrt.errors import BrrtInputError
-from brrt.evaluation.benchmark import PLANNERS, EvaluateSettings, interleave_families, read_runs
+from brrt.evaluation.benchmark import PLANNERS, EvaluateSettings, interleave_families, ompl_job_lists, read_runs
 from brrt.geometry.octree import write_octree
 from brrt.geometry.scene_io import save_scene, write_point_cloud
 from brrt.geometry.voxel_grid import GridSpec, save_grid
@@ -155,6 +155,17 @@ def test_families_are_interleaved_each_in_its_own_order():
     got = [(j["family"], j["i"]) for j in interleave_families(jobs)]
     assert got == [("a", 0), ("b", 0), ("c", 0), ("a", 1), ("c", 1), ("a", 2)]
     assert interleave_families([]) == []
+
+
+def test_each_ompl_process_takes_the_families_in_turn():
+    jobs = [{"family": f, "problem": f"{f}{i}", "k": k} for f, n in (("a", 2), ("b", 2)) for i in range(n)
+            for k in (0, 1)]  # fmt: skip
+    got = ompl_job_lists(jobs, ("ompl_rrt_star",))
+    assert list(got) == [0, 1]
+    for k, js in got.items():  # every process: its own seed index only, the families alternating
+        assert [(j["problem"], j["k"]) for j in js] == [("a0", k), ("b0", k), ("a1", k), ("b1", k)]
+        assert all(j["planners"] == ["ompl_rrt_star"] for j in js)
+    assert "planners" not in jobs[0] and ompl_job_lists([], ("ompl_rrt_star",)) == {}
 
 
 def test_our_planners_and_ompl_count_their_own_runs(evaluated, monkeypatch):

@@ -15,11 +15,11 @@ Our four go through :func:`brrt.planning.pipeline.plan_scene` (search, smoothing
 the same world; run ``k`` of problem ``p`` uses the seed :func:`run_seed` ``(seed, p, k)`` for all four, so they
 see the same random stream. OMPL's generator is process-global and can be seeded once
 (:func:`~brrt.evaluation.ompl_baseline.set_seed_once`), so the OMPL runs of seed index ``k`` run in a fresh
-subprocess of their own, over the problems in a fixed order; they plan on the same checker with our exact
-swept-sphere edge test (``ompl_motion="exact"``; ``"discrete"`` is OMPL's own validator at the tool radius),
-inside the bounding box of the domain with points outside the domain invalid, except the start and goal
-themselves: those are checked as for our planners (collision-free, and reachable by IK when the problem was
-drawn), not by the reach map's voxels, which can miss a voxel an IK solution reaches.
+subprocess of their own, over the problems in a fixed order (the families in turn, :func:`ompl_job_lists`); they
+plan on the same checker with our exact swept-sphere edge test (``ompl_motion="exact"``; ``"discrete"`` is OMPL's
+own validator at the tool radius), inside the bounding box of the domain with points outside the domain invalid,
+except the start and goal themselves: those are checked as for our planners (collision-free, and reachable by IK
+when the problem was drawn), not by the reach map's voxels, which can miss a voxel an IK solution reaches.
 
 World (``world``): ``sensed`` (the paper's setting: the tool sphere against the scene's ``octree.bt``, the arm
 against that octree and the true scene) or ``geometry`` (the exact obstacles). In the sensed world every planner,
@@ -622,6 +622,17 @@ def interleave_families(jobs: Sequence[Mapping[str, Any]]) -> list[Mapping[str, 
     return [q[i] for i in range(max((len(q) for q in queues), default=0)) for q in queues if i < len(q)]
 
 
+def ompl_job_lists(jobs: Sequence[Mapping[str, Any]], planners: Sequence[str]) -> dict[int, list[dict[str, Any]]]:
+    """Seed index ``k`` -> the jobs its OMPL subprocess plans, in order, each with ``planners``: families in turn
+    (:func:`interleave_families`), so the phase's counter, linear in runs, holds from the start (a process that
+    planned one family after another would finish elongated human's millisecond runs before narrow circular's 10 s
+    ones, and its first estimates would run several times low)."""
+    by_k: dict[int, list[dict[str, Any]]] = {}
+    for j in interleave_families(jobs):
+        by_k.setdefault(int(j["k"]), []).append({**j, "planners": list(planners)})
+    return dict(sorted(by_k.items()))
+
+
 def _sort_key(order: Mapping[str, int]) -> Callable[[Mapping[str, Any]], tuple]:
     fam = {f: i for i, f in enumerate(FAMILIES)}
     pl = {p: i for i, p in enumerate(PLANNERS)}
@@ -714,11 +725,9 @@ def run_benchmark(
                 rows.append(row)
                 bar.update(1)
 
-        by_k: dict[int, list[dict[str, Any]]] = {}
-        for j in jobs:
-            by_k.setdefault(int(j["k"]), []).append({**j, "planners": ompl})
         with ThreadPoolExecutor(max_workers=workers) as tp:
-            futs = [tp.submit(_ompl_subprocess, js, ompl_seed(s.seed, k), on_row) for k, js in sorted(by_k.items())]
+            futs = [tp.submit(_ompl_subprocess, js, ompl_seed(s.seed, k), on_row)
+                    for k, js in ompl_job_lists(jobs, ompl).items()]  # fmt: skip
             for f in futs:
                 f.result()
     bar.close()
