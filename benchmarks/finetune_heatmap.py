@@ -153,7 +153,6 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
     opt = torch.optim.Adam(head.parameters(), lr=1e-3, weight_decay=1e-4)
     best, best_state, best_epoch, since, t1 = float("inf"), None, 0, 0, time.perf_counter()
     bar = progress_bar(epochs, f"heatmap fit, seed {seed}", "epoch", leave=False)
-    postfix = getattr(bar, "set_postfix", None)  # a tqdm bar on a terminal shows the losses; log lines do not
     for epoch in range(1, epochs + 1):
         head.train()
         for b in samples[torch.randperm(len(samples), generator=gen)].split(32):
@@ -168,9 +167,8 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
             value.backward()
             opt.step()
         val_loss = float(point_loss(lat.run(head, va_idx), lat.q[va_idx], loss))
+        bar.set_postfix(val=val_loss, best=min(best, val_loss))
         bar.update(1)
-        if postfix is not None:
-            postfix(val=f"{val_loss:.5f}", best=f"{min(best, val_loss):.5f}")
         if val_loss < best:
             best, best_epoch, since = val_loss, epoch, 0
             best_state = {key: v.clone() for key, v in head.state_dict().items()}

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, is_x86_64
+from brrt.numerics import NUMERICS_SWITCHES, is_x86_64
 
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO / "pipeline") not in sys.path:  # the stage scripts import their sibling `_stage`
@@ -20,9 +20,9 @@ X86_64 = is_x86_64()  # where the AVX2 switches apply
 
 
 def env_without_numerics_switches(**extra: str) -> dict[str, str]:
-    """This process's environment less ``brrt.numerics.PORTABLE_NUMERICS`` and ``BRRT_NATIVE_SIMD``, plus
-    ``extra``: for a subprocess that must set the switches itself."""
-    env = {k: v for k, v in os.environ.items() if k not in PORTABLE_NUMERICS and k != NATIVE_SWITCH}
+    """This process's environment less ``brrt.numerics.NUMERICS_SWITCHES``, plus ``extra``: for a subprocess that
+    must set the switches itself."""
+    env = {k: v for k, v in os.environ.items() if k not in NUMERICS_SWITCHES}
     env.update(extra)
     return env
 

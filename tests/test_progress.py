@@ -63,12 +63,29 @@ def test_an_unknown_total_gives_a_count_without_a_percentage():
     assert bar.line() == "scan: 7 point, 3 s elapsed"
 
 
+def test_a_postfix_follows_the_count_in_the_next_line():
+    out, clock = io.StringIO(), _Clock()
+    bar = LogLines(10, "finetune", "epoch", interval_s=5, stream=out, clock=clock)
+    bar.set_postfix({"train": 0.0061234}, val=0.012812, note="x")
+    clock.t = 6
+    bar.update(2)
+    bar.set_postfix(val=0.5)  # replaces the values, as tqdm's does
+    clock.t = 20
+    bar.update(8)
+    bar.close()
+    assert out.getvalue().splitlines() == [
+        "finetune: 2/10 epoch (20 %), 6 s elapsed, about 24 s left; train=0.006123, val=0.01281, note=x",
+        "finetune: 10/10 epoch (100 %), 20 s elapsed; val=0.5",
+    ]
+
+
 def test_progress_bar_picks_by_terminal_and_by_request():
     assert isinstance(progress_bar(3, "x", "u", stream=io.StringIO()), LogLines)
     assert isinstance(progress_bar(3, "x", "u", stream=_Tty()), tqdm)
     assert isinstance(progress_bar(3, "x", "u", True, stream=io.StringIO()), tqdm)
     off = progress_bar(3, "x", "u", False, stream=_Tty())
     off.update(2)
+    off.set_postfix(loss=0.1)
     off.close()
     assert not isinstance(off, (LogLines, tqdm)) and off.n == 2
 

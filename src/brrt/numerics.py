@@ -29,6 +29,8 @@ PORTABLE_NUMERICS = {
 }
 #: Set to anything but ``0`` or nothing, it leaves every library its own choice.
 NATIVE_SWITCH = "BRRT_NATIVE_SIMD"
+#: Every variable that picks the kernels: the :data:`PORTABLE_NUMERICS` ones and :data:`NATIVE_SWITCH`.
+NUMERICS_SWITCHES = (*PORTABLE_NUMERICS, NATIVE_SWITCH)
 _LOADED_READERS = ("numpy", "scipy", "torch")  # modules that read the switches when they load
 _X86_64 = ("x86_64", "amd64")  # platform.machine() of x86-64: x86_64 on Linux and macOS, AMD64 on Windows
 
@@ -39,12 +41,12 @@ def is_x86_64(machine: str | None = None) -> bool:
 
 
 def numerics_switches(environ: dict[str, str] | os._Environ[str] | None = None) -> dict[str, str | None]:
-    """The values in ``environ`` (default: this process's) of every switch that picks the libraries' kernels, the
-    :data:`PORTABLE_NUMERICS` variables and :data:`NATIVE_SWITCH` (None where unset): a cache of numeric results
+    """The values in ``environ`` (default: this process's) of every switch that picks the libraries' kernels,
+    :data:`NUMERICS_SWITCHES` (None where unset): a cache of numeric results
     keys on them, so results made with one choice of kernels are not reused under another. They name the choice,
     not the machine's CPU: such a cache belongs to one machine."""
     env = os.environ if environ is None else environ
-    return {k: env.get(k) for k in (*PORTABLE_NUMERICS, NATIVE_SWITCH)}
+    return {k: env.get(k) for k in NUMERICS_SWITCHES}
 
 
 def portable_numerics(environ: dict[str, str] | os._Environ[str], machine: str | None = None) -> dict[str, str]:

@@ -8,7 +8,9 @@ and how long it has left::
     evaluate 1/2, our planners: 540/1200 run (45 %), 312 s elapsed, about 381 s left
 
 The estimate is linear in the count, so work whose items differ in cost counts each kind on its own counter (as
-``evaluate`` counts our planners' runs and OMPL's).
+``evaluate`` counts our planners' runs and OMPL's). Every counter takes tqdm's ``set_postfix(...)``: a bar shows
+the values beside it, a log line after a semicolon (``finetune: 40/170 epoch (24 %), 9 s elapsed, about 29 s left;
+train=0.006123, val=0.01281``), and the off counter drops them.
 """
 
 from __future__ import annotations
@@ -22,6 +24,12 @@ from tqdm.auto import tqdm
 DEFAULT_INTERVAL_S = 30.0
 
 
+def _format_value(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
 def _is_tty(stream: IO[str]) -> bool:
     try:
         return bool(stream.isatty())
@@ -30,9 +38,9 @@ def _is_tty(stream: IO[str]) -> bool:
 
 
 class LogLines:
-    """A counter with tqdm's ``update`` / ``close`` / context-manager interface that writes plain progress lines
-    to ``stream``: the first after ``interval_s`` seconds, then at most one per ``interval_s``, and a last one on
-    ``close`` (when ``leave``) if the count moved since the last line."""
+    """A counter with tqdm's ``update`` / ``set_postfix`` / ``close`` / context-manager interface that writes plain
+    progress lines to ``stream``: the first after ``interval_s`` seconds, then at most one per ``interval_s``, and a
+    last one on ``close`` (when ``leave``) if the count moved since the last line."""
 
     def __init__(self, total: int | None, desc: str, unit: str, *, interval_s: float = DEFAULT_INTERVAL_S,
                  leave: bool = True, stream: IO[str] | None = None, clock=time.monotonic) -> None:
@@ -47,6 +55,13 @@ class LogLines:
         self._last_t = self._t0
         self._last_n = 0
         self._closed = False
+        self.postfix = ""
+
+    def set_postfix(self, ordered_dict: dict[str, Any] | None = None, refresh: bool = True, **kwargs: Any) -> None:
+        """Values to show after the count, as tqdm's ``set_postfix``: ``key=value`` pairs in order, numbers to 4
+        significant digits. They appear in the next line written (``refresh`` is accepted and ignored)."""
+        items = {**(ordered_dict or {}), **kwargs}
+        self.postfix = ", ".join(f"{k}={_format_value(v)}" for k, v in items.items())
 
     def line(self) -> str:
         """The progress line for the count so far."""
@@ -59,6 +74,8 @@ class LogLines:
         head += f", {elapsed:.0f} s elapsed"
         if self.total and 0 < self.n < self.total:
             head += f", about {elapsed * (self.total - self.n) / self.n:.0f} s left"
+        if self.postfix:
+            head += f"; {self.postfix}"
         return head
 
     def _write(self) -> None:
@@ -93,6 +110,9 @@ class _Off:
 
     def update(self, n: int = 1) -> None:
         self.n += int(n)
+
+    def set_postfix(self, ordered_dict: dict[str, Any] | None = None, refresh: bool = True, **kwargs: Any) -> None:
+        pass
 
     def close(self) -> None:
         pass

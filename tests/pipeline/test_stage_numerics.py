@@ -9,7 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from brrt.numerics import NATIVE_SWITCH, PORTABLE_NUMERICS, is_x86_64, numerics_switches, portable_numerics
+from brrt.numerics import (
+    NATIVE_SWITCH,
+    NUMERICS_SWITCHES,
+    PORTABLE_NUMERICS,
+    is_x86_64,
+    numerics_switches,
+    portable_numerics,
+)
 from tests.conftest import X86_64, env_without_numerics_switches
 
 PIPELINE = Path(__file__).resolve().parents[2] / "pipeline"
@@ -39,7 +46,7 @@ def test_nothing_is_set_off_x86_64():
 def test_the_switches_in_force_name_every_switch_and_unset_ones_as_none():
     env = {"OPENBLAS_CORETYPE": "SkylakeX", NATIVE_SWITCH: "1", "UNRELATED": "x"}
     got = numerics_switches(env)
-    assert set(got) == {*PORTABLE_NUMERICS, NATIVE_SWITCH}
+    assert set(got) == {*PORTABLE_NUMERICS, NATIVE_SWITCH} == set(NUMERICS_SWITCHES)
     assert got["OPENBLAS_CORETYPE"] == "SkylakeX" and got[NATIVE_SWITCH] == "1"
     assert all(got[k] is None for k in PORTABLE_NUMERICS if k != "OPENBLAS_CORETYPE")
     assert numerics_switches({**env, "UNRELATED": "y"}) == got and numerics_switches({}) != got

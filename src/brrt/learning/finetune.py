@@ -438,6 +438,7 @@ def fit(
             test_loss = _mse(runner, te) if te is not None else float("nan")
             for k, v in zip(keys, (epoch, total / n, val_loss, test_loss, time.perf_counter() - t0)):
                 hist[k].append(float(v))
+            bar.set_postfix(train=total / n, val=val_loss, best=min(best, val_loss))
             bar.update(1)
             (log.info if epoch % 10 == 0 or epoch == 1 else log.debug)(
                 "epoch %d/%d  train %.5f  val %.5f  test %.5f  (%.2f s)", epoch, epochs, total / n, val_loss, test_loss,
