@@ -55,6 +55,16 @@ def test_the_last_line_is_not_repeated_and_a_transient_counter_leaves_none():
     assert out.getvalue() == ""
 
 
+def test_a_counter_closed_short_of_its_total_gives_no_time_left():
+    out, clock = io.StringIO(), _Clock()
+    with LogLines(170, "finetune", "epoch", interval_s=30, stream=out, clock=clock) as bar:
+        for _ in range(72):  # an early stop at epoch 72 of 170, 0.25 s an epoch
+            clock.t += 0.25
+            bar.update(1)
+        assert bar.line() == "finetune: 72/170 epoch (42 %), 18 s elapsed, about 24 s left"
+    assert out.getvalue().splitlines() == ["finetune: 72/170 epoch (42 %), 18 s elapsed"]
+
+
 def test_an_unknown_total_gives_a_count_without_a_percentage():
     clock = _Clock()
     bar = LogLines(None, "scan", "point", stream=io.StringIO(), clock=clock)

@@ -40,7 +40,7 @@ def _is_tty(stream: IO[str]) -> bool:
 class LogLines:
     """A counter with tqdm's ``update`` / ``set_postfix`` / ``close`` / context-manager interface that writes plain
     progress lines to ``stream``: the first after ``interval_s`` seconds, then at most one per ``interval_s``, and a
-    last one on ``close`` (when ``leave``) if the count moved since the last line."""
+    last one, without a time left, on ``close`` (when ``leave``) if the count moved since the last line."""
 
     def __init__(self, total: int | None, desc: str, unit: str, *, interval_s: float = DEFAULT_INTERVAL_S,
                  leave: bool = True, stream: IO[str] | None = None, clock=time.monotonic) -> None:
@@ -63,8 +63,9 @@ class LogLines:
         items = {**(ordered_dict or {}), **kwargs}
         self.postfix = ", ".join(f"{k}={_format_value(v)}" for k, v in items.items())
 
-    def line(self) -> str:
-        """The progress line for the count so far."""
+    def line(self, final: bool = False) -> str:
+        """The progress line for the count so far; ``final`` (the line ``close`` writes): without a time left, since
+        work that ends short of its total (an early stop) has none."""
         elapsed = self._clock() - self._t0
         head = f"{self.desc}: {self.n}"
         if self.total:
@@ -72,15 +73,15 @@ class LogLines:
         else:
             head += f" {self.unit}"
         head += f", {elapsed:.0f} s elapsed"
-        if self.total and 0 < self.n < self.total:
+        if self.total and 0 < self.n < self.total and not final:
             head += f", about {elapsed * (self.total - self.n) / self.n:.0f} s left"
         if self.postfix:
             head += f"; {self.postfix}"
         return head
 
-    def _write(self) -> None:
+    def _write(self, final: bool = False) -> None:
         stream = self.stream if self.stream is not None else sys.stderr
-        stream.write(self.line() + "\n")
+        stream.write(self.line(final) + "\n")
         stream.flush()
         self._last_t, self._last_n = self._clock(), self.n
 
@@ -94,7 +95,7 @@ class LogLines:
             return
         self._closed = True
         if self.leave and self.n != self._last_n:
-            self._write()
+            self._write(final=True)
 
     def __enter__(self) -> LogLines:
         return self
