@@ -42,9 +42,9 @@ def is_x86_64(machine: str | None = None) -> bool:
 
 def numerics_switches(environ: dict[str, str] | os._Environ[str] | None = None) -> dict[str, str | None]:
     """The values in ``environ`` (default: this process's) of every switch that picks the libraries' kernels,
-    :data:`NUMERICS_SWITCHES` (None where unset): a cache of numeric results
-    keys on them, so results made with one choice of kernels are not reused under another. They name the choice,
-    not the machine's CPU: such a cache belongs to one machine."""
+    :data:`NUMERICS_SWITCHES` (None where unset): a cache of numeric results keys on them, so results made with one
+    choice of kernels are not reused under another. They name the choice, not the machine's CPU: such a cache
+    belongs to one machine."""
     env = os.environ if environ is None else environ
     return {k: env.get(k) for k in NUMERICS_SWITCHES}
 
