@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 
+import numpy as np
 import pytest
 from tqdm import tqdm
 
@@ -87,6 +88,12 @@ def test_a_postfix_follows_the_count_in_the_next_line():
         "finetune: 2/10 epoch (20 %), 6 s elapsed, about 24 s left; train=0.006123, val=0.01281, note=x",
         "finetune: 10/10 epoch (100 %), 20 s elapsed; val=0.5",
     ]
+
+
+def test_numpy_values_are_shortened_like_python_floats():
+    bar = LogLines(3, "fit", "epoch", stream=io.StringIO(), clock=_Clock())
+    bar.set_postfix(a=np.float32(0.012812345), b=np.float64(0.012812345), n=np.int64(12), ok=True, f=0.5)
+    assert bar.postfix == "a=0.01281, b=0.01281, n=12, ok=True, f=0.5"
 
 
 def test_progress_bar_picks_by_terminal_and_by_request():

@@ -15,6 +15,7 @@ train=0.006123, val=0.01281``), and the off counter drops them.
 
 from __future__ import annotations
 
+import numbers
 import sys
 import time
 from typing import IO, Any
@@ -25,8 +26,10 @@ DEFAULT_INTERVAL_S = 30.0
 
 
 def _format_value(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
+    """A postfix value as a log line shows it: a real number that is not an integer (a Python float, or a NumPy
+    float of any width, which ``numbers.Real`` registers) to 4 significant digits, anything else as ``str``."""
+    if isinstance(v, numbers.Real) and not isinstance(v, numbers.Integral):
+        return f"{float(v):.4g}"
     return str(v)
 
 
