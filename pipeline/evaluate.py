@@ -45,7 +45,7 @@ from brrt.evaluation.benchmark import (
     write_runs,
 )
 from brrt.evaluation.metrics import summarize
-from brrt.evaluation.report import write_report
+from brrt.evaluation.report import summary_line, write_report
 
 try:
     from _stage import stage_main
@@ -160,10 +160,8 @@ def evaluate(
     doc = write_report(rows, summary, meta, json_path=paths["json"], md_path=paths["md"],  # type: ignore[arg-type]
                        tree_csv=paths["tree_csv"], time_csv=paths["time_csv"],
                        figures_dir=paths["figures"])  # fmt: skip
-    ov = summary["overall"]
-    log.info("evaluate: %d runs in %.0f s; overall learned b-RRT* tree size reduction %s, time reduction %s; "
-             "dense check %d passed, %d failed", len(rows), meta["total_time_s"], ov["tree_size_reduction"],
-             ov["time_reduction"], ov["dense_check_passed"], ov["dense_check_failed"])  # fmt: skip
+    log.info("evaluate: %d runs in %.0f s; %s (%s)", len(rows), meta["total_time_s"], summary_line(summary),
+             paths["md"])  # fmt: skip
     return doc
 
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 
 import numpy as np
 import pytest
 
 from brrt.evaluation.benchmark import FAMILIES, PLANNERS
 from brrt.evaluation.metrics import summarize
-from brrt.evaluation.report import verdict, write_report
+from brrt.evaluation.report import summary_line, verdict, write_report
 
 FACTOR = {"rrt_star": 1.0, "b_rrt_star_learned": 0.1, "b_rrt_star_oracle": 0.05, "b_rrt_star_random": 0.9,
           "ompl_rrt_star": 1.2, "ompl_rrt_connect": 0.3}  # fmt: skip
@@ -124,6 +125,31 @@ def test_report_on_a_synthetic_table(tmp_path):
     md = paths["md_path"].read_text()
     eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
     assert eh_lim.endswith("| 33% (0.040 m) |") and "within 0.15 m first" in md and "planned as given" not in md
+
+
+def test_summary_line_gives_each_family_beside_the_paper():
+    summary = summarize(synthetic_rows(), PLANNERS, FAMILIES, n_boot=50, seed=0)
+    line = summary_line(summary)
+    head, dense = line.split(". Dense check: ")
+    ours = re.sub(r" \(paper [^)]*\)", "", head.split(": ", 1)[1])
+    found = dict(re.findall(r"(\w+) ([+-]\d+ %, [+-]\d+ %)", ours))
+    assert list(found) == [*summary["families"], "overall"]
+    for fam, pair in found.items():
+        tree, time = (int(v.rstrip(" %")) for v in pair.split(", "))
+        expected = -50 if fam == "narrow_circular" else -90  # synthetic_rows' factors of learned b-RRT*
+        if fam != "overall":
+            assert abs(tree - expected) <= 3 and abs(time - expected) <= 3, (fam, pair)
+    assert "elongated_human -" in head and "(paper -87 %, -56 %)" in head and "(paper -96 %, -72 %)" in head
+    ov = summary["overall"]
+    assert ov["dense_check_failed"] == 1
+    assert dense == f"{ov['dense_check_passed']} raw paths passed, 1 failed"
+
+
+def test_summary_line_without_the_learned_planner_says_so():
+    planners = [p for p in PLANNERS if p != "b_rrt_star_learned"]
+    rows = [r for r in synthetic_rows() if r["planner"] in planners]
+    line = summary_line(summarize(rows, planners, FAMILIES, n_boot=50, seed=0))
+    assert "overall –, –." in line and "narrow_circular –, – (paper -96 %, -72 %)" in line
 
 
 def test_verdict_words():

@@ -33,6 +33,23 @@ def _pct(v: Optional[float]) -> str:
     return "–" if v is None else f"{-100 * v:+.0f} %"
 
 
+def summary_line(summary: Mapping[str, Any]) -> str:
+    """The stage's closing log line: learned b-RRT*'s change in median tree size and planning time against RRT*, per
+    family and overall, as the report's tables give them (negative is smaller or faster), each family with the
+    paper's beside it; then the dense check. ``–`` where a value does not exist (no learned planner, no valid run)."""
+    def pair(g: Mapping[str, Any]) -> str:
+        return f"{_pct(g.get('tree_size_reduction'))}, {_pct(g.get('time_reduction'))}"
+
+    parts = []
+    for fam, g in summary["families"].items():
+        paper = g.get("paper")
+        parts.append(f"{fam} {pair(g)}" + (f" (paper {pair(paper)})" if paper else ""))
+    ov = summary["overall"]
+    parts.append(f"overall {pair(ov)}")
+    return (f"learned b-RRT* against RRT*, tree size and time: {'; '.join(parts)}. Dense check: "
+            f"{ov['dense_check_passed']} raw paths passed, {ov['dense_check_failed']} failed")
+
+
 def _ci(d: Mapping[str, Any], fmt: str = "{:.3g}") -> str:
     if d.get("median") is None:
         return "–"
