@@ -160,8 +160,9 @@ def evaluate(
     doc = write_report(rows, summary, meta, json_path=paths["json"], md_path=paths["md"],  # type: ignore[arg-type]
                        tree_csv=paths["tree_csv"], time_csv=paths["time_csv"],
                        figures_dir=paths["figures"])  # fmt: skip
+    md = os.path.relpath(paths["md"])  # the report as the user finds it from where the stage ran
     log.info("evaluate: %d runs in %.0f s; %s (%s)", len(rows), meta["total_time_s"], summary_line(summary),
-             paths["md"])  # fmt: skip
+             paths["md"] if md.startswith("..") else md)  # fmt: skip
     return doc
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -189,6 +190,17 @@ def test_our_planners_and_ompl_count_their_own_runs(evaluated, monkeypatch):
     bars.clear()
     evaluate.run(_cfg(tmp, planners=["rrt_star"], n_seeds=1, n_bootstrap=20, output_suffix="phases1"), Path("/"))
     assert [(d, n, b.n) for d, n, b in bars if d.startswith("evaluate")] == [("evaluate 1/1, our planners", 2, 2)]
+
+
+def test_the_closing_log_line_names_the_report_from_where_the_stage_ran(evaluated, monkeypatch, caplog):
+    tmp, _ = evaluated
+    monkeypatch.chdir(tmp)
+    with caplog.at_level(logging.INFO):
+        evaluate.run(_cfg(tmp, planners=["rrt_star"], n_seeds=1, n_bootstrap=20, output_suffix="logline"), Path("/"))
+    [line] = [r.getMessage() for r in caplog.records if r.getMessage().startswith("evaluate: 2 runs")]
+    # no learned planner here, so every change reads "–"; the dense check counts RRT*'s solved runs
+    assert "tree size and time: narrow_circular –, – (paper -96 %, -72 %); overall –, –. Dense check: 2 " in line
+    assert line.endswith(" failed (reports/sweeps/evaluate_logline.md)"), line  # a suffixed run goes to sweeps/
 
 
 def test_sweep_outputs_are_separate():
