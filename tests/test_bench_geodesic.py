@@ -16,10 +16,10 @@ def test_bench_times_both_kernels_and_compares_their_fields(benchmark_module, tm
     rep = json.loads(out.read_text())
     assert rep["source"] == "random boxes" and rep["problems"] == 2
     assert rep["runs"]["scipy"]["scene_ms"] > 0 and rep["runs"]["scipy"]["problem_ms"] > 0
-    if geodesic._geodesiccore is not None:
-        assert set(rep["runs"]) == {"native", "scipy"}
-        assert rep["runs"]["scipy"]["max_abs_diff"] < 1e-6
-        assert rep["speedup"] == pytest.approx(rep["runs"]["scipy"]["query_ms"] / rep["runs"]["native"]["query_ms"])
+    assert geodesic._geodesiccore is not None, "brrt.learning._geodesiccore is not built: run make install"
+    assert set(rep["runs"]) == {"native", "scipy"}
+    assert rep["runs"]["scipy"]["max_abs_diff"] < 1e-6
+    assert rep["speedup"] == pytest.approx(rep["runs"]["scipy"]["query_ms"] / rep["runs"]["native"]["query_ms"])
 
 
 def test_bench_refuses_bad_counts(benchmark_module):

@@ -10,10 +10,11 @@ import pytest
 import torch
 
 from brrt.cli import main
-from brrt.geometry.scene_io import save_scene
+from brrt.errors import BrrtInputError
+from brrt.geometry.scene_io import load_scene, save_scene
 from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import save_checkpoint
-from brrt.learning.predict import load_predictor, predictor_extra, sense_grid
+from brrt.learning.predict import load_predictor, predict_scene, predictor_extra, sense_grid
 from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNetConfig
 from tests.learning.test_finetune import SPEC
 from tests.test_cli_plan import GOAL, START, wall_with_hole
@@ -53,9 +54,15 @@ def test_predict_writes_three_finite_points_in_metres(capsys, files, tmp_path):
     pts = np.array(json.loads(out.read_text())["bottlenecks"])
     assert pts.shape == (3, 3) and np.all(np.isfinite(pts))
     # the same numbers as the library on the same sensed grid
-    grid, spec = sense_grid(__import__("brrt.geometry.scene_io", fromlist=["x"]).load_scene(files["scene"]))
+    grid, spec = sense_grid(load_scene(files["scene"]))
     lib = load_predictor(files["random"]).predict(grid, [0.3, 0.25, 0.3], [0.6, 0.25, 0.5])
     assert spec == SPEC and np.allclose(pts, lib, atol=1e-5)
+    # and the library's one-call predict_scene, from a checkpoint path or a loaded predictor, with the CLI's defaults
+    scene = load_scene(files["scene"])
+    for predictor in (files["random"], load_predictor(files["random"])):
+        assert np.allclose(predict_scene(scene, [0.3, 0.25, 0.3], [0.6, 0.25, 0.5], predictor), pts, atol=1e-5)
+    with pytest.raises(BrrtInputError, match="goal"):
+        predict_scene(scene, [0.3, 0.25, 0.3], [0.6, np.nan, 0.5], files["random"])
     rc, _, _, out = predict(capsys, files, tmp_path)
     assert np.allclose(json.loads(out.read_text())["bottlenecks"], [[0.45, 0.0, 0.4]] * 3, atol=1e-5)
 

@@ -62,7 +62,21 @@ def test_every_config_group_instantiates(tmp_path, robot, profile):
     assert cfg["robot"]["name"] == robot
     for key, cls in SECTIONS.items():
         settings = from_mapping(cls, cfg[key], key)
-        assert dataclasses.is_dataclass(settings)
+        assert isinstance(settings, cls)
+        _assert_holds(settings, cfg[key], key)  # every key reaches its field, with its value
+
+
+def _assert_holds(setting, value, where: str) -> None:
+    """``setting`` (a settings object, or a value in one) holds every key and value of the YAML ``value``."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _assert_holds(setting[k] if isinstance(setting, dict) else getattr(setting, k), v, f"{where}.{k}")
+    elif isinstance(value, list):
+        assert isinstance(setting, (list, tuple)) and len(setting) == len(value), where
+        for i, (s, v) in enumerate(zip(setting, value)):
+            _assert_holds(s, v, f"{where}[{i}]")
+    else:
+        assert setting == value and type(setting) in (type(value), float), f"{where}: {setting!r} != {value!r}"
 
 
 def test_profile_changes_sizes(tmp_path):

@@ -11,9 +11,11 @@ import torch
 from brrt.learning import geodesic
 from brrt.learning.geodesic import GeodesicFields, geodesic_distances, nearest_free, pool_to_lattice, voxel_graph
 
-needs_core = pytest.mark.skipif(geodesic._geodesiccore is None, reason="brrt.learning._geodesiccore not built")
-
 VOXEL = 0.06
+
+
+def test_the_compiled_kernel_is_built():
+    assert geodesic._geodesiccore is not None, "brrt.learning._geodesiccore is not built: run make install"
 
 
 def _wall(hole: bool) -> np.ndarray:
@@ -118,7 +120,6 @@ def test_nearest_free_equals_comparing_every_free_voxel(seed):
     assert nearest_free(tie, np.zeros(3), 1.0, [np.array([1.5, 0.5, 0.5])]) == [0]
 
 
-@needs_core
 def test_compiled_distance_transform_equals_scipys():
     from scipy import ndimage
 
@@ -155,7 +156,6 @@ def _clutter(seed: int, shape=(20, 18, 16)) -> np.ndarray:
     return free
 
 
-@needs_core
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_compiled_geodesics_equal_scipys(seed):
     free = _clutter(seed)
@@ -171,7 +171,6 @@ def test_compiled_geodesics_equal_scipys(seed):
     assert np.all(np.isinf(a[:, ~free]))  # blocked voxels are never reached
 
 
-@needs_core
 def test_compiled_geodesics_blocked_source_and_straight_line():
     free = np.ones((5, 4, 3), bool)
     d = geodesic_distances(free, 0.1, [0], native=True)[0]
@@ -184,12 +183,11 @@ def test_compiled_geodesics_blocked_source_and_straight_line():
         geodesic_distances(free, 0.1, [free.size])
 
 
-@pytest.mark.parametrize("native", [False, pytest.param(True, marks=needs_core)])
-def test_fields_do_not_depend_on_the_kernel(native):
+def test_fields_do_not_depend_on_the_kernel():
     g = np.where(_clutter(3, (16, 16, 16)), -1.0, 1.0).astype(np.float32)
     start, goal = _centre((1, 1, 1)), _centre((14, 14, 14))
-    ref = GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03, native=False).fields(g, start, goal)
-    f = GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03, native=native).fields(g, start, goal)
+    ref = GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03, native=False).fields(g, start, goal)  # scipy
+    f = GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03, native=True).fields(g, start, goal)
     assert ref[0].max() == pytest.approx(1.0)  # a path exists: the fields are not trivially zero
     np.testing.assert_allclose(f, ref, atol=1e-6)
 
@@ -206,7 +204,6 @@ def test_the_last_grid_is_prepared_once_until_forgotten():
     assert (gf.n_prepare, gf.n_query) == (2, 3)
 
 
-@needs_core
 def test_the_compiled_kernels_refuse_buffers_of_the_wrong_size():
     core = geodesic._geodesiccore
     free, occ = np.ones(8, np.uint8), np.zeros(8, np.uint8)

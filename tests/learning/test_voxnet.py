@@ -47,8 +47,10 @@ def test_bottleneck_net_has_nine_linear_outputs_and_uses_the_condition():
     assert out.shape == (4, 9)
     assert not torch.equal(out, net(grid, cond + 1.0))  # start/goal enter the last layer
     assert (out < 0).any()  # no softmax / squashing at the output
-    assert net.param_count() == 917_791
-    assert net.param_count(trainable_only=True) == 886_079
+    # the frozen convolutions 31,712 (above); new dense layers 6912*128 + 128, then (128 + 6)*9 + 9
+    dense = 6912 * 128 + 128 + (128 + 6) * 9 + 9
+    assert net.param_count(trainable_only=True) == dense == 886_079
+    assert net.param_count() == 31_712 + dense
 
 
 def test_bottleneck_net_frozen_features_stay_bit_identical_while_dense_layers_learn():

@@ -10,17 +10,15 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-pytest.importorskip("mcap_protobuf")
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
-from mcap.reader import make_reader  # noqa: E402
-from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
-
-from brrt.cli import main  # noqa: E402
-from brrt.errors import BrrtInputError, ConfigError  # noqa: E402
-from brrt.geometry.scene import Scene  # noqa: E402
-from brrt.geometry.scene_io import save_scene, write_point_cloud  # noqa: E402
-from brrt.geometry.voxel_grid import GridSpec, occupancy_grid, save_grid  # noqa: E402
-from brrt.logs.export import (  # noqa: E402
+from brrt.cli import main
+from brrt.errors import BrrtInputError, ConfigError
+from brrt.geometry.scene import Scene
+from brrt.geometry.scene_io import save_scene, write_point_cloud
+from brrt.geometry.voxel_grid import GridSpec, occupancy_grid, save_grid
+from brrt.logs.export import (
     ExportSettings,
     RunSpec,
     check_mcap,
@@ -31,10 +29,10 @@ from brrt.logs.export import (  # noqa: E402
     select_runs,
     verify_rrd,
 )
-from brrt.logs.mcap_writer import EPOCH_NS  # noqa: E402
-from brrt.logs.run_log import link_frames  # noqa: E402
-from brrt.planning.pipeline import plan_scene  # noqa: E402
-from tests.test_cli_plan import GOAL, START, wall_with_hole  # noqa: E402
+from brrt.logs.mcap_writer import EPOCH_NS
+from brrt.logs.run_log import link_frames
+from brrt.planning.pipeline import plan_scene
+from tests.test_cli_plan import GOAL, START, wall_with_hole
 
 PASSAGE = [[0.43, 0.0, 0.4], [0.45, 0.0, 0.4], [0.47, 0.0, 0.4]]  # through the wall's hole
 PROBLEM = {"id": "eval-wall-0000-000", "scene": "eval-wall-0000", "family": "wall",

@@ -11,17 +11,14 @@ from collections import Counter, defaultdict
 import numpy as np
 import pytest
 
-pytest.importorskip("mcap_protobuf")
-pytest.importorskip("foxglove_schemas_protobuf")
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
-from mcap.reader import make_reader  # noqa: E402
-from mcap_protobuf.decoder import DecoderFactory  # noqa: E402
+from brrt.errors import BrrtInputError
+from brrt.logs.mcap_writer import EPOCH_NS, TOPICS, mcap_bytes, write_mcap
+from brrt.logs.run_log import link_frame_meshes, link_frames
 
-from brrt.errors import BrrtInputError  # noqa: E402
-from brrt.logs.mcap_writer import EPOCH_NS, TOPICS, mcap_bytes, write_mcap  # noqa: E402
-from brrt.logs.run_log import link_frame_meshes, link_frames  # noqa: E402
-
-from .conftest import N_CLOUD, N_SAMPLES, N_TREE, make_run, run_cli  # noqa: E402
+from .conftest import N_CLOUD, N_SAMPLES, N_TREE, make_run, run_cli
 
 
 def _read(path):

@@ -7,14 +7,13 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
+import rerun as rr
 
-rr = pytest.importorskip("rerun")
+from brrt.errors import BrrtInputError
+from brrt.logs.rerun_writer import APPLICATION_ID, TIMELINE, recording_id, write_rrd
+from brrt.logs.run_log import link_frame_meshes, link_frames
 
-from brrt.errors import BrrtInputError  # noqa: E402
-from brrt.logs.rerun_writer import APPLICATION_ID, TIMELINE, recording_id, write_rrd  # noqa: E402
-from brrt.logs.run_log import link_frame_meshes, link_frames  # noqa: E402
-
-from .conftest import N_CLOUD, N_SAMPLES, N_TREE, make_run, run_cli  # noqa: E402
+from .conftest import N_CLOUD, N_SAMPLES, N_TREE, make_run, run_cli
 
 
 def _chunks(path):

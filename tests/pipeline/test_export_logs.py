@@ -7,15 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
-pytest.importorskip("mcap_protobuf")
-
-import export_logs  # noqa: E402
-import synth_scenes  # noqa: E402
-from brrt.errors import BrrtInputError  # noqa: E402
-from brrt.evaluation.benchmark import run_seed  # noqa: E402
-from tests.logs.test_export import assert_within_velocity_limits, joint_states, read_mcap  # noqa: E402
+import export_logs
+import synth_scenes
+from brrt.errors import BrrtInputError
+from brrt.evaluation.benchmark import run_seed
+from tests.logs.test_export import assert_within_velocity_limits, joint_states, read_mcap
 
 REPO = Path(export_logs.__file__).resolve().parents[1]
 FAMILIES = ["narrow_circular", "short_cluttered"]
@@ -25,13 +22,11 @@ PLANNERS = ["rrt_star", "b_rrt_star_oracle"]
 @pytest.fixture(scope="module")
 def stage_cfg(tmp_path_factory) -> dict:
     """The tiny profile shrunk to one training and one held-out scene per family (a smaller camera image), with
-    synth_scenes' outputs in place, and export_logs' section from conf/ (or params.yaml once composed there)."""
+    synth_scenes' outputs in place, and export_logs' section from conf/."""
     from tests.conftest import compose
 
     tmp = tmp_path_factory.mktemp("export_logs")
     cfg = compose("profile=tiny", tmp_path=tmp)
-    if "export_logs" not in cfg:  # until conf/config.yaml lists the group
-        cfg["export_logs"] = yaml.safe_load((REPO / "conf" / "export_logs" / "default.yaml").read_text())
     cfg["scene"].update(n_train=1, train_families=FAMILIES[:1], families=FAMILIES, n_eval_per_family=2,
                         problems_per_scene=2)  # fmt: skip
     cfg["sensor"].update(width=256, height=212)

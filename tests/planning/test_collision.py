@@ -1,6 +1,8 @@
+import coal
 import numpy as np
 import pytest
 
+from brrt.geometry import octree as octree_mod
 from brrt.geometry.scene import Box, Obstacle, Pose, Scene
 from brrt.planning.collision import OctreeChecker, SceneChecker
 from brrt.planning.distance import scene_distance
@@ -95,7 +97,6 @@ def test_empty_scene_is_free():
 
 
 def test_octree_checker_coal_interface():
-    coal = pytest.importorskip("coal")
     res = 0.02
     # A 20 cm square wall of points at x = 0 with a hole in the middle.
     g = np.arange(-0.1, 0.1001, res / 2)
@@ -107,17 +108,16 @@ def test_octree_checker_coal_interface():
     assert c.point_free([0.1, 0.0, 0.0]) and c.point_free([0.0, 0.0, 0.0])
     assert not c.segment_free([-0.1, 0.08, 0], [0.1, 0.08, 0])
     assert c.segment_free([-0.1, 0.0, 0.0], [0.1, 0.0, 0.0])  # through the hole
-    assert c.clearance([0.1, 0.08, 0.0]) == pytest.approx(0.1 - res / 2 - 0.01, abs=0.011)
+    # The wall's points at x = 0 lie on a voxel boundary and fill the voxel [0, res]: its faces are at x = 0 and
+    # x = res, so the tool sphere's clearance is 0.1 - res - r from +x and 0.1 - r from -x.
+    assert c.clearance([0.1, 0.08, 0.0]) == pytest.approx(0.1 - res - 0.01, abs=1e-9)
+    assert c.clearance([-0.1, 0.08, 0.0]) == pytest.approx(0.1 - 0.01, abs=1e-9)
     assert c.clearance([0.0, 0.08, 0.0]) == 0.0
     assert np.array_equal(c.points_free([[0, 0.08, 0], [0.1, 0, 0]]), [False, True])
     assert c.n_checks > 0
 
 
 def test_octree_checker_fcl_backend_agrees_with_coal():
-    coal = pytest.importorskip("coal")
-    octree_mod = pytest.importorskip("brrt.geometry.octree")
-    if not hasattr(octree_mod, "octree_bytes") or not hasattr(octree_mod, "fcl_octree"):
-        pytest.skip("brrt.geometry.octree has no octree_bytes/fcl_octree yet")
     res = 0.02
     rng = np.random.default_rng(0)
     pts = rng.uniform(-0.2, 0.2, (300, 3))
@@ -127,7 +127,8 @@ def test_octree_checker_fcl_backend_agrees_with_coal():
     a, b = fc.points_free(Q), cc.points_free(Q)
     assert 0.5 < a.mean() < 0.99
     # Both hold the same occupied voxels (coal's grid and OctoMap keys align at the origin).
-    assert (a == b).mean() > 0.95
+    assert np.array_equal(a, b)
+    np.testing.assert_allclose([fc.clearance(q) for q in Q[:50]], [cc.clearance(q) for q in Q[:50]], atol=1e-9)
     assert not fc.point_free(pts[0]) and fc.point_free([0.29, 0.29, 0.29])
 
 

@@ -3,12 +3,12 @@ import sqlite3
 import numpy as np
 import pytest
 
-pytest.importorskip("ompl")
+import ompl  # noqa: F401  (a required dependency: its absence fails, not skips)
 
-from brrt.evaluation.ompl_baseline import OmplSettings, ompl_solve, set_seed_once, write_benchmark_log  # noqa: E402
-from brrt.planning import PlanningProblem, SceneChecker, dense_path_check  # noqa: E402
+from brrt.evaluation.ompl_baseline import OmplSettings, ompl_solve, set_seed_once, write_benchmark_log
+from brrt.planning import PlanningProblem, SceneChecker, dense_path_check
 
-from planning_scenes import DOMAIN, TOOL_R, box_with_slot  # noqa: E402
+from planning_scenes import DOMAIN, TOOL_R, box_with_slot
 
 
 @pytest.mark.parametrize("planner,motion", [("RRTstar", "discrete"), ("RRTstar", "exact"), ("RRTConnect", "discrete")])
@@ -20,8 +20,14 @@ def test_ompl_solves_with_our_checker(planner, motion):
     r = ompl_solve(problem, checker, OmplSettings(planner=planner, motion=motion, time_limit_s=5.0))
     assert r.solved and r.tree_size > 2 and r.collision_checks > 0
     assert np.allclose(r.waypoints[0], problem.start) and np.allclose(r.waypoints[-1], problem.goal)
+    dense = dense_path_check(r.waypoints, scene, TOOL_R)
     if motion == "exact":
-        assert r.motion_calls > 0 and dense_path_check(r.waypoints, scene, TOOL_R).free
+        assert r.motion_calls > 0 and dense.free
+    else:
+        # Discrete checks place free spheres at most one tool radius r apart along each edge. Every obstacle lies
+        # outside both of two such spheres, so it comes no nearer than sqrt(r^2 - (r/2)^2) to a point between
+        # them: the tool may graze an obstacle by (1 - sqrt(3)/2) r between checks, and by no more.
+        assert r.motion_calls == 0 and dense.min_clearance >= -(1 - np.sqrt(3) / 2) * TOOL_R
     with pytest.raises(RuntimeError, match="fresh process"):
         set_seed_once(2)
 

@@ -126,11 +126,13 @@ def test_ik_seed_is_the_nearest_voxels_solution(coarse):
 def test_reach_map_works_as_the_planning_domain(coarse):
     P = coarse.points()
     prob = PlanningProblem(start=P[0], goal=P[-1], domain=coarse)
-    assert prob.domain is coarse and isinstance(prob.domain, Domain)
-    # a voxel domain is not convex: the planner must test steered points with contains()
+    assert isinstance(prob.domain, Domain) and prob.domain.convex is False
+    # A voxel domain is not convex, which is why the planner tests steered points with contains(): the segment
+    # between these two reachable voxels passes the base, where the arm cannot put its tool.
     mid = 0.5 * (P[0] + P[-1])
-    assert getattr(prob.domain, "convex") is False
-    assert prob.domain.contains(np.stack([P[0], P[-1], mid])).shape == (3,)
+    assert np.linalg.norm(mid[:2]) < 0.15 and mid[2] < 0.3  # beside the UR5's base column
+    assert prob.domain.contains(np.stack([P[0], P[-1], mid])).tolist() == [True, True, False]
+    assert [prob.domain.contains_point(*p) for p in (P[0], P[-1], mid)] == [True, True, False]
 
 
 # ------------------------------------------------------------------ files

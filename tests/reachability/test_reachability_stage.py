@@ -18,8 +18,6 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _cfg(tiny_cfg: dict, **overrides) -> dict:
     cfg = json.loads(json.dumps(tiny_cfg))
-    if "reachability" not in cfg:  # until params.yaml composes conf/reachability
-        cfg["reachability"] = yaml.safe_load((REPO / "conf" / "reachability" / "default.yaml").read_text())
     cfg["reachability"].update(resolution=0.2, **overrides)
     cfg["workers"] = 1
     return cfg

@@ -255,6 +255,8 @@ def test_required_passage_problems_are_cut_by_the_plugs_on_a_finer_grid(family, 
         sc, ch = _setup(family, seed, params)
         if min(sc.metadata["passage_widths"]) / 2 - params.tool_radius > 0.5 * np.sqrt(3) * res:
             break
+    else:
+        pytest.fail(f"no {family} scene among 20 seeds has an opening the {res} m grid is sure to see")
     probs = _sample(sc, ch, params, reachable, n=5, require_passage=True)
     assert len(probs) == 5
     opened, plugged = _label_grid(sc, ch, res, False), _label_grid(sc, ch, res, True)

@@ -7,10 +7,9 @@ from brrt.sensing.camera import CameraConfig, RGBDCamera
 from brrt.sensing.preprocess import preprocess
 from brrt.sensing.self_filter import colour_self_filter, kinematic_self_filter, removal_metrics
 
-catalog = pytest.importorskip("brrt.robots.catalog", reason="brrt.robots.catalog (load_robot) not available yet")
-meshing = pytest.importorskip("brrt.geometry.meshing", reason="brrt.geometry.meshing not available yet")
-
-from brrt.geometry.scene import Box, Obstacle, Pose, Scene  # noqa: E402
+from brrt.geometry import meshing
+from brrt.geometry.scene import Box, Obstacle, Pose, Scene
+from brrt.robots import catalog
 
 
 @pytest.fixture(scope="module")

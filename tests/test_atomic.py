@@ -1,0 +1,45 @@
+"""brrt.atomic.atomic_directory: a stage's output folder is replaced whole on success and left as it was on error."""
+
+from __future__ import annotations
+
+import pytest
+
+from brrt.atomic import atomic_directory
+
+
+def _tree(path) -> dict[str, str]:
+    return {str(p.relative_to(path)): p.read_text() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def test_success_replaces_the_folder_whole(tmp_path):
+    out = tmp_path / "out"
+    (out / "sub").mkdir(parents=True)
+    (out / "stale.txt").write_text("from the last run")
+    (out / "sub" / "a.txt").write_text("old")
+    with atomic_directory(out) as tmp:
+        assert tmp.parent == tmp_path and tmp != out and tmp.is_dir()
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "a.txt").write_text("new")
+        assert _tree(out) == {"stale.txt": "from the last run", "sub/a.txt": "old"}  # untouched until the end
+    assert _tree(out) == {"sub/a.txt": "new"}  # the stale file went with the old folder
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary or .old folder left
+
+
+def test_an_error_leaves_the_old_folder_and_no_partial_output(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "result.txt").write_text("the last good run")
+    with pytest.raises(RuntimeError, match="stage failed"):
+        with atomic_directory(out) as tmp:
+            (tmp / "result.txt").write_text("half written")
+            raise RuntimeError("stage failed")
+    assert _tree(out) == {"result.txt": "the last good run"}
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_an_error_on_a_first_run_leaves_nothing(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_directory(tmp_path / "deep" / "out") as tmp:
+            (tmp / "x").write_text("partial")
+            raise KeyboardInterrupt
+    assert list((tmp_path / "deep").iterdir()) == []
