@@ -14,6 +14,7 @@ import pytest
 from brrt.cli import main
 from brrt.geometry.scene import Box, Obstacle, Pose, Scene
 from brrt.geometry.scene_io import save_scene, write_point_cloud
+from brrt.planning.arm_check import ArmCollisionChecker
 from brrt.planning.collision import SceneChecker
 from brrt.planning.pipeline import RESULT_KEYS
 from brrt.planning.settings import RRTStarSettings
@@ -72,7 +73,7 @@ def run(capsys, *args: str) -> tuple[int, str, str]:
     return rc, cap.out, cap.err
 
 
-def test_solved_plan_in_a_fresh_process_writes_every_key_without_torch_or_open3d(files, tmp_path):
+def test_solved_plan_in_a_fresh_process_writes_every_key_without_torch_or_open3d(files, tmp_path, ur5):
     out = tmp_path / "result.json"
     code = (
         "import sys; from brrt.cli import main; "
@@ -101,9 +102,16 @@ def test_solved_plan_in_a_fresh_process_writes_every_key_without_torch_or_open3d
     Q = np.array(r["joint_path"])
     assert r["joint_path_ok"] is True and Q.shape == (len(S), 6)
     assert np.max(np.abs(np.diff(Q, axis=0))) < 0.5
-    assert isinstance(r["arm_collision_free"], bool)
-    if not r["arm_collision_free"]:
-        assert r["arm_collision"]["obstacle"] in {o.name for o in scene.obstacles}
+    # the whole-arm verdict is the arm checker's on the written joint path (the geometry world: exact scene only)
+    hit = ArmCollisionChecker(ur5, scene).check(Q)
+    assert r["arm_collision_free"] is hit.free and set(r["arm_checks"]) == {"scene"}
+    where = {"index": hit.index, "link": hit.link, "obstacle": hit.obstacle}
+    assert r["arm_checks"]["scene"] == {"free": hit.free, **where}
+    if hit.free:
+        assert r["arm_collision"] is None
+    else:
+        assert r["arm_collision"] == where
+        assert hit.obstacle in {o.name for o in scene.obstacles}
 
 
 def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
@@ -294,3 +302,66 @@ def test_unknown_occupied_needs_a_sensed_scene_file(files, tmp_path, capsys):
         rc, _, err = run(capsys, str(scene), "--start", START, "--goal", GOAL, "--unknown", "occupied", *extra,
                          "--out", str(out))  # fmt: skip
         assert rc == 2 and "--unknown occupied" in err and not out.exists(), err
+
+
+def test_plan_samples_a_reach_map_and_refuses_another_robots(files, tmp_path, capsys, ur5):
+    import dataclasses
+
+    from brrt.reachability import ReachSettings, compute_reach_map, load_reach_map
+
+    reach = compute_reach_map(ur5, ReachSettings(resolution=0.1, seed=3), progress=False)
+    reach.save(tmp_path / "reach.npz")
+    out = tmp_path / "r.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--seed", "2",
+                     "--reach-map", str(tmp_path / "reach.npz"), "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    r = json.loads(out.read_text())
+    assert r["solved"] and r["reach_map"] == str(tmp_path / "reach.npz") and r["domain"] == {"type": "ReachMap"}
+    assert load_reach_map(tmp_path / "reach.npz").contains(np.array(r["waypoints"])).all()
+    # the UR5's map given as another robot's: its voxels and IK seeds are the UR5's, so it is refused
+    dataclasses.replace(reach, robot="abb_irb1410").save(tmp_path / "abb.npz")
+    out2 = tmp_path / "r2.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL,
+                     "--reach-map", str(tmp_path / "abb.npz"), "--out", str(out2))  # fmt: skip
+    assert rc == 2 and "abb_irb1410" in err and "--robot ur5" in err and not out2.exists(), err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--seed", "-1"], "--seed: must be >= 0"),
+    (["--bottlenecks", "0.45,0,0.4"], "--bottlenecks: only b_rrt_star"),
+    (["--project-radius", "0.1"], "--project-radius: only b_rrt_star"),
+    (["--unknown", "free"], "--unknown free: only a sensed world"),
+    (["--max-iterations", "0"], "--max-iterations: must be >= 1"),
+])
+def test_options_that_would_do_nothing_or_crash_are_bad_input(files, tmp_path, capsys, extra, needle):
+    out = tmp_path / "r.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, *extra, "--out", str(out))
+    assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
+
+
+def test_out_naming_a_folder_is_bad_input(files, tmp_path, capsys):
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(tmp_path))
+    assert rc == 2 and "is a folder" in err and "Traceback" not in err, err
+
+
+def test_coordinates_may_start_with_a_minus_sign(files, tmp_path, capsys):
+    """argparse takes "-0.3,..." for an option; the coordinate options accept it as their value all the same."""
+    scene = tmp_path / "mirrored.json"
+    save_scene(Scene(tuple(Obstacle(o.name, o.shape, Pose((o.pose.position[0], -o.pose.position[1],
+                                                           o.pose.position[2])))
+                           for o in wall_with_hole(x=-0.45).obstacles)), scene)  # fmt: skip
+    out = tmp_path / "r.json"
+    rc, _, err = run(capsys, str(scene), "--start", "-0.3,-0.25,0.3", "--goal", "-0.6,-0.25,0.5", "--planner",
+                     "b_rrt_star", "--bottlenecks", "-0.45,0,0.4", "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    r = json.loads(out.read_text())
+    assert np.allclose(r["waypoints"][0], [-0.3, -0.25, 0.3]) and r["bottlenecks"] == [[-0.45, 0.0, 0.4]]
+
+
+def test_max_iterations_bounds_the_search(files, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    rc, _, err = run(capsys, str(files["closed"]), "--start", "0.35,0.1,0.4", "--goal", "0.6,-0.2,0.3",
+                     "--max-iterations", "500", "--time-limit", "60", "--out", str(out))  # fmt: skip
+    r = json.loads(out.read_text())
+    assert rc == 3 and r["iterations"] == 500 and "iteration" in r["message"], (err, r["message"])

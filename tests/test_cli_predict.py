@@ -74,6 +74,8 @@ def test_predict_writes_three_finite_points_in_metres(capsys, files, tmp_path):
         ("no_frame", (), "label_frame"),
         ("model", ("--start", "nan,0,0.3"), "non-finite"),
         ("model", ("--start", "1,2"), "3 comma-separated"),
+        ("model", ("--start", "5,5,5"), "--start [5.0, 5.0, 5.0] is outside the network's grid"),
+        ("model", ("--goal", "-0.6,0.25,3.5"), "--goal [-0.6, 0.25, 3.5] is outside the network's grid"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2_with_no_output(capsys, files, tmp_path, model, args, message):
@@ -111,3 +113,11 @@ def test_plan_with_model_samples_the_predicted_bottlenecks(capsys, files, tmp_pa
     rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files["model"]),
                "--out", str(tmp_path / "x.json")])  # fmt: skip
     assert rc == 2 and "only b_rrt_star" in capsys.readouterr().err and not (tmp_path / "x.json").exists()
+
+
+def test_a_negative_seed_or_a_folder_for_out_is_exit_2(capsys, files, tmp_path):
+    for extra, needle in ((["--seed", "-1"], "--seed: must be >= 0"), ([], "is a folder")):
+        rc = main(["predict", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files["model"]),
+                   "--out", str(tmp_path), *extra])  # fmt: skip
+        err = capsys.readouterr().err
+        assert rc == 2 and needle in err and "Traceback" not in err, err

@@ -145,3 +145,31 @@ def test_sense_unknown_occupied_adds_the_unseen_space_to_the_octree(scene_file, 
     assert (s_occ ** 3).sum() > 5 * (s_free ** 3).sum()  # the occluded space behind the crate and the wall
     assert (free / "cloud.ply").read_bytes() == (occ / "cloud.ply").read_bytes()
     assert np.array_equal(np.load(free / "grid.npy"), np.load(occ / "grid.npy"))
+
+
+def test_sense_out_refuses_a_folder_with_other_files_and_replaces_its_own(scene_file, tmp_path):
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "notes.txt").write_text("important")
+    res = _run("sense", str(scene_file), "--out", str(keep))
+    assert res.returncode == 2 and "notes.txt" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert [p.name for p in keep.iterdir()] == ["notes.txt"] and (keep / "notes.txt").read_text() == "important"
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    res = _run("sense", str(scene_file), "--out", str(a_file))
+    assert res.returncode == 2 and "not a folder" in res.stderr and a_file.read_text() == "x"
+    # a folder an earlier `brrt sense` wrote is replaced; so is `--out .` there (no stray temporary folder)
+    out = tmp_path / "out"
+    assert _run("sense", str(scene_file), "--out", str(out), "--seed", "1").returncode == 0
+    first = _digest(out)
+    res = subprocess.run([BRRT, "sense", str(scene_file), "--out", ".", "--seed", "2"], cwd=out, capture_output=True,
+                         text=True, timeout=180)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert set(_digest(out)) == set(first) and _digest(out) != first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "keep", "out"]
+
+
+def test_a_negative_seed_is_bad_input(scene_file, tmp_path):
+    res = _run("sense", str(scene_file), "--out", str(tmp_path / "o"), "--seed", "-1")
+    assert res.returncode == 2 and "--seed: must be >= 0" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o").exists()

@@ -1,13 +1,16 @@
 """``brrt``: the library for one scene at a time.
 
-    brrt sense SCENE --out DIR [--seed N] [--robot NAME]
+    brrt sense SCENE --out DIR [--seed N] [--robot NAME] [--camera-yaw DEG|auto] [--single-camera]
+              [--unknown free|occupied]
     brrt plan SCENE --start X,Y,Z --goal X,Y,Z [--planner rrt_star|b_rrt_star] [--bottlenecks "X,Y,Z;..."]
-              [--project-radius R] [--seed N] [--time-limit S] [--step D] [--tool-radius R] [--world geometry|sensed]
+              [--project-radius R] [--seed N] [--time-limit S] [--max-iterations N] [--step D] [--tool-radius R]
+              [--world geometry|sensed] [--sensed-margin M|auto] [--single-camera] [--unknown free|occupied]
               [--robot NAME] [--reach-map PATH] [--mcap FILE] [--rrd FILE] [--model CKPT] --out result.json
     brrt predict SCENE --start X,Y,Z --goal X,Y,Z --model CKPT [--seed N] [--robot NAME] [--camera-yaw DEG|auto]
               --out bottlenecks.json
 
 Exit codes: 0 success, 2 bad input (one line on stderr, no traceback, no partial output), 3 no plan found.
+A coordinate list that starts with a minus sign may follow its option directly (``--start -0.2,0.1,0.3``).
 Heavy libraries (open3d, pinocchio, torch) are imported inside the subcommands, so ``brrt --help`` and the
 planning path start fast.
 """
@@ -47,6 +50,53 @@ def parse_number(text: str, what: str) -> float:
     if not math.isfinite(value):
         raise BrrtInputError(f"{what}: non-finite value {text!r}")
     return value
+
+
+# options whose value is a comma-separated coordinate list, which argparse would take for an option when it starts
+# with a minus sign ("-0.2,0.1,0.3" is not one of the negative numbers it knows)
+_COORDINATE_OPTIONS = ("--start", "--goal", "--bottlenecks")
+
+
+def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
+    """``--start -0.2,0.1,0.3`` -> ``--start=-0.2,0.1,0.3``, for the coordinate options only."""
+    out, args = [], list(argv)
+    i = 0
+    while i < len(args):
+        a = args[i]
+        nxt = args[i + 1] if i + 1 < len(args) else None
+        if a in _COORDINATE_OPTIONS and nxt is not None and nxt[:1] == "-" and nxt[1:2] in tuple("0123456789."):
+            out.append(f"{a}={nxt}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
+def _check_seed(seed: int) -> None:
+    if seed < 0:
+        raise BrrtInputError(f"--seed: must be >= 0, got {seed}")
+
+
+def _check_out_file(out: Path) -> None:
+    """``--out`` names a file to write: not an existing folder."""
+    if out.is_dir():
+        raise BrrtInputError(f"--out {out}: is a folder; give the name of the JSON file to write")
+
+
+def _check_sense_out(out: Path) -> None:
+    """``brrt sense --out``: a new folder, an empty one, or one an earlier ``brrt sense`` wrote. The folder is
+    replaced whole, so one that holds anything else is refused rather than emptied."""
+    from brrt.sensing.sense import SENSED_FILES
+
+    if out.exists() and not out.is_dir():
+        raise BrrtInputError(f"--out {out}: exists and is not a folder")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in SENSED_FILES)
+        if foreign:
+            more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+            raise BrrtInputError(f"--out {out}: the folder holds other files ({', '.join(foreign[:3])}{more}), which "
+                                 "writing the sensed scene would delete; give a new or empty folder")  # fmt: skip
 
 
 def _robot_sections(robot_name: str):
@@ -98,19 +148,20 @@ def cmd_sense(args: argparse.Namespace) -> int:
     from brrt.geometry.scene_io import load_scene
     from brrt.sensing.sense import facing_yaw_deg, grid_spec, write_sensed
 
+    _check_seed(args.seed)
+    out = Path(args.out).absolute()  # absolute: "." has no name to put the temporary folder beside
+    _check_sense_out(out)
+    yaw = None if args.camera_yaw == "auto" else parse_number(args.camera_yaw, "--camera-yaw")
     scene = load_scene(args.scene)
     robot, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
-    if args.camera_yaw == "auto":
+    if yaw is None:
         yaw = facing_yaw_deg(scene, grid_spec(grid))
-    else:
-        yaw = float(parse_number(args.camera_yaw, "--camera-yaw"))
     sensed, _ = _sense(args, scene, robot, rs, sensor, pre, grid, octree, yaw)
-    out = Path(args.out)
     with atomic_directory(out) as tmp:
         write_sensed(sensed, tmp)
     m = sensed.self_filter
     print(
-        f"{out}: {len(sensed.points)} points from {len(sensed.sensor_origins)} camera"
+        f"{args.out}: {len(sensed.points)} points from {len(sensed.sensor_origins)} camera"
         f"{'s' if len(sensed.sensor_origins) != 1 else ''} (rig yaw {yaw:.0f} deg), grid {list(sensed.grid.shape)} "
         f"(occupied {float((sensed.grid > 0).mean()):.1%}); robot removal "
         f"kinematic P={m['kinematic']['precision']:.3f} R={m['kinematic']['recall']:.3f}, "
@@ -142,9 +193,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scene_path = Path(args.scene)
     start = parse_point(args.start, "--start")
     goal = parse_point(args.goal, "--goal")
+    _check_seed(args.seed)
+    _check_out_file(Path(args.out))
     if args.planner not in PLANNERS:
         raise BrrtInputError(f"--planner: unknown planner {args.planner!r} (expected one of {', '.join(PLANNERS)})")
     bottlenecks = parse_bottlenecks(args.bottlenecks, "--bottlenecks") if args.bottlenecks is not None else None
+    if bottlenecks is not None and args.planner != "b_rrt_star":
+        raise BrrtInputError(f"--bottlenecks: only b_rrt_star samples bottleneck points (got --planner {args.planner})")
     model_path = Path(args.model) if args.model is not None else None
     if model_path is not None:
         if args.planner != "b_rrt_star":
@@ -163,6 +218,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     project = parse_number(args.project_radius, "--project-radius")
     if project < 0:
         raise BrrtInputError(f"--project-radius: must be >= 0, got {project:g}")
+    if project > 0 and args.planner != "b_rrt_star":
+        raise BrrtInputError(f"--project-radius: only b_rrt_star moves bottleneck points "
+                             f"(got --planner {args.planner})")  # fmt: skip
+    if args.max_iterations < 1:
+        raise BrrtInputError(f"--max-iterations: must be >= 1, got {args.max_iterations}")
     radius = None
     if args.tool_radius is not None:
         radius = parse_number(args.tool_radius, "--tool-radius")
@@ -186,6 +246,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                              "(the geometry is exact)")
     if kind == "geometry" and args.single_camera:
         raise BrrtInputError("--single-camera: only a sensed world is sensed with cameras")
+    if args.unknown == "free" and kind == "geometry":
+        raise BrrtInputError("--unknown free: only a sensed world has unseen space (the geometry is exact)")
     if args.unknown == "occupied" and (cloud or kind == "geometry"):
         raise BrrtInputError("--unknown occupied: needs a scene file sensed by the cameras (--world sensed); a point "
                              "cloud has no depth images to tell seen-empty space from unseen space")  # fmt: skip
@@ -212,6 +274,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         predictor = load_predictor(model_path)
     robot = load_robot(args.robot)
+    if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
+        raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
+                             f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
     if radius is None:
         radius = _default_tool_radius(args.robot, robot)
     sensed = None
@@ -255,6 +320,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result = plan_scene(
         world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
         step=step, tool_radius=radius, robot=robot, domain=domain, keep_tree=want_logs,
+        settings={"max_iterations": args.max_iterations},
         sampler_settings={"project_radius": project} if args.planner == "b_rrt_star" else None,
     )  # fmt: skip
     tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
@@ -307,13 +373,18 @@ def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sense
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    """Sense the scene (robot at home), run the fine-tuned network, write the points in metres (base frame)."""
+    """Sense the scene (the robot in its sensing configuration), run the fine-tuned network, write the points in
+    metres (base frame)."""
     import time
+
+    import numpy as np
 
     from brrt.atomic import atomic_write_json
 
     start = parse_point(args.start, "--start")
     goal = parse_point(args.goal, "--goal")
+    _check_seed(args.seed)
+    _check_out_file(Path(args.out))
     yaw = None if args.camera_yaw == "auto" else parse_number(args.camera_yaw, "--camera-yaw")
     scene_path, model_path = Path(args.scene), Path(args.model)
     if not scene_path.is_file():
@@ -328,6 +399,11 @@ def cmd_predict(args: argparse.Namespace) -> int:
     scene = load_scene(scene_path)
     grid, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
     predictor.check_spec(spec)
+    for what, p in (("--start", start), ("--goal", goal)):  # the network knows the scene inside its grid only
+        if not spec.contains([p])[0]:
+            lo, hi = spec.origin, spec.origin + spec.voxel_size * np.asarray(spec.shape)
+            raise BrrtInputError(f"{what} {list(p)} is outside the network's grid [{', '.join(f'{v:.2f}' for v in lo)}]"
+                                 f" - [{', '.join(f'{v:.2f}' for v in hi)}] m")  # fmt: skip
     t0 = time.perf_counter()
     points = predictor.predict(grid, start, goal)
     dt = time.perf_counter() - t0
@@ -370,8 +446,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--project-radius", default="0", metavar="R",
                    help="b_rrt_star: move bottleneck points inside an obstacle to the nearest free point within R m "
                         "first (default 0: the points as given, the paper's algorithm)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, help="planner seed (and sensor-noise seed for --world sensed)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="planner seed, and sensor-noise seed for --world sensed (default 0)")
     p.add_argument("--time-limit", default="10", metavar="S", help="search budget in seconds (default 10)")
+    p.add_argument("--max-iterations", type=int, default=20000, metavar="N",
+                   help="sampling iterations budget (default 20000); the search ends at whichever budget binds first")
     p.add_argument("--step", default="0.05", metavar="D", help="RRT* extension step in m (default 0.05)")
     p.add_argument("--tool-radius", default=None, metavar="R", help="tool-sphere radius in m (default: the robot's)")
     p.add_argument("--world", default=None, choices=("geometry", "sensed"),
@@ -398,7 +477,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("predict", help="predict the bottleneck points of a query with a fine-tuned network")
     p.add_argument("scene",
-                   help="scene file: brrt .json or MoveIt planning-scene .yaml (sensed with the robot at home)")
+                   help="scene file: brrt .json or MoveIt planning-scene .yaml (sensed with the robot in its sensing "
+                        "configuration, robot.home)")
     p.add_argument("--start", required=True, metavar="X,Y,Z", help="tool-sphere centre at the start (base frame, m)")
     p.add_argument("--goal", required=True, metavar="X,Y,Z", help="tool-sphere centre at the goal (base frame, m)")
     p.add_argument("--model", required=True, metavar="CKPT", help="fine-tuned checkpoint (data/finetune/model.pt)")
@@ -413,7 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

@@ -543,6 +543,47 @@ def test_reads_clouds_written_by_open3d(tmp_path, cloud):
         np.testing.assert_allclose(c, colors, atol=1 / 255)
 
 
+def test_reads_ascii_clouds_that_hold_what_their_header_declares(tmp_path):
+    pts = np.array([[0.1, -0.2, 0.3], [1.5, 2.0, -0.25]])
+    body = "".join(f"{x} {y} {z}\n" for x, y, z in pts)
+    ply = tmp_path / "a.ply"
+    ply.write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                   "property float z\nend_header\n" + body)  # fmt: skip
+    pcd = tmp_path / "a.pcd"
+    pcd.write_text("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+                   "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n" + body)  # fmt: skip
+    for path in (ply, pcd):
+        np.testing.assert_allclose(read_point_cloud(path)[0], pts, atol=1e-6)
+
+
+_ASCII_PLY = ("ply\nformat ascii 1.0\nelement vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+              "end_header\n")
+_PCD = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {n}\nHEIGHT 1\n"
+        "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {kind}\n")
+
+
+@pytest.mark.parametrize("name,content,needle", [
+    ("short.ply", _ASCII_PLY.format(n=4) + "0 0 0\n1 1 1\n", "declares 4 points, the file holds 2 rows"),
+    ("junk.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 abc 1\n", "not a number"),
+    ("ragged.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1\n", "point 1 has 2 values, the header declares 3"),
+    ("short.pcd", _PCD.format(n=5, kind="ascii") + "0 0 0\n1 1 1\n", "declares 5 points, the file holds 2 rows"),
+    ("junk.pcd", _PCD.format(n=1, kind="ascii") + "0 x 0\n", "not a number"),
+])
+def test_short_or_garbled_ascii_clouds_are_refused(tmp_path, name, content, needle):
+    """open3d reads these as zeros or uninitialised memory, with only a warning (RPly: Unexpected end of file)."""
+    path = tmp_path / name
+    path.write_text(content)
+    with pytest.raises(BrrtInputError, match=needle):
+        read_point_cloud(path)
+
+
+def test_a_truncated_binary_pcd_is_refused(tmp_path):
+    path = tmp_path / "t.pcd"
+    path.write_bytes(_PCD.format(n=10, kind="binary").encode() + np.ones((2, 3), "<f4").tobytes())
+    with pytest.raises(BrrtInputError, match=r"truncated PCD file \(24 data bytes, header needs 120\)"):
+        read_point_cloud(path)
+
+
 def _ply_header(n: int) -> bytes:
     return (
         "ply\nformat binary_little_endian 1.0\n"

@@ -616,52 +616,77 @@ _PLY_SIZES = {
 }
 
 
+def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what: str) -> None:
+    """The first ``n_rows`` non-empty lines of ``data`` hold ``n_values`` numbers each: open3d reads a short or
+    garbled ASCII body as zeros or uninitialised memory, with only a warning."""
+    lines = [ln for ln in data.split(b"\n") if ln.strip()]
+    if len(lines) < n_rows:
+        raise BrrtInputError(f"{path}: {what}: the header declares {n_rows} points, the file holds {len(lines)} rows")
+    for i, ln in enumerate(lines[:n_rows]):
+        tokens = ln.split()
+        if len(tokens) != n_values:
+            raise BrrtInputError(f"{path}: {what}: point {i} has {len(tokens)} values, the header declares {n_values}")
+    try:
+        np.array(b" ".join(lines[:n_rows]).split(), dtype=np.float64)
+    except ValueError as exc:
+        raise BrrtInputError(f"{path}: {what}: a value is not a number ({exc})") from None
+
+
 def _ply_header_check(path: Path) -> None:
-    """Catch truncated binary PLY files, which open3d reads as garbage points with only a warning."""
-    with path.open("rb") as fh:
-        head = fh.read(65536)
-    if not head.startswith(b"ply"):
+    """Catch truncated binary PLY files and short or garbled ASCII ones, which open3d reads as garbage points with
+    only a warning."""
+    raw = path.read_bytes()
+    if not raw.startswith(b"ply"):
         raise BrrtInputError(f"{path}: not a PLY file (missing 'ply' magic)")
-    end = head.find(b"end_header")
+    end = raw.find(b"end_header", 0, 65536)
     if end < 0:
         raise BrrtInputError(f"{path}: PLY header has no end_header")
-    data_start = head.index(b"\n", end) + 1 if b"\n" in head[end:] else len(head)
-    fmt, expected, scalar_only = "", 0, True
-    count, record = 0, 0
-    for raw in head[:end].decode("ascii", errors="replace").splitlines():
-        parts = raw.split()
+    data_start = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else len(raw)
+    fmt = ""
+    elements: list[list] = []  # [name, count, record bytes, n properties, scalar only]
+    for line in raw[:end].decode("ascii", errors="replace").splitlines():
+        parts = line.split()
         if not parts:
             continue
         if parts[0] == "format" and len(parts) > 1:
             fmt = parts[1]
         elif parts[0] == "element" and len(parts) == 3:
-            expected += count * record
             try:
-                count, record = int(parts[2]), 0
+                elements.append([parts[1], int(parts[2]), 0, 0, True])
             except ValueError as exc:
-                raise BrrtInputError(f"{path}: bad PLY element line {raw!r}") from exc
-        elif parts[0] == "property" and len(parts) >= 3:
+                raise BrrtInputError(f"{path}: bad PLY element line {line!r}") from exc
+        elif parts[0] == "property" and len(parts) >= 3 and elements:
+            el = elements[-1]
+            el[3] += 1
             if parts[1] == "list" or parts[1] not in _PLY_SIZES:
-                scalar_only = False
+                el[4] = False
             else:
-                record += _PLY_SIZES[parts[1]]
-    expected += count * record
-    if fmt.startswith("binary") and scalar_only and path.stat().st_size - data_start < expected:
-        raise BrrtInputError(
-            f"{path}: truncated PLY file ({path.stat().st_size - data_start} data bytes, header needs {expected})"
-        )
+                el[2] += _PLY_SIZES[parts[1]]
+    if fmt.startswith("binary") and all(el[4] for el in elements):
+        expected = sum(el[1] * el[2] for el in elements)
+        if len(raw) - data_start < expected:
+            raise BrrtInputError(f"{path}: truncated PLY file ({len(raw) - data_start} data bytes, header needs "
+                                 f"{expected})")  # fmt: skip
+    elif fmt == "ascii" and elements and elements[0][0] == "vertex" and elements[0][4]:
+        _check_ascii_rows(path, raw[data_start:], elements[0][1], elements[0][3], "ASCII PLY")
 
 
 def _pcd_header_check(path: Path) -> None:
-    """Reject PCD files whose x/y/z fields open3d would silently misread (8-byte or non-float fields)."""
-    with path.open("rb") as fh:
-        head = fh.read(4096)
-    lines = {}
-    for raw in head.split(b"\n"):
-        parts = raw.decode("ascii", errors="replace").split()
+    """Reject PCD files whose x/y/z fields open3d would silently misread (8-byte or non-float fields), and
+    truncated, short or garbled bodies, which it reads as garbage points with only a warning."""
+    raw = path.read_bytes()
+    lines: dict[str, list[str]] = {}
+    data_start = len(raw)
+    pos = 0
+    while pos < min(len(raw), 65536):
+        nl = raw.find(b"\n", pos)
+        nl = len(raw) if nl < 0 else nl
+        parts = raw[pos:nl].decode("ascii", errors="replace").split()
+        pos = nl + 1
         if parts and parts[0].isupper():
             lines.setdefault(parts[0], parts[1:])
         if parts and parts[0] == "DATA":
+            data_start = pos
             break
     if "FIELDS" not in lines or "DATA" not in lines:
         raise BrrtInputError(f"{path}: not a PCD file (no FIELDS/DATA header)")
@@ -677,6 +702,25 @@ def _pcd_header_check(path: Path) -> None:
                 f"{path}: PCD field {axis!r} must be a 4-byte float (SIZE 4 TYPE F) to be read reliably, "
                 f"got SIZE {sizes[i] if i < len(sizes) else '?'} TYPE {types[i] if i < len(types) else '?'}"
             )
+    try:
+        counts = [int(c) for c in lines.get("COUNT", ["1"] * len(fields))]
+        byte_sizes = [int(b) for b in sizes]
+        if "POINTS" in lines:
+            n = int(lines["POINTS"][0])
+        else:
+            n = int(lines.get("WIDTH", ["0"])[0]) * int(lines.get("HEIGHT", ["1"])[0])
+    except (ValueError, IndexError) as exc:
+        raise BrrtInputError(f"{path}: bad PCD header ({exc})") from None
+    if len(counts) != len(fields) or len(byte_sizes) != len(fields) or n < 0:
+        raise BrrtInputError(f"{path}: bad PCD header (FIELDS, SIZE and COUNT differ in length)")
+    kind = lines["DATA"][0] if lines["DATA"] else ""
+    if kind == "ascii":
+        _check_ascii_rows(path, raw[data_start:], n, sum(counts), "ASCII PCD")
+    elif kind == "binary":
+        expected = n * sum(c * b for c, b in zip(counts, byte_sizes))
+        if len(raw) - data_start < expected:
+            raise BrrtInputError(f"{path}: truncated PCD file ({len(raw) - data_start} data bytes, header needs "
+                                 f"{expected})")  # fmt: skip
 
 
 def write_point_cloud(path: PathLike, points: Any, colors: Any = None) -> None:

@@ -287,8 +287,8 @@ def plan_scene(
     d = _positive(step, "step")
     tl = _positive(time_limit, "time limit")
     spacing = _positive(path_spacing, "path spacing")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise BrrtInputError(f"seed: expected an integer, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise BrrtInputError(f"seed: expected an integer >= 0, got {seed!r}")
     overrides = dict(settings or {})
     for key in ("step", "time_limit_s"):
         if key in overrides:
@@ -316,6 +316,10 @@ def plan_scene(
             )
     if domain is None:
         domain = workspace_domain(robot)
+    domain_robot = getattr(domain, "robot", None)  # a reach map knows whose it is
+    if isinstance(domain_robot, str) and domain_robot != robot.name:
+        raise BrrtInputError(f"domain: a reach map of robot {domain_robot!r} cannot plan for robot {robot.name!r} "
+                             "(its voxels and IK seeds are the other robot's)")  # fmt: skip
     problem = PlanningProblem(p_start, p_goal, domain)  # rejects a start or goal outside the domain
     q_start = _ik_at(robot, p_start, R, domain, "start")
     _ik_at(robot, p_goal, R, domain, "goal")

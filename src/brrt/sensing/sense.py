@@ -255,8 +255,12 @@ def _fuse_grids(grids: list[np.ndarray], clamp: tuple[float, float] = (0.12, 0.9
     return out.astype(np.float32)
 
 
+SENSED_FILES = ("cloud.ply", "grid.npy", "grid.json", "octree.bt")  # what write_sensed writes
+
+
 def write_sensed(sensed: SensedScene, out_dir: Path) -> dict[str, Path]:
-    """Write ``cloud.ply``, ``grid.npy`` + ``grid.json`` and ``octree.bt`` into ``out_dir`` (each atomically)."""
+    """Write the files of :data:`SENSED_FILES` into ``out_dir``, each atomically: the cloud (``cloud.ply``), the
+    grid (``grid.npy`` + ``grid.json``) and the OctoMap (``octree.bt``)."""
     from brrt.atomic import atomic_write_bytes
     from brrt.geometry.scene_io import write_point_cloud
     from brrt.geometry.voxel_grid import save_grid

@@ -1,0 +1,27 @@
+"""plan_scene's argument checks that come before any planning: the seed, and whose reach map the domain is."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from brrt.errors import BrrtInputError
+from brrt.geometry.scene import Scene
+from brrt.planning.pipeline import plan_scene
+from brrt.reachability import ReachMap
+
+START, GOAL = (0.4, -0.2, 0.4), (0.4, 0.2, 0.4)
+
+
+@pytest.mark.parametrize("seed", [-1, True, 1.5, "0"])
+def test_the_seed_must_be_an_integer_at_least_zero(ur5, seed):
+    with pytest.raises(BrrtInputError, match="seed: expected an integer >= 0"):
+        plan_scene(Scene(()), START, GOAL, seed=seed, robot=ur5, arm_check=False)
+
+
+def test_another_robots_reach_map_is_refused(ur5):
+    reach = np.ones((2, 2, 2), bool)
+    other = ReachMap(origin=np.array([0.3, -0.3, 0.3]), resolution=0.3, reachable=reach, rotation=np.eye(3),
+                     robot="abb_irb1410", q=np.zeros((8, 6), np.float32))  # fmt: skip
+    with pytest.raises(BrrtInputError, match="reach map of robot 'abb_irb1410' cannot plan for robot 'ur5'"):
+        plan_scene(Scene(()), START, GOAL, robot=ur5, domain=other, arm_check=False)
