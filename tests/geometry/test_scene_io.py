@@ -62,6 +62,19 @@ def mbm_dir(tmp_path_factory) -> Path:
     return out / "problems"
 
 
+@pytest.fixture(scope="session")
+def mbm_sample() -> Path:
+    """Three of those problems, committed (tests/fixtures/mbm_ur5/NOTICE.md): the known-value tests run everywhere."""
+    return REPO / "tests" / "fixtures" / "mbm_ur5"
+
+
+def test_the_committed_sample_is_the_benchmarks_own(mbm_sample, mbm_dir):
+    files = sorted(mbm_sample.glob("*_ur5/*.yaml"))
+    assert len(files) == 3
+    for f in files:
+        assert f.read_bytes() == (mbm_dir / f.relative_to(mbm_sample)).read_bytes(), f
+
+
 def _random_pose(rng: np.random.Generator) -> Pose:
     return Pose(tuple(rng.uniform(-1, 1, 3)), tuple(rng.normal(size=4)))
 
@@ -350,9 +363,9 @@ def test_unknown_primitive_message_names_file_and_object(tmp_path):
         read_moveit_scene(path)
 
 
-def test_random_corruptions_only_raise_brrt_input_error(mbm_dir):
+def test_random_corruptions_only_raise_brrt_input_error(mbm_sample):
     """Mutate a real MBM scene many ways: the reader either succeeds or raises BrrtInputError, nothing else."""
-    base = {"world": yaml.safe_load((mbm_dir / "table_pick_ur5" / "scene0100.yaml").read_text())["world"]}
+    base = {"world": yaml.safe_load((mbm_sample / "table_pick_ur5" / "scene0100.yaml").read_text())["world"]}
     rng = np.random.default_rng(0)
     junk = [None, "x", -1.0, float("nan"), [], {}, [1, 2], True, {"x": 1}]
     errors = 0
@@ -396,8 +409,8 @@ def test_read_all_mbm_scenes(mbm_dir):
     assert kinds == {"box": 5500, "cylinder": 2700}
 
 
-def test_known_values_box_scene0001(mbm_dir):
-    scene = read_moveit_scene(mbm_dir / "box_ur5" / "scene0001.yaml")
+def test_known_values_box_scene0001(mbm_sample):
+    scene = read_moveit_scene(mbm_sample / "box_ur5" / "scene0001.yaml")
     assert [o.name for o in scene.obstacles] == [
         "Can1", "base", "side_back", "side_cap", "side_front", "side_left", "side_right"]  # fmt: skip
     can = scene.obstacles[0]
@@ -411,9 +424,9 @@ def test_known_values_box_scene0001(mbm_dir):
     assert scene.metadata["robot_model_name"] == "ur5_robotiq85"
 
 
-def test_known_values_table_pick_object_pose_is_composed(mbm_dir):
+def test_known_values_table_pick_object_pose_is_composed(mbm_sample):
     """table_top: pose (0.0902, -0.0253, 0.1307) yaw theta, primitive at (1.05, 0, 0.7) in the object frame."""
-    scene = read_moveit_scene(mbm_dir / "table_pick_ur5" / "scene0100.yaml")
+    scene = read_moveit_scene(mbm_sample / "table_pick_ur5" / "scene0100.yaml")
     top = {o.name: o for o in scene.obstacles}["table_top"]
     assert top.shape == Box((1.2, 2.0, 0.04))
     theta = 2 * math.atan2(0.7803848274440454, 0.6252995450942913)
@@ -452,8 +465,8 @@ def test_read_all_mbm_requests(mbm_dir):
             assert np.all(np.abs(q) <= 2 * math.pi + 1e-9), f
 
 
-def test_known_values_box_request0001(mbm_dir):
-    req = read_moveit_request(mbm_dir / "box_ur5" / "request0001.yaml")
+def test_known_values_box_request0001(mbm_sample):
+    req = read_moveit_request(mbm_sample / "box_ur5" / "request0001.yaml")
     np.testing.assert_array_equal(req["start_joints"], [1.57, -1.5707, 0, -1.5707, -1.57, 3.14])
     np.testing.assert_array_equal(
         req["goal_joints"],
