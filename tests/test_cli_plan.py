@@ -241,10 +241,11 @@ def test_plan_help_is_fast_and_lists_the_options():
     res = subprocess.run([PYTHON, "-X", "importtime", "-m", "brrt.cli", "plan", "--help"], capture_output=True,
                          text=True, timeout=60)  # fmt: skip
     assert res.returncode == 0
-    for opt in ("--start", "--goal", "--planner", "--bottlenecks", "--seed", "--time-limit", "--step",
-                "--tool-radius", "--world", "--sensed-margin", "--single-camera", "--robot", "--reach-map",
+    for opt in ("--start", "--goal", "--planner", "--bottlenecks", "--seed", "--time-limit", "--max-iterations",
+                "--step", "--tool-radius", "--world", "--sensed-margin", "--single-camera", "--robot", "--reach-map",
                 "--out"):  # fmt: skip
         assert opt in res.stdout
+    assert f"default {RRTStarSettings().max_iterations}, the planner's" in " ".join(res.stdout.split())
     imported = {line.split("|")[-1].strip() for line in res.stderr.splitlines() if "|" in line}
     assert not {"torch", "open3d", "pinocchio", "fcl"} & imported
 

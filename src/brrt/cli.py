@@ -221,7 +221,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if project > 0 and args.planner != "b_rrt_star":
         raise BrrtInputError(f"--project-radius: only b_rrt_star moves bottleneck points "
                              f"(got --planner {args.planner})")  # fmt: skip
-    if args.max_iterations < 1:
+    if args.max_iterations is not None and args.max_iterations < 1:
         raise BrrtInputError(f"--max-iterations: must be >= 1, got {args.max_iterations}")
     radius = None
     if args.tool_radius is not None:
@@ -320,7 +320,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result = plan_scene(
         world, start, goal, planner=args.planner, bottlenecks=bottlenecks, seed=args.seed, time_limit=time_limit,
         step=step, tool_radius=radius, robot=robot, domain=domain, keep_tree=want_logs,
-        settings={"max_iterations": args.max_iterations},
+        settings=None if args.max_iterations is None else {"max_iterations": args.max_iterations},
         sampler_settings={"project_radius": project} if args.planner == "b_rrt_star" else None,
     )  # fmt: skip
     tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
@@ -449,8 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0,
                    help="planner seed, and sensor-noise seed for --world sensed (default 0)")
     p.add_argument("--time-limit", default="10", metavar="S", help="search budget in seconds (default 10)")
-    p.add_argument("--max-iterations", type=int, default=20000, metavar="N",
-                   help="sampling iterations budget (default 20000); the search ends at whichever budget binds first")
+    p.add_argument("--max-iterations", type=int, default=None, metavar="N",  # None: RRTStarSettings' default
+                   help="sampling iterations budget (default 20000, the planner's); the search ends at whichever "
+                        "budget binds first")  # fmt: skip
     p.add_argument("--step", default="0.05", metavar="D", help="RRT* extension step in m (default 0.05)")
     p.add_argument("--tool-radius", default=None, metavar="R", help="tool-sphere radius in m (default: the robot's)")
     p.add_argument("--world", default=None, choices=("geometry", "sensed"),
