@@ -8,8 +8,10 @@ benchmarks (``bench_*``) stay native: they measure what the library costs as it 
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
+from typing import Iterator
 
 _SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -22,3 +24,20 @@ def ensure() -> None:
     from brrt.numerics import ensure_portable_numerics
 
     ensure_portable_numerics()
+
+
+@contextlib.contextmanager
+def one_line_errors() -> Iterator[None]:
+    """A study's bad input or missing data (its ``data/`` not built) as one line on stderr and exit code 2, as the
+    CLI and the stages report them, instead of a traceback."""
+    from brrt.errors import BrrtInputError, ConfigError
+
+    try:
+        yield
+    except (BrrtInputError, ConfigError) as exc:
+        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    except FileNotFoundError as exc:
+        print(f"{Path(sys.argv[0]).name}: error: {exc.filename or exc}: not found (the pipeline's outputs: make run)",
+              file=sys.stderr)  # fmt: skip
+        raise SystemExit(2) from None

@@ -75,25 +75,35 @@ def time_kernel(problems: list, origin: np.ndarray, voxel: float, tool_radius: f
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=None,
+                    help="the pipeline's data folder, whose data/labels/eval grids are timed (default data/)")
+    ap.add_argument("--random", action="store_true",
+                    help="time grids of random boxes instead (also what it times where the stages have not run)")
     ap.add_argument("--problems", type=int, default=60, help="problems to time (default 60, the evaluation set's)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--tool-radius", type=float, default=0.05, help="m (default 0.05, params' robot.tool_radius)")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_geodesic.json")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_geodesic.json",
+                    help="the JSON report (default reports/bench_geodesic.json, the committed one replaced)")
     a = ap.parse_args(argv)
     if a.problems < 1 or a.repeats < 1 or a.tool_radius < 0:
         ap.error("--problems and --repeats must be >= 1, --tool-radius >= 0")
+    if a.random and a.data is not None:
+        ap.error("--random and --data: give one of them")
+    if a.data is not None and not (a.data / "labels" / "eval").is_dir():
+        ap.error(f"--data {a.data}: no labels/eval folder (run the pipeline's label_expert stage, or give --random)")
     import torch
 
     from brrt.learning import geodesic
 
     torch.set_num_threads(1)
-    if (a.data / "labels" / "eval").is_dir():
-        problems, origin, voxel = _eval_problems(a.data, a.problems)
+    data = a.data or ROOT / "data"
+    if not a.random and (data / "labels" / "eval").is_dir():
+        problems, origin, voxel = _eval_problems(data, a.problems)
         source = "data/labels/eval"
     else:
         problems, origin, voxel = _random_problems(a.problems)
         source = "random boxes"
+    print(f"timing {len(problems)} problems from {source}", flush=True)
     runs = {}
     ref = None
     kernels = (["native"] if geodesic._geodesiccore is not None else []) + ["scipy"]

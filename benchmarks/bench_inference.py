@@ -1,16 +1,18 @@
 """Time one bottleneck prediction (grid + start + goal -> 3 points) on the CPU; writes ``reports/bench_inference.json``.
 
-    python benchmarks/bench_inference.py [--model data/finetune/model.pt] [--threads 1,2] [--repeats 200]
-                                         [--head dense|heatmap|geodesic] [--out reports/bench_inference.json]
+    python benchmarks/bench_inference.py [--model CKPT | --random [--head dense|heatmap|geodesic]] [--threads 1,2]
+                                         [--repeats 200] [--out reports/bench_inference.json]
 
 Times :meth:`brrt.learning.predict.Predictor.predict` (normalization, the network forward pass in inference
 mode, denormalization) for a single query, the way ``brrt plan --model`` calls it; sensing the scene is not
-included (that is ``brrt sense``'s cost). Without ``--model`` (or when the file is missing) a randomly
-initialised network of the default config of ``--head`` is timed (``dense``, the stage's default, a BottleneckNet;
-``heatmap``, a HeatmapNet; ``geodesic``, a HeatmapNet with the geodesic fields): the cost does not depend on the
-weights. The model's head is in the JSON (``head``, and ``geodesic``). Every timed query is a new one (its own
-random grid, start and goal, made before the clock starts), so a network with the geodesic fields computes them
-each time, as for a new scene, instead of serving them from its memo of problems already seen.
+included (that is ``brrt sense``'s cost). ``--model`` defaults to the stage's checkpoint,
+``data/finetune/model.pt`` (a given ``--model`` must exist). With ``--random``, or without ``--model`` where the
+stage has not run, a randomly initialised network of the default config of ``--head`` is timed (``dense``, the
+stage's default, a BottleneckNet; ``heatmap``, a HeatmapNet; ``geodesic``, a HeatmapNet with the geodesic
+fields): the cost does not depend on the weights. The model's head is in the JSON (``head``, and
+``geodesic``). Every timed query is a new one (its own random grid, start and goal, made before the clock starts),
+so a network with the geodesic fields computes them each time, as for a new scene, instead of serving them from
+its memo of problems already seen.
 Target: under 5 ms per query (the issue's, for the stage's default network).
 
 ``--threads`` is a comma-separated list of torch intra-op thread counts, each timed in turn; the default is one
@@ -95,24 +97,38 @@ def _time(predictor, threads: int, repeats: int, seed: int = 0) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--model", type=Path, default=Path("data/finetune/model.pt"))
+    ap.add_argument("--model", type=Path, default=None,
+                    help="fine-tuned checkpoint to time (default data/finetune/model.pt, when the stage has run)")
+    ap.add_argument("--random", action="store_true",
+                    help="time a randomly initialised network of --head instead of a checkpoint")
     ap.add_argument("--threads", default=f"1,{os.cpu_count() or 1}",
                     help="comma-separated torch intra-op thread counts (default: 1 and every core)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=200)
-    ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default="dense",
-                    help="the random network's head when there is no --model file (default dense)")  # fmt: skip
-    ap.add_argument("--out", type=Path, default=Path("reports/bench_inference.json"))
+    ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default=None,
+                    help="the random network's head (default dense); a checkpoint has its own")  # fmt: skip
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_inference.json",
+                    help="the JSON report (default reports/bench_inference.json, the committed one replaced)")
     args = ap.parse_args(argv)
     counts = list(dict.fromkeys(_thread_counts(args.threads)))
     if args.repeats < 1:
         raise SystemExit("--repeats: at least 1")
+    if args.random and args.model is not None:
+        ap.error("--random and --model: give one of them")
+    if args.model is not None and not args.model.is_file():
+        ap.error(f"--model {args.model}: no such checkpoint")
+    stage_model = ROOT / "data" / "finetune" / "model.pt"
+    model = None if args.random else (args.model or (stage_model if stage_model.is_file() else None))
+    if model is not None and args.head is not None:
+        ap.error(f"--head picks the random network's head; {model} has its own (add --random to time a random one)")
+    if model is None and not args.random:
+        print(f"no checkpoint at {stage_model}: timing a random network (--random)")
 
     import torch
 
     from brrt.atomic import atomic_write_json
     from brrt.learning.heatmap import HeatmapNet
 
-    predictor, source = _predictor(args.model, args.head)
+    predictor, source = _predictor(model, args.head or "dense")
     runs = []
     for i, n in enumerate(counts):
         runs.append(_time(predictor, n, args.repeats, seed=i))

@@ -62,6 +62,8 @@ from brrt.planning import (
     solve,
 )
 
+ROOT = Path(__file__).resolve().parents[1]
+
 STEP = 0.05
 GOAL_BIAS = 0.1
 FAMILIES = ("elongated_human", "narrow_circular", "short_cluttered")
@@ -363,7 +365,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=None, help="scenes per family (default 3; --quick: 1)")
     ap.add_argument("--problems", type=int, default=None, help="problems per scene (default 2; --quick: 1)")
     ap.add_argument("--quick", action="store_true", help="a small run (smoke test of the whole benchmark)")
-    ap.add_argument("--out", type=Path, default=Path("reports"))
+    ap.add_argument("--out", type=Path, default=None,
+                    help="folder for bench_planners.{json,md,log} (default reports/, where the committed ones are "
+                         "replaced; --quick: data/benchmarks/bench_planners_quick/, so a smoke test leaves them)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     ap.add_argument("--cases-file", default="", help=argparse.SUPPRESS)
@@ -373,6 +377,13 @@ def main(argv: list[str] | None = None) -> int:
     time_limit = args.time_limit if args.time_limit is not None else (3.0 if q else 10.0)
     n_scenes = args.scenes if args.scenes is not None else (1 if q else 3)
     n_problems = args.problems if args.problems is not None else (1 if q else 2)
+    for flag, value in (("--seeds", seeds), ("--scenes", n_scenes), ("--problems", n_problems)):
+        if value < 1:
+            ap.error(f"{flag} must be at least 1, got {value}")
+    if not (time_limit > 0 and np.isfinite(time_limit)):
+        ap.error(f"--time-limit must be a positive number of seconds, got {time_limit}")
+    if args.out is None:
+        args.out = ROOT / ("data/benchmarks/bench_planners_quick" if q else "reports")
     if args.worker:
         worker(args.seed, time_limit, args.cases_file)
         return 0
@@ -392,7 +403,11 @@ def main(argv: list[str] | None = None) -> int:
         def run_ompl(seed: int) -> None:
             cmd = [sys.executable, __file__, "--worker", "--seed", str(seed), "--time-limit", str(time_limit),
                    "--cases-file", cases_file]
-            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode != 0:  # the worker's own error, not only CalledProcessError's command line
+                sys.stderr.write(res.stderr)
+                raise SystemExit(f"bench_planners: the OMPL worker for seed {seed} failed (exit {res.returncode})")
+            out = res.stdout
             for line in out.splitlines():
                 if line.startswith("{"):
                     row = json.loads(line)

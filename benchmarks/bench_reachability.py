@@ -18,18 +18,26 @@ from pathlib import Path
 
 import numpy as np
 
+from brrt.errors import BrrtInputError
 from brrt.reachability import ReachSettings, compute_reach_map
 from brrt.robots.catalog import load_robot
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robot", default="ur5")
-    ap.add_argument("--resolution", type=float, default=0.05)
-    ap.add_argument("--out", type=Path, default=Path("reports/bench_reachability.json"))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
+    ap.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
+    ap.add_argument("--resolution", type=float, default=0.05, help="voxel edge in m (default 0.05)")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_reachability.json",
+                    help="the JSON report (default reports/bench_reachability.json)")
     args = ap.parse_args(argv)
-
-    robot = load_robot(args.robot)
+    if not args.resolution > 0:
+        ap.error(f"--resolution must be a positive length in m, got {args.resolution}")
+    try:
+        robot = load_robot(args.robot)
+    except BrrtInputError as exc:
+        ap.error(f"--robot: {exc}")
     robot.workspace_sphere()  # the cached reach statistics, outside the timings
     variants = {
         "warm_1_worker": (dict(warm_start=True), 1),

@@ -3,7 +3,8 @@
     python benchmarks/bench_voxel_grid.py [--n-points 50000] [--repeats 7] [--out reports/bench_voxel_grid.json]
 
 The cloud: a table top, two box faces and a sphere cap in a 1.6 m grid (32³ voxels of 5 cm), seen from a
-sensor 1.5 m from the grid centre. Thread pools are pinned to one thread before numpy is imported.
+sensor 1.5 m out and 0.6 m up from the grid centre (1.62 m from it). Thread pools are pinned to one thread before
+numpy is imported.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ import numpy as np  # noqa: E402
 
 from brrt.geometry.voxel_grid import GridSpec, occupancy_grid  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def synthetic_cloud(n: int, rng: np.random.Generator) -> np.ndarray:
     """Points on a table plane, two box faces and a sphere surface (a quarter of ``n`` each)."""
@@ -39,11 +42,14 @@ def synthetic_cloud(n: int, rng: np.random.Generator) -> np.ndarray:
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n-points", type=int, default=50_000)
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--n-points", type=int, default=50_000, help="points in the cloud (default 50000)")
+    ap.add_argument("--repeats", type=int, default=7, help="timed calls after one warm-up (default 7)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=Path("reports/bench_voxel_grid.json"))
+    ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_voxel_grid.json",
+                    help="the JSON report (default reports/bench_voxel_grid.json, the committed one replaced)")
     args = ap.parse_args(argv)
+    if args.n_points < 1 or args.repeats < 1:
+        ap.error(f"--n-points and --repeats must be at least 1, got {args.n_points} and {args.repeats}")
 
     rng = np.random.default_rng(args.seed)
     points = synthetic_cloud(args.n_points, rng)

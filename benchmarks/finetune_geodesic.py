@@ -237,7 +237,9 @@ def render(out: dict) -> list[str]:
         f" --epochs {out['epochs']}" if out.get("epochs", 40) != 40 else "") + (
         f" --tau {out['tau']}" if out.get("tau", TAU) != TAU else "") + (
         f" --scenes {out['scenes']}" if out.get("scenes") else "") + (
-        f" --loss {out['loss']}" if out.get("loss", "mse") != "mse" else "")
+        f" --loss {out['loss']}" if out.get("loss", "mse") != "mse" else "") + (
+        f' --heads "{",".join(out["heads"])}"' if list(out["heads"]) != list(HEADS) else "") + (
+        f" --threads {out['threads']}" if out.get("threads", 2) != 2 else "")
     more = (f", of them {out['n_train_new']} in {out['scenes']} new training scenes (4-run labels)"
             if out.get("scenes") else "")
     lines = [
@@ -276,7 +278,8 @@ def render(out: dict) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--seeds", type=int, default=2, help="fits per head (seeds 0, 1, ...; default 2)")
     ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
     ap.add_argument("--reverse", action="store_true",
@@ -328,7 +331,7 @@ def main(argv: list[str] | None = None) -> int:
 
     out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience,
                            "n_train": len(train), "n_val": len(split.val),
-                           "loss": a.loss,
+                           "loss": a.loss, "threads": a.threads,
                            "scenes": a.scenes, "n_train_new": n_new * (2 if a.reverse else 1),
                            "n_test": len(split.test), "n_eval": n_ev, "tau": a.tau, "fields": list(FIELDS),
                            "tool_radius": tool_radius, "field_cost": {"train": cost_tr, "eval": cost_ev},
@@ -382,4 +385,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

@@ -71,7 +71,8 @@ def _fit(ds, voxnet, s: FinetuneSettings, split: SceneSplit, seeds: int, b: floa
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--seeds", type=int, default=3, help="fits per variant (initialization seeds; default 3)")
     ap.add_argument("--per-scene", default="1,2,3", help="problems per training scene for the second table ('' skips)")
     a = ap.parse_args(argv)
@@ -144,4 +145,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

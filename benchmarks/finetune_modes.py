@@ -146,7 +146,8 @@ def score(head: MultiHead, feats, ds, test_idx) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--k", default="1,2,3", help="hypothesis counts (comma-separated)")
     ap.add_argument("--lambdas", default="0.01,0.1", help="classifier loss weights (comma-separated; K = 1 has none)")
     ap.add_argument("--seeds", type=int, default=2, help="fits per row (seeds of the new layers and batch order)")
@@ -217,4 +218,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

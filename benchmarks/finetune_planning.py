@@ -146,7 +146,8 @@ def render(out: dict) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--seeds", type=int, default=3, help="fits per training set (seeds 0, 1, ...; default 3)")
     ap.add_argument("--families", default="elongated_human,short_cluttered", help="evaluation families to plan")
     ap.add_argument("--workers", type=int, default=2, help="planner processes")
@@ -231,4 +232,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

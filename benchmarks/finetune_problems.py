@@ -320,7 +320,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--extra", default="5,15", help="new problems per training scene, one row each ('' skips)")
     ap.add_argument("--scenes", default="162,486", help="new training scenes, one row each ('' skips)")
     ap.add_argument("--runs", type=int, default=4, help="expert runs per new problem (default 4)")
@@ -481,4 +482,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

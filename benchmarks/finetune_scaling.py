@@ -166,7 +166,8 @@ def _plot(scenes: list[dict], runs: list[dict], fits: dict, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--seeds", type=int, default=2, help="fits per row (new layers' seeds; default 2)")
     ap.add_argument("--fractions", default="0.125,0.25,0.5", help="fractions of the training problems (whole scenes)")
     ap.add_argument("--runs", default="1,4,16,32", help="expert runs per problem for the label rows ('' skips)")
@@ -309,4 +310,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

@@ -246,7 +246,8 @@ def render(out: dict) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--seeds", type=int, default=2, help="fits per head and grid (default 2)")
     ap.add_argument("--first-seed", type=int, default=0, help="the fits' seeds start here (default 0)")
     ap.add_argument("--epochs", type=int, default=100, help="the fields-only head's epoch cap (default 100)")
@@ -349,4 +350,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

@@ -46,7 +46,8 @@ def combine(runs: list[dict], method: str, k: int, radius: float, min_sep: float
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--split", default="train", choices=("train", "eval"))
     a = ap.parse_args(argv)
     meta = json.loads((a.data / "labels" / a.split / "meta.json").read_text())
@@ -116,4 +117,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

@@ -196,7 +196,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=ROOT / "data")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--workers", type=int, default=2, help="labelling processes (default 2)")
     ap.add_argument("--seeds", type=int, default=1, help="fits per label set (initialization seeds; default 1)")
     ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default="dense",
@@ -283,4 +284,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

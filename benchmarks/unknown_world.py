@@ -74,8 +74,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", type=float, default=None, help="octree leaf, m (default: the stage's)")
     ap.add_argument("--synth", type=Path, default=ROOT / "data/synth_scenes")
     ap.add_argument("--reach-map", type=Path, default=ROOT / "data/reachability/reach_map.npz")
-    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports",
+                    help="folder for unknown_world.{json,md} (default reports/, the committed ones replaced)")
     a = ap.parse_args(argv)
+    if a.problems < 1 or a.seeds < 1:
+        ap.error(f"--problems and --seeds must be at least 1, got {a.problems} and {a.seeds}")
+    if not a.time_limit > 0 or (a.resolution is not None and not a.resolution > 0):
+        ap.error("--time-limit and --resolution must be positive")
+    for flag, path in (("--synth", a.synth / "manifest.json"), ("--reach-map", a.reach_map)):
+        if not path.is_file():
+            ap.error(f"{flag}: {path} not found (run the pipeline's synth_scenes and reachability stages first)")
     man = json.loads((a.synth / "manifest.json").read_text())
     robot = load_robot(man["robot"]["name"])
     if robot.name != "ur5" and any(VARIANTS[v]["folded"] for v in a.variants):
@@ -97,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         sensor = SensorSettings(**{**base_sensor.__dict__, "extra_views": tuple(var["views"])})
         octree = OctreeSettings(resolution=res, unknown=var["unknown"])
         q = np.asarray(UR5_FOLDED) if var["folded"] else robot.q_home
-        maps: dict[str, Any] = {}
+        maps: dict[str, Any] = {}  # the scene sensed last (the problems come scene by scene)
+        n_sensed = 0  # scenes sensed so far: each its own noise stream
         for fam in FAMILIES:
             st = {"problems": 0, "invalid": 0, "runs": 0, "solved": 0, "dense_ok": 0, "tree": [], "unknown": [],
                   "coverage": []}  # fmt: skip
@@ -105,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
                 d = a.synth / "scenes" / p["scene"]
                 if p["scene"] not in maps:
                     scene = load_scene(d / "scene.json")
-                    rng = np.random.default_rng([0, len(maps)])
+                    rng = np.random.default_rng([0, n_sensed])
+                    n_sensed += 1
                     sensed = sense_scene(scene, robot, q, sensor, pre, grid, octree, rng)
                     tree = fcl_octree(sensed.octree)
                     surf = surface_samples(scene, 0.02, np.random.default_rng(1))
@@ -168,4 +178,5 @@ if __name__ == "__main__":
     import _portable  # the stages' AVX2 kernels: the committed draw's figures on every machine
 
     _portable.ensure()
-    raise SystemExit(main())
+    with _portable.one_line_errors():
+        raise SystemExit(main())

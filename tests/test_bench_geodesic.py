@@ -12,7 +12,7 @@ def test_bench_times_both_kernels_and_compares_their_fields(benchmark_module, tm
     from brrt.learning import geodesic
 
     out = tmp_path / "bench.json"
-    assert bench.main(["--data", str(tmp_path / "none"), "--problems", "2", "--repeats", "1", "--out", str(out)]) == 0
+    assert bench.main(["--random", "--problems", "2", "--repeats", "1", "--out", str(out)]) == 0
     rep = json.loads(out.read_text())
     assert rep["source"] == "random boxes" and rep["problems"] == 2
     assert rep["runs"]["scipy"]["scene_ms"] > 0 and rep["runs"]["scipy"]["problem_ms"] > 0
@@ -26,3 +26,5 @@ def test_bench_refuses_bad_counts(benchmark_module):
     bench = benchmark_module("bench_geodesic")
     with pytest.raises(SystemExit):
         bench.main(["--problems", "0"])
+    with pytest.raises(SystemExit):
+        bench.main(["--data", "/nonexistent/data"])  # a given --data must hold the labels, not fall back quietly

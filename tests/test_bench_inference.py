@@ -13,13 +13,28 @@ def test_bench_times_new_queries_and_records_the_head(benchmark_module, tmp_path
     fields = GeodesicFields.fields
     monkeypatch.setattr(GeodesicFields, "fields", lambda self, *a: calls.append(1) or fields(self, *a))
     out = tmp_path / "bench.json"
-    rep = bench.main(["--model", str(tmp_path / "none.pt"), "--head", "geodesic", "--threads", "1,2", "--repeats", "3",
+    rep = bench.main(["--random", "--head", "geodesic", "--threads", "1,2", "--repeats", "3",
                       "--out", str(out)])  # fmt: skip
     assert json.loads(out.read_text()) == json.loads(json.dumps(rep))
     assert rep["head"] == "heatmap" and rep["geodesic"] is True and rep["repeats"] == 3
     assert rep["median_ms"] > 0 and [r["threads"] for r in rep["runs"]] == [1, 2]
     # warm-up and timed queries of both runs: every one new, none from the network's memo of problems seen
     assert len(calls) == 2 * (20 + 3)
-    dense = bench.main(["--model", str(tmp_path / "none.pt"), "--threads", "1", "--repeats", "2",
+    dense = bench.main(["--random", "--threads", "1", "--repeats", "2",
                         "--out", str(tmp_path / "d.json")])  # fmt: skip
     assert dense["head"] == "dense" and dense["geodesic"] is False
+
+
+def test_bench_refuses_a_missing_checkpoint_and_a_head_beside_one(benchmark_module, tmp_path):
+    import pytest
+
+    bench = benchmark_module("bench_inference")
+    with pytest.raises(SystemExit):
+        bench.main(["--model", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x.json")])
+    with pytest.raises(SystemExit):
+        bench.main(["--random", "--model", str(tmp_path / "none.pt")])
+    ckpt = tmp_path / "model.pt"
+    ckpt.write_bytes(b"")  # exists: --head beside it is refused before it is read
+    with pytest.raises(SystemExit):
+        bench.main(["--model", str(ckpt), "--head", "geodesic"])
+    assert not (tmp_path / "x.json").exists()

@@ -63,3 +63,30 @@ def test_a_study_rerun_keeps_its_command_line(tmp_path):
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("usage:") == 1
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
+def test_a_study_reports_bad_input_in_one_line(path):
+    assert "_portable.one_line_errors" in _main_guard_calls(path)
+
+
+def test_one_line_errors_turns_missing_data_and_bad_input_into_exit_2(benchmark_module, capsys):
+    from brrt.errors import BrrtInputError
+
+    portable = benchmark_module("_portable")
+    for exc, needle in ((FileNotFoundError(2, "No such file", "/nope/labels/meta.json"), "/nope/labels/meta.json"),
+                        (BrrtInputError("--seeds: at least 1"), "--seeds: at least 1")):  # fmt: skip
+        with pytest.raises(SystemExit) as stop:
+            with portable.one_line_errors():
+                raise exc
+        err = capsys.readouterr().err
+        assert stop.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(ValueError):  # anything else is a bug: its traceback stays
+        with portable.one_line_errors():
+            raise ValueError("a bug")
+
+
+def test_a_study_without_its_data_says_so_in_one_line(tmp_path):
+    res = subprocess.run([sys.executable, str(BENCH / "label_noise.py"), "--data", str(tmp_path / "none")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 2 and "not found" in res.stderr and "Traceback" not in res.stderr, res.stderr

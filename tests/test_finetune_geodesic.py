@@ -52,7 +52,10 @@ def test_report_lists_every_head_with_its_mean(geo):
     text = "\n".join(geo.render({**out, "scenes": 12, "n_train_new": 5}))
     assert "20 ms per scene (distance transform, 2 scenes)" in text and "the native kernel" in text
     assert "(8 train, of them 5 in 12 new training scenes (4-run labels) / 1 val" in text
-    assert "`benchmarks/finetune_geodesic.py --seeds 2 --scenes 12`" in text
+    # the heads and threads of the run are in the command too, where they are not the defaults
+    assert '`benchmarks/finetune_geodesic.py --seeds 2 --scenes 12 --heads "lattice"`' in text
+    text = "\n".join(geo.render({**out, "threads": 1, "heads": dict.fromkeys(geo.HEADS, {"fits": [fit]})}))
+    assert "`benchmarks/finetune_geodesic.py --seeds 2 --threads 1`" in text
 
 
 @pytest.mark.parametrize("k", [0, 487])
