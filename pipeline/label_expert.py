@@ -26,6 +26,7 @@ import json
 import logging
 import os
 import time
+from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -83,6 +84,8 @@ class LabelExpertSettings:
             raise ConfigError(f"config key 'label_expert.runs_per_problem' must be >= 1, got {self.runs_per_problem}")
         if self.workers < 1:
             raise ConfigError(f"config key 'label_expert.workers' must be >= 1, got {self.workers}")
+        if self.seed < 0:
+            raise ConfigError(f"config key 'label_expert.seed' must be >= 0, got {self.seed}")
         try:
             self.expert()
         except BrrtInputError as exc:
@@ -221,6 +224,13 @@ def label_expert(
                 f"{reach_map_path}: reach map missing; run the reachability stage first "
                 f"(or set label_expert.domain=workspace_box to sample the scenes' workspace boxes)"
             )
+        from brrt.reachability import load_reach_map
+
+        map_robot = load_reach_map(reach_map_path).robot
+        scene_robot = manifest.get("robot", {}).get("name", map_robot)
+        if map_robot != scene_robot:
+            raise BrrtInputError(f"{reach_map_path}: a reach map of robot {map_robot!r}, but the scenes of "
+                                 f"{synth_dir} are robot {scene_robot!r}'s; re-run the reachability stage")  # fmt: skip
         domain: list = ["reach_map", str(Path(reach_map_path).resolve())]
         domain_id = "reach_map:" + _sha256(Path(reach_map_path))
     else:
@@ -265,6 +275,16 @@ def label_expert(
         results[rec["id"]] = res
         bar.update(1)
     bar.close()
+
+    for split in SPLITS:  # a split the expert solved none of has nothing to train or test on
+        mine = [results[p["id"]] for p in problems[split]]
+        if mine and not any(r["success"] for r in mine):
+            reasons = Counter(str(r["message"]) for r in mine).most_common(2)
+            raise BrrtInputError(
+                f"label_expert: the expert solved none of the {len(mine)} {split} problems ("
+                + "; ".join(f"{n} x {m!r}" for m, n in reasons)
+                + "); see label_expert.max_iterations and the reach map (reports/reachability.json)"
+            )
 
     # ---- assemble the datasets (order: problems.json) ----
     grids: dict[str, np.ndarray] = {}

@@ -41,8 +41,13 @@ def run(cfg: dict, repo: Path) -> None:
     t0 = time.perf_counter()
     reach = compute_reach_map(robot, settings, workers=int(cfg.get("workers", 2)))
     elapsed = time.perf_counter() - t0
-    reach.save(data_dir / "reach_map.npz")
     st = reach.stats
+    if st["n_reachable"] == 0:  # the planners' sampling domain would be empty: every later stage would fail
+        raise ConfigError(
+            f"reachability: none of the {st['n_candidates']} candidate voxels is reachable with "
+            f"reachability.resolution {settings.resolution} m and reachability.max_iter {settings.max_iter}"
+        )
+    reach.save(data_dir / "reach_map.npz")
     report = {
         "robot": robot.name,
         "resolution": settings.resolution,

@@ -28,7 +28,7 @@ from typing import Any, Iterable, Iterator, Mapping
 import numpy as np
 
 from brrt.atomic import atomic_directory, atomic_write_json
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, ConfigError
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
 from brrt.settings import (
@@ -63,10 +63,21 @@ class SynthSettings:
         ``preprocess``, ``grid`` and ``octree`` (``params.yaml``'s layout); unknown keys inside a section raise."""
         from brrt.config import from_mapping
 
+        seed = cfg["seed"]
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"config key 'seed' must be an integer >= 0, got {seed!r}")
+        scene = from_mapping(SceneSettings, cfg["scene"], "scene")
+        if not scene.families:
+            raise ConfigError("config key 'scene.families' is empty: there would be no held-out problems to evaluate")
+        for key in ("train_seed", "eval_seed"):
+            if getattr(scene, key) < 0:
+                raise ConfigError(f"config key 'scene.{key}' must be >= 0, got {getattr(scene, key)}")
+        if scene.n_train > 0 and not scene.train_families:
+            raise ConfigError(f"config key 'scene.train_families' is empty, with scene.n_train {scene.n_train}")
         return cls(
-            seed=int(cfg["seed"]),
+            seed=seed,
             robot=from_mapping(RobotSettings, cfg["robot"], "robot"),
-            scene=from_mapping(SceneSettings, cfg["scene"], "scene"),
+            scene=scene,
             sensor=from_mapping(SensorSettings, cfg["sensor"], "sensor"),
             preprocess=from_mapping(PreprocessSettings, cfg["preprocess"], "preprocess"),
             grid=from_mapping(GridSettings, cfg["grid"], "grid"),
@@ -224,10 +235,10 @@ def run_job(settings: SynthSettings, job: SceneJob, out_root: Path) -> dict[str,
         problems = [dataclasses.replace(p, id=f"{job.scene_id}-{k:03d}") for k, p in enumerate(problems)]
         break
     else:
-        raise RuntimeError(
+        raise BrrtInputError(  # the settings ask for what the family cannot give: one line, not a worker's traceback
             f"{job.scene_id}: no scene of family {job.family!r} in {MAX_SCENE_ATTEMPTS} attempts gave "
             f"{job.n_problems} non-trivial problems and a usable view (rejected: {rejected}; "
-            f"scene.max_tries={settings.scene.max_tries})"
+            f"scene.max_tries={settings.scene.max_tries}, scene.min_distance={settings.scene.min_distance})"
         )
     scene_dir = out_root / "scenes" / job.scene_id
     scene_dir.mkdir(parents=True, exist_ok=True)

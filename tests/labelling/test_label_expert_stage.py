@@ -171,6 +171,30 @@ def test_the_cache_key_changes_with_the_numerics_switches(monkeypatch):
     assert label_expert.settings_key(s2, TOOL_R, "reach_map:abc") == portable
 
 
+def test_a_split_the_expert_solves_none_of_is_an_error_naming_why(synth):
+    """With one iteration no problem is solved: the stage stops there, not finetune on an empty dataset."""
+    with pytest.raises(BrrtInputError, match=r"the expert solved none of the 4 train problems \(4 x "):
+        label_expert.run(_cfg(synth, max_iterations=1), synth)
+    assert not (synth / "data" / "labels").exists()
+
+
+def test_a_reach_map_of_another_robot_is_refused(synth, ur5):
+    import dataclasses
+
+    from brrt.reachability import ReachSettings, compute_reach_map
+
+    reach = compute_reach_map(ur5, ReachSettings(resolution=0.2, seed=3), progress=False)
+    dataclasses.replace(reach, robot="abb_irb1410").save(synth / "data" / "reachability" / "reach_map.npz")
+    with pytest.raises(BrrtInputError, match="robot 'abb_irb1410', but the scenes of .* are robot 'ur5'"):
+        label_expert.run(_cfg(synth, domain="reach_map"), synth)
+
+
+def test_a_negative_seed_names_its_key():
+    le = yaml.safe_load((REPO / "conf" / "label_expert" / "default.yaml").read_text())
+    with pytest.raises(ConfigError, match="label_expert.seed' must be >= 0"):
+        from_mapping(label_expert.LabelExpertSettings, {**le, "seed": -1}, "label_expert")
+
+
 def test_missing_reach_map_and_mismatched_tool_radius_are_clear_errors(synth):
     with pytest.raises(BrrtInputError, match="reach map missing; run the reachability stage"):
         label_expert.run(_cfg(synth, domain="reach_map"), synth)

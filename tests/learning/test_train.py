@@ -91,6 +91,19 @@ def test_regressor_runs_all_epochs_while_it_keeps_improving():
     assert all(b < a for a, b in zip(hist["val_loss"], hist["val_loss"][1:]))
 
 
+def test_a_diverging_fit_stops_at_its_first_non_finite_loss():
+    from brrt.learning.train import check_finite_loss
+
+    check_finite_loss(0.5, 3, 1e-3)  # finite: nothing happens
+    for loss in (float("nan"), float("inf")):
+        with pytest.raises(BrrtInputError, match=r"diverged: training loss (nan|inf) at epoch 7 with learning rate 1e"):
+            check_finite_loss(loss, 7, 1e9)
+    ds = _linear_data()
+    # Adam moves each weight by about lr a step: at 1e30 the float32 squared error overflows in the first epoch
+    with pytest.raises(BrrtInputError, match="the fit diverged: training loss (nan|inf) at epoch 1 "):
+        train_regressor(nn.Linear(4, 2), ds, ds, epochs=50, lr=1e30, progress=False)
+
+
 def test_confusion_matrix_counts():
     cm = confusion_matrix([0, 0, 1, 2, 2], [0, 1, 1, 2, 0], 3)
     assert cm.tolist() == [[1, 1, 0], [0, 1, 0], [1, 0, 1]]

@@ -213,6 +213,11 @@ def test_selection_and_settings():
         ExportSettings(rate_hz=25.0)
     with pytest.raises(ConfigError, match="unknown planner 'b_rrt'"):
         ExportSettings(planners=("b_rrt",))
+    with pytest.raises(ConfigError, match="'export_logs.planners' is empty"):
+        ExportSettings(planners=())
+    for key in ("seed", "seed_index"):
+        with pytest.raises(ConfigError, match=f"'export_logs.{key}' must be >= 0"):
+            ExportSettings(**{key: -1})
 
 
 def test_execute_without_a_joint_path_and_below_50_hz(ur5):

@@ -102,3 +102,25 @@ def test_settings_come_from_every_section_and_reject_unknown_keys(tiny_cfg):
     bad["sensor"]["widht"] = 1
     with pytest.raises(ConfigError, match="sensor.widht"):
         SynthSettings.from_config(bad)
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("seed", -1, "config key 'seed' must be an integer >= 0"),
+    ("scene.eval_seed", -2, "config key 'scene.eval_seed' must be >= 0"),
+    ("scene.families", [], "config key 'scene.families' is empty"),
+    ("scene.train_families", [], "config key 'scene.train_families' is empty"),
+])
+def test_settings_that_would_crash_later_or_give_nothing_are_refused(tiny_cfg, key, value, needle):
+    """A negative seed crashed in NumPy inside a worker, no train families in a division by zero, and no families
+    gave a dataset without held-out problems that only `evaluate` noticed."""
+    from brrt.config import ConfigError
+    from brrt.synthesis import SynthSettings
+
+    cfg = json.loads(json.dumps(tiny_cfg))
+    *path, last = key.split(".")
+    node = cfg
+    for k in path:
+        node = node[k]
+    node[last] = value
+    with pytest.raises(ConfigError, match=needle):
+        SynthSettings.from_config(cfg)

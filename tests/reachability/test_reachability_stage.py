@@ -43,6 +43,13 @@ def test_stage_writes_its_outputs(tiny_cfg, tmp_path):
     assert (data / "reachability" / "reach_map.npz").read_bytes() == first
 
 
+def test_an_empty_reach_map_is_an_error_not_an_output(tiny_cfg, tmp_path):
+    """One IK iteration reaches no voxel: every later stage would fail on an empty sampling domain."""
+    with pytest.raises(ConfigError, match=r"none of the \d+ candidate voxels is reachable .*reachability.max_iter 1"):
+        run(_cfg(tiny_cfg, max_iter=1), tmp_path)
+    assert not (tmp_path / tiny_cfg["paths"]["data"] / "reachability" / "reach_map.npz").exists()
+
+
 def test_stage_rejects_unknown_keys(tiny_cfg):
     cfg = _cfg(tiny_cfg)
     cfg["reachability"]["voxel"] = 0.1

@@ -54,7 +54,7 @@ from torch.utils.data import TensorDataset
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.labelling.dataset import LabelDataset, LabelFrame
 from brrt.learning.metrics import baseline_errors, matched_error
-from brrt.learning.train import deterministic, resolve_device
+from brrt.learning.train import check_finite_loss, deterministic, resolve_device
 from brrt.learning.heatmap import BottleneckModel, HeatmapNet, HeatmapNetConfig
 from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNet, VoxNetConfig
 from brrt.progress import progress_bar
@@ -127,6 +127,8 @@ class FinetuneSettings:
     geodesic_tau: float = 0.12
 
     def __post_init__(self) -> None:
+        if self.seed < 0:
+            raise ConfigError(f"config key 'finetune.seed' must be >= 0, got {self.seed}")
         if self.frame not in ("world", "problem"):
             raise ConfigError(f"config key 'finetune.frame': 'world' or 'problem', got {self.frame!r}")
         if self.head not in HEADS:
@@ -434,6 +436,7 @@ def fit(
                 loss.backward()
                 opt.step()
                 total += float(loss.item()) * len(b)
+            check_finite_loss(total / n, epoch, lr)
             val_loss = _mse(runner, va)
             test_loss = _mse(runner, te) if te is not None else float("nan")
             for k, v in zip(keys, (epoch, total / n, val_loss, test_loss, time.perf_counter() - t0)):

@@ -71,6 +71,8 @@ class PretrainSettings:
                 raise ConfigError(f"config key 'pretrain.{name}' must be at least 1, got {getattr(self, name)}")
         if not self.lr > 0:
             raise ConfigError(f"config key 'pretrain.lr' must be positive, got {self.lr}")
+        if self.seed < 0:
+            raise ConfigError(f"config key 'pretrain.seed' must be >= 0, got {self.seed}")
         if self.weight_decay < 0:
             raise ConfigError(f"config key 'pretrain.weight_decay' must be >= 0, got {self.weight_decay}")
         if self.classes is not None and len(self.classes) < 2:
@@ -169,6 +171,14 @@ def _check_common(epochs: int, batch_size: int, lr: float) -> None:
         raise BrrtInputError(f"lr: must be a positive number, got {lr}")
 
 
+def check_finite_loss(loss: float, epoch: int, lr: float) -> None:
+    """Stop a fit whose training loss is no longer finite: it has diverged, and every later epoch would only spend
+    time before a NaN checkpoint or a failure far from its cause."""
+    if not math.isfinite(loss):
+        raise BrrtInputError(f"the fit diverged: training loss {loss} at epoch {epoch} with learning rate {lr:g} "
+                             "(lower the stage's lr)")  # fmt: skip
+
+
 def _bar(total: int, desc: str, progress: bool | None):
     # progress None: a tqdm bar on a TTY, plain log lines otherwise (brrt.progress)
     return progress_bar(total, desc, "batch", progress, leave=False)
@@ -243,6 +253,7 @@ def train_classifier(
                     correct += int((logits.argmax(1) == y).sum())
                     n += int(y.numel())
                     bar.update(1)
+            check_finite_loss(total_loss / n, epoch, lr)
             test_loss, test_acc = float("nan"), float("nan")
             if test_ds is not None:
                 test_loss, test_acc, _ = _evaluate_classifier(model, test_ds, max(batch_size, 128), dev)
@@ -373,6 +384,7 @@ def train_regressor(
                     total += loss.item() * int(y.shape[0])
                     n += int(y.shape[0])
                     bar.update(1)
+            check_finite_loss(total / n, epoch, lr)
             val_loss = _evaluate_mse(model, val_ds, max(batch_size, 128), dev)
             dt = time.perf_counter() - t0
             for key, val in zip(("epoch", "train_loss", "val_loss", "epoch_time_s"), (epoch, total / n, val_loss, dt)):

@@ -127,6 +127,11 @@ class ExportSettings:
                                   f"(known: {', '.join(PLANNER_VARIANTS)})")  # fmt: skip
         if not self.runs and self.per_family < 1:
             raise ConfigError("config key 'export_logs.per_family' must be >= 1 when export_logs.runs is empty")
+        if not self.runs and not self.planners:
+            raise ConfigError("config key 'export_logs.planners' is empty (and export_logs.runs too): nothing to log")
+        for key in ("seed", "seed_index"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"config key 'export_logs.{key}' must be >= 0, got {getattr(self, key)}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz >= MIN_RATE_HZ):
             raise ConfigError(f"config key 'export_logs.rate_hz' must be >= {MIN_RATE_HZ:g}, got {self.rate_hz}")
         if not 0.0 < self.velocity_scale <= 1.0:
