@@ -30,11 +30,11 @@ def ensure() -> None:
 def one_line_errors() -> Iterator[None]:
     """A study's bad input or missing data (its ``data/`` not built) as one line on stderr and exit code 2, as the
     CLI and the stages report them, instead of a traceback."""
-    from brrt.errors import BrrtInputError, ConfigError
+    from brrt.errors import BrrtInputError  # ConfigError is one too
 
     try:
         yield
-    except (BrrtInputError, ConfigError) as exc:
+    except BrrtInputError as exc:
         print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
     except FileNotFoundError as exc:

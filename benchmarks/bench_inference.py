@@ -48,7 +48,7 @@ def _predictor(model: Path | None, head: str = "dense"):
     from brrt.learning.predict import Predictor, load_predictor
     from brrt.learning.voxnet import BottleneckNet
 
-    if model is not None and model.is_file():
+    if model is not None:  # main() has checked that it exists
         return load_predictor(model), str(model)
     torch.manual_seed(0)
     spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))

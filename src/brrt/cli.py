@@ -377,8 +377,6 @@ def cmd_predict(args: argparse.Namespace) -> int:
     metres (base frame)."""
     import time
 
-    import numpy as np
-
     from brrt.atomic import atomic_write_json
 
     start = parse_point(args.start, "--start")
@@ -395,15 +393,20 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from brrt.geometry.scene_io import load_scene
     from brrt.learning.predict import load_predictor, sense_grid
 
+    def inside_grid(spec) -> None:  # the network knows the scene inside its grid only
+        for what, p in (("--start", start), ("--goal", goal)):
+            if not spec.contains([p])[0]:
+                box = " - ".join("[" + ", ".join(f"{v:.2f}" for v in c) + "]" for c in (spec.lo, spec.hi))
+                raise BrrtInputError(f"{what} {list(p)} is outside the network's grid {box} m")
+
     predictor = load_predictor(model_path)
+    if predictor.spec is not None:  # before sensing, which takes seconds
+        inside_grid(predictor.spec)
     scene = load_scene(scene_path)
     grid, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
     predictor.check_spec(spec)
-    for what, p in (("--start", start), ("--goal", goal)):  # the network knows the scene inside its grid only
-        if not spec.contains([p])[0]:
-            lo, hi = spec.origin, spec.origin + spec.voxel_size * np.asarray(spec.shape)
-            raise BrrtInputError(f"{what} {list(p)} is outside the network's grid [{', '.join(f'{v:.2f}' for v in lo)}]"
-                                 f" - [{', '.join(f'{v:.2f}' for v in hi)}] m")  # fmt: skip
+    if predictor.spec is None:  # a checkpoint that does not record its grid: the sensed one's
+        inside_grid(spec)
     t0 = time.perf_counter()
     points = predictor.predict(grid, start, goal)
     dt = time.perf_counter() - t0
