@@ -9,8 +9,10 @@ This times both, on the sensed grids of the evaluation problems (``data/labels/e
 label_expert``) or, without them, on ``--problems`` grids of random boxes, once with
 ``brrt.learning._geodesiccore`` (Dijkstra on the implicit grid, in C) and once with scipy's dijkstra on
 ``voxel_graph``'s graph, each ``--repeats`` times on one thread; the medians are reported. The two kernels' fields
-are compared too (``max_abs_diff``: they should agree to rounding). A new query in a new scene costs
-``scene_ms + problem_ms``. Writes ``--out`` (JSON); nothing is asserted.
+are compared too (``max_abs_diff``: they should agree to rounding). A new query in a new scene costs its scene
+part plus its problem part: ``query_ms`` is the median over the queries of that total (each query's own two parts
+summed), ``scene_ms`` and ``problem_ms`` the medians of the two parts on their own (their sum need not be
+``query_ms``). Writes ``--out`` (JSON, with the ``command`` that made it); nothing is asserted.
 """
 
 from __future__ import annotations
@@ -55,7 +57,8 @@ def _eval_problems(data: Path, n: int) -> tuple[list[tuple[np.ndarray, np.ndarra
 
 def time_kernel(problems: list, origin: np.ndarray, voxel: float, tool_radius: float, native: bool,
                 repeats: int) -> tuple[dict, list[np.ndarray]]:  # fmt: skip
-    """Median ms per scene (a new grid each problem) and per problem (the grid's graph cached), and the fields."""
+    """Median ms per scene (a new grid each problem), per problem (the grid's graph cached) and per query (the
+    two parts of the same query summed, then the median), and the fields."""
     from brrt.learning.geodesic import GeodesicFields
 
     scene, problem, fields = [], [], []
@@ -70,7 +73,7 @@ def time_kernel(problems: list, origin: np.ndarray, voxel: float, tool_radius: f
                 fields.append(f)
             gf.forget()  # the next problem's grid is new even where two problems share a scene
     return {"scene_ms": statistics.median(scene), "problem_ms": statistics.median(problem),
-            "query_ms": statistics.median(scene) + statistics.median(problem)}, fields  # fmt: skip
+            "query_ms": statistics.median([a + b for a, b in zip(scene, problem)])}, fields  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,9 +116,13 @@ def main(argv: list[str] | None = None) -> int:
             ref = fields
         else:
             runs[name]["max_abs_diff"] = float(max(np.abs(x - y).max() for x, y in zip(ref, fields)))
-        print(f"{name}: {runs[name]['scene_ms']:.1f} ms per scene + {runs[name]['problem_ms']:.1f} ms per problem",
+        print(f"{name}: {runs[name]['scene_ms']:.1f} ms per scene, {runs[name]['problem_ms']:.1f} ms per problem "
+              f"(medians), {runs[name]['query_ms']:.1f} ms a query (the median of each query's sum)",
               flush=True)  # fmt: skip
-    out = {"problems": len(problems), "source": source, "repeats": a.repeats, "tool_radius": a.tool_radius,
+    argv_s = " ".join(sys.argv[1:] if argv is None else argv)
+    out = {"command": f".venv/bin/python benchmarks/bench_geodesic.py {argv_s}".strip(),
+           "query_ms_is": "the median over the queries of scene + problem ms (each query's own two parts)",
+           "problems": len(problems), "source": source, "repeats": a.repeats, "tool_radius": a.tool_radius,
            "threads": 1, "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
            "date": time.strftime("%Y-%m-%d"), "runs": runs}  # fmt: skip
     if "native" in runs:

@@ -30,6 +30,26 @@ subprocess (this script with ``--worker``); our planner runs in this process. Th
 (even seeds OMPL first, odd seeds ours first) so machine-load drifts hit both alike; the load average is
 recorded. Times are wall time of the search only (``time.perf_counter``), with a fresh ``SceneChecker`` of the
 same scene behind every run (its construction is not timed for anyone). Results are reported, never asserted.
+
+Warm-up: before its timed runs each OMPL worker solves the first problem once with every OMPL planner, untimed,
+with a ``--warm-up`` second limit (default 0.1 s; 0: none), and discards the result (the report's
+``meta.warm_up`` lists these solves; they are not among the runs), so that no one-time cost of the process (the
+first solve's lazy set-up, first allocations, the Python validators' first calls) lands in a timed run. Ours
+gets none: it runs in this one process, where only its very first solve (seed 0's first problem) is cold, and
+a one-time cost there would count against ours, not OMPL.
+OMPL's RNG is seeded first, as before (``set_seed_once(seed + 1)``, before any use of it), and the warm-up
+solves draw from it: every OMPL ``RNG`` object (planner, state sampler, nearest-neighbour structure) takes its
+seed from the process's seed generator when it is made, so the timed runs get the seeds that come after the
+warm-up's. Their stream is therefore another one than without a warm-up (``--warm-up 0``, the stream of the
+reports before 2026-12-24): the same seed still gives the same OMPL trees run after run (the warm-up makes a
+fixed number of RNG objects, whether or not it solves; runs that reach the time limit apart), but not the trees
+of ``--warm-up 0``. No OMPL planner
+plans without an RNG, and seeding again after the warm-up, which would give back the old stream, is what OMPL
+reports as an error (a seed after the first use), so neither is done. Measured on this benchmark's problems
+(2026-12-24, 2-core AMD EPYC; the same three first solves cold and then warm in one process, the second time on
+the same stream, so with the same trees; 10-20 seeds): the first solve's one-time cost is a median 0.0-0.3 ms,
+within the run-to-run noise. What the warm-up changed in the report is the stream (other OMPL trees), not the time
+per tree.
 """
 
 from __future__ import annotations
@@ -83,6 +103,7 @@ OURS = ("brrt_RRTstar", "brrt_bRRTstar", "brrt_bRRTstar_code")
 BRRT_SETTINGS = {"brrt_bRRTstar": {"p_goal": 0.2, "p_bottleneck": 0.4},
                  "brrt_bRRTstar_code": {"p_goal": 0.3, "p_bottleneck": 0.5}}
 N_BOOT = 2000
+WARM_UP_S = 0.1  # default --warm-up: the limit of each OMPL worker's untimed solves of the first problem
 
 
 # ---------------------------------------------------------------------------------------------------- scenes
@@ -175,13 +196,23 @@ def run_ours(case: dict[str, Any], planner: str, seed: int, time_limit: float) -
     }
 
 
-def worker(seed: int, time_limit: float, cases_file: str) -> None:
-    """One process, one OMPL seed: every problem and OMPL planner, JSON lines on stdout."""
+def worker(seed: int, time_limit: float, cases_file: str, warm_up_s: float = WARM_UP_S) -> None:
+    """One process, one OMPL seed: every problem and OMPL planner, JSON lines on stdout. First, where
+    ``warm_up_s`` > 0, one untimed solve of the first problem with each OMPL planner (limit ``warm_up_s``),
+    each printed as a ``{"warm_up": {...}}`` line, never as a run."""
     from brrt.evaluation.ompl_baseline import OmplSettings, ompl_solve, set_seed_once
 
-    set_seed_once(seed + 1)  # OMPL rejects seed 0
+    set_seed_once(seed + 1)  # OMPL rejects seed 0; before any use of the RNG, the warm-up's included
     with open(cases_file, "rb") as fh:
         cases = pickle.load(fh)
+    if warm_up_s > 0:  # its RNG objects take the seed generator's first seeds (the module docstring)
+        name, case = next(iter(cases.items()))
+        for pname, kw in OMPL_CONFIGS.items():
+            checker = SceneChecker(case["scene"], case["tool_radius"])
+            st = OmplSettings(range=STEP, goal_bias=GOAL_BIAS, time_limit_s=warm_up_s, **kw)
+            r = ompl_solve(_problem(case), checker, st)
+            print(json.dumps({"warm_up": {"case": name, "planner": pname, "seed": seed, "solved": r.solved,
+                                          "time_s": r.planning_time_s, "tree_size": r.tree_size}}), flush=True)
     for name, case in cases.items():
         problem = _problem(case)
         for pname, kw in OMPL_CONFIGS.items():
@@ -283,7 +314,13 @@ def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], 
         "OMPL and ours alternate seed by seed, so load hits both).",
         "",
         f"{S} seeds per planner and problem, step {STEP} m, goal bias {GOAL_BIAS}, time limit "
-        f"{meta['time_limit_s']} s, a fresh `SceneChecker` of the scene behind every run. Planners: ours "
+        f"{meta['time_limit_s']} s, a fresh `SceneChecker` of the scene behind every run. "
+        + (f"Each OMPL process first solves the first problem once with every OMPL planner, untimed and "
+           f"discarded (limit {meta['warm_up']['time_limit_s']} s; {meta['warm_up']['solved']} of "
+           f"{len(meta['warm_up']['runs'])} solved), so no one-time cost lands in a timed run; it draws OMPL's "
+           "seeded stream, so the timed runs' is not the one without it. "
+           if meta["warm_up"]["time_limit_s"] > 0 else "No warm-up solve before the OMPL runs. ")
+        + "Planners: ours "
         "(`brrt_RRTstar`: goal-biased RRT*, k = 3; `brrt_bRRTstar`: b-RRT* with oracle bottlenecks, the "
         "paper's Algorithm 2 settings p_goal 0.2 / p_bottleneck 0.4; `brrt_bRRTstar_code`: the same with its "
         "code's 0.3 / 0.5), OMPL's "
@@ -365,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=None, help="scenes per family (default 3; --quick: 1)")
     ap.add_argument("--problems", type=int, default=None, help="problems per scene (default 2; --quick: 1)")
     ap.add_argument("--quick", action="store_true", help="a small run (smoke test of the whole benchmark)")
+    ap.add_argument("--warm-up", type=float, default=WARM_UP_S,
+                    help=f"seconds: each OMPL worker's untimed solve of the first problem with each OMPL planner, "
+                         f"before its timed runs (default {WARM_UP_S}; 0: none, the OMPL stream of the reports "
+                         "before 2026-12-24)")
     ap.add_argument("--out", type=Path, default=None,
                     help="folder for bench_planners.{json,md,log} (default reports/, where the committed ones are "
                          "replaced; --quick: data/benchmarks/bench_planners_quick/, so a smoke test leaves them)")
@@ -382,10 +423,12 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{flag} must be at least 1, got {value}")
     if not (time_limit > 0 and np.isfinite(time_limit)):
         ap.error(f"--time-limit must be a positive number of seconds, got {time_limit}")
+    if not (args.warm_up >= 0 and np.isfinite(args.warm_up)):
+        ap.error(f"--warm-up must be 0 or a positive number of seconds, got {args.warm_up}")
     if args.out is None:
         args.out = ROOT / ("data/benchmarks/bench_planners_quick" if q else "reports")
     if args.worker:
-        worker(args.seed, time_limit, args.cases_file)
+        worker(args.seed, time_limit, args.cases_file, args.warm_up)
         return 0
     from brrt.evaluation.ompl_baseline import write_benchmark_log
 
@@ -394,6 +437,7 @@ def main(argv: list[str] | None = None) -> int:
     ompl_configs = dict(OMPL_CONFIGS)
     planners = [*OURS, *ompl_configs]
     runs: dict[str, dict[str, list[dict[str, Any]]]] = {s: {p: [] for p in planners} for s in cases}
+    warm_ups: list[dict[str, Any]] = []
     loads = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
         cases_file = str(Path(tmp) / "cases.pkl")
@@ -402,7 +446,7 @@ def main(argv: list[str] | None = None) -> int:
 
         def run_ompl(seed: int) -> None:
             cmd = [sys.executable, __file__, "--worker", "--seed", str(seed), "--time-limit", str(time_limit),
-                   "--cases-file", cases_file]
+                   "--cases-file", cases_file, "--warm-up", repr(args.warm_up)]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:  # the worker's own error, not only CalledProcessError's command line
                 sys.stderr.write(res.stderr)
@@ -411,6 +455,9 @@ def main(argv: list[str] | None = None) -> int:
             for line in out.splitlines():
                 if line.startswith("{"):
                     row = json.loads(line)
+                    if "warm_up" in row:  # untimed, discarded: only listed in the report's meta
+                        warm_ups.append(row["warm_up"])
+                        continue
                     runs[row.pop("case")][row.pop("planner")].append(row)
 
         def run_mine(seed: int) -> None:
@@ -441,6 +488,16 @@ def main(argv: list[str] | None = None) -> int:
         "date": datetime.now().isoformat(timespec="seconds"), "total_time_s": total,
         "load": {"start": loads[0], "end": loads[-1], "min": min(loads), "max": max(loads), "samples": loads},
         "planners": planners, "ompl_configs": ompl_configs,
+        "warm_up": {
+            "time_limit_s": args.warm_up, "case": next(iter(cases)) if args.warm_up > 0 else None,
+            "planners": list(ompl_configs) if args.warm_up > 0 else [],
+            "what": "each OMPL worker's untimed solve of the first problem with each OMPL planner before its timed "
+                    "runs, the result discarded (not among the runs); 0: none" if args.warm_up > 0 else "none",
+            "rng": "OMPL seeded first (seed + 1) as before; the warm-up's RNG objects take the seed generator's "
+                   "first seeds, so the timed runs' OMPL stream is not --warm-up 0's (deterministic per seed)"
+                   if args.warm_up > 0 else "OMPL seeded first (seed + 1); the timed runs take its first seeds",
+            "solved": sum(bool(w["solved"]) for w in warm_ups), "runs": warm_ups,
+        },
     }
     args.out.mkdir(parents=True, exist_ok=True)
     case_info = {n: {k: (v if k != "scene" else v.name) for k, v in c.items()} for n, c in cases.items()}
@@ -453,7 +510,8 @@ def main(argv: list[str] | None = None) -> int:
         planners={f"{s}/{p}": r for s, per in runs.items() for p, r in per.items()},
         time_limit_s=time_limit,
         total_time_s=total,
-        setup=f"problems: {', '.join(cases)}; step {STEP} m; goal bias {GOAL_BIAS}; seeds 0..{seeds - 1}",
+        setup=f"problems: {', '.join(cases)}; step {STEP} m; goal bias {GOAL_BIAS}; seeds 0..{seeds - 1}; "
+              f"OMPL warm-up {args.warm_up} s (untimed, not among the runs)",
         settings={"range": STEP, "goal_bias": GOAL_BIAS},
     )
     print((args.out / "bench_planners.md").read_text())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 
@@ -20,6 +21,34 @@ def test_bench_times_both_kernels_and_compares_their_fields(benchmark_module, tm
     assert set(rep["runs"]) == {"native", "scipy"}
     assert rep["runs"]["scipy"]["max_abs_diff"] < 1e-6
     assert rep["speedup"] == pytest.approx(rep["runs"]["scipy"]["query_ms"] / rep["runs"]["native"]["query_ms"])
+    assert rep["command"] == (".venv/bin/python benchmarks/bench_geodesic.py --random --problems 2 --repeats 1 "
+                              f"--out {out}")
+
+
+def test_query_ms_is_the_median_of_each_querys_total_not_the_sum_of_the_medians(benchmark_module, monkeypatch):
+    bench = benchmark_module("bench_geodesic")
+    from brrt.learning import geodesic
+
+    parts = iter([(0.0, 10.0), (10.0, 0.0), (5.0, 6.0)])  # ms per query: scene part, problem part
+
+    class Timed:  # GeodesicFields' clocks, each query taking the next parts
+        def __init__(self, *args, **kwargs):
+            self.prepare_s = self.query_s = 0.0
+
+        def fields(self, grid, start, goal):
+            scene_ms, problem_ms = next(parts)
+            self.prepare_s += scene_ms / 1000
+            self.query_s += problem_ms / 1000
+            return np.zeros(1)
+
+        def forget(self):
+            pass
+
+    monkeypatch.setattr(geodesic, "GeodesicFields", Timed)
+    runs, fields = bench.time_kernel([(None, None, None)] * 3, np.zeros(3), 0.06, 0.05, True, 1)
+    assert len(fields) == 3
+    assert runs["scene_ms"] == pytest.approx(5.0) and runs["problem_ms"] == pytest.approx(6.0)
+    assert runs["query_ms"] == pytest.approx(10.0)  # the totals 10, 10, 11; the medians' sum would be 11
 
 
 def test_bench_refuses_bad_counts(benchmark_module):
