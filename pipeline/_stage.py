@@ -5,7 +5,9 @@
 * points Hydra at the repository's ``params.yaml`` (the composition of ``conf/``),
 * keeps Hydra from creating timestamped run folders in the repository (run dir ``.``, no ``.hydra/``
   output subdir, multirun sweeps under the system temp dir),
-* rejects an override of a key that does not exist with one line naming the key (exit 2),
+* rejects an override of a key that does not exist with one line naming the key (exit 2), and a config group
+  switch (``finetune=heatmap``), which only a composition of ``conf/`` can make, with one line saying how,
+* checks the top-level ``workers`` (an integer >= 1),
 * turns :class:`brrt.errors.BrrtInputError` into one line on stderr and exit code 2, no traceback,
 * holds NumPy, OpenBLAS and PyTorch to their AVX2 code paths on x86-64 (:mod:`brrt.numerics`), re-executing
   the stage once with them set, so a machine with AVX-512 gives the same outputs as one without (the same
@@ -39,18 +41,40 @@ def _known(params: dict, dotted: str) -> bool:
     return True
 
 
-def check_overrides(argv: list[str], params: dict) -> None:
-    """Raise BrrtInputError for ``key=value`` overrides whose key is not in ``params``."""
+def _group_switch(key: str, value: str, conf: Path) -> None:
+    """Raise BrrtInputError for ``group=option`` (a config group of ``conf/``): params.yaml is composed already."""
+    options = sorted(p.stem for p in (conf / key).glob("*.yaml"))
+    if value.split(",")[0] not in options:
+        raise BrrtInputError(f"'{key}={value}': '{key}' is a config group of conf/ (options: {', '.join(options)})")
+    raise BrrtInputError(
+        f"'{key}={value}' switches the config group '{key}', which a stage script cannot do: it reads params.yaml, "
+        f"composed already. Compose it with the switch (`python pipeline/compose_params.py {key}={value}`, then "
+        f"run the script; `make params` restores the default), or use `dvc exp run -S {key}={value}`"
+    )
+
+
+def check_overrides(argv: list[str], params: dict, conf: Path | None = None) -> None:
+    """Raise BrrtInputError for ``key=value`` overrides whose key is not in ``params``, and for config group
+    switches (``key`` a folder of ``conf``)."""
     for arg in argv:
         if arg.startswith("-") or "=" not in arg:
             continue
-        key = arg.split("=", 1)[0]
+        key, value = arg.split("=", 1)
         if key.startswith(("+", "~", "hydra.", "hydra/")):
             continue
+        if conf is not None and "." not in key and (conf / key).is_dir():
+            _group_switch(key, value, conf)
         if not _known(params, key):
             top = key.split(".")[0]
             where = sorted(params[top]) if isinstance(params.get(top), dict) and "." in key else sorted(params)
             raise BrrtInputError(f"unknown config key '{key}' (known here: {', '.join(map(str, where))})")
+
+
+def check_top_level(cfg: dict) -> None:
+    """The keys of params.yaml's top level that the stages read themselves (``seed`` is synth_scenes')."""
+    workers = cfg.get("workers", 2)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise BrrtInputError(f"config key 'workers' must be an integer >= 1, got {workers!r}")
 
 
 def fail(message: str) -> None:
@@ -69,7 +93,7 @@ def stage_main(run: Callable[[dict, Path], None], name: str) -> None:
         fail(f"{PARAMS}: missing; compose it with `make params`")
     params = yaml.safe_load(PARAMS.read_text()) or {}
     try:
-        check_overrides(sys.argv[1:], params)
+        check_overrides(sys.argv[1:], params, REPO / "conf")
     except BrrtInputError as exc:
         fail(str(exc))
     sweep_dir = Path(tempfile.gettempdir()) / "brrt-multirun" / name
@@ -84,7 +108,9 @@ def stage_main(run: Callable[[dict, Path], None], name: str) -> None:
     @hydra.main(config_path=str(REPO), config_name="params", version_base=None)
     def _app(cfg: Any) -> None:
         try:
-            run(OmegaConf.to_container(cfg, resolve=True), REPO)  # type: ignore[arg-type]
+            plain = OmegaConf.to_container(cfg, resolve=True)
+            check_top_level(plain)  # type: ignore[arg-type]
+            run(plain, REPO)  # type: ignore[arg-type]
         except BrrtInputError as exc:
             fail(str(exc))
 

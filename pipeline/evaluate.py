@@ -170,6 +170,9 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
     if "evaluate" not in cfg:
         raise ConfigError("config section 'evaluate' is missing (conf/config.yaml needs `- evaluate: default`)")
     s = from_mapping(EvaluateSettings, cfg["evaluate"], "evaluate")
+    for key in s.without_effect():
+        log.warning("evaluate.%s=%r has no effect with evaluate.planners=%s and evaluate.world=%s", key,
+                    getattr(s, key), list(s.planners), s.world)  # fmt: skip
     tool_radius = cfg["robot"]["tool_radius"]
     if isinstance(tool_radius, bool) or not isinstance(tool_radius, (int, float)) or not tool_radius > 0:
         raise ConfigError(f"config key 'robot.tool_radius' must be a positive number, got {tool_radius!r}")

@@ -25,10 +25,11 @@ import hashlib
 import json
 import logging
 import os
+import re
 import time
 from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, wait
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Iterator, Literal
 
@@ -84,11 +85,12 @@ class LabelExpertSettings:
             raise ConfigError(f"config key 'label_expert.runs_per_problem' must be >= 1, got {self.runs_per_problem}")
         if self.workers < 1:
             raise ConfigError(f"config key 'label_expert.workers' must be >= 1, got {self.workers}")
-        if self.seed < 0:
-            raise ConfigError(f"config key 'label_expert.seed' must be >= 0, got {self.seed}")
         try:
             self.expert()
-        except BrrtInputError as exc:
+        except BrrtInputError as exc:  # "ExpertSettings.p_goal: ..." names the library's field: name the key
+            m = re.match(r"\w+\.(\w+): (.*)", str(exc), re.S)
+            if m and m.group(1) in {f.name for f in fields(self)}:
+                raise ConfigError(f"config key 'label_expert.{m.group(1)}': {m.group(2)}") from exc
             raise ConfigError(f"config section 'label_expert': {exc}") from exc
 
     def expert(self) -> ExpertSettings:

@@ -139,7 +139,15 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     assert r["bottlenecks_moved_m"] == [0.0, 0.0, 0.0]  # --project-radius 0 by default: the points as given
     # the hole's centre is free; the other two lie within the tool radius of the wall at the hole's edge
     assert r["bottlenecks_blocked"] == [False, True, True]
+    assert r["bottlenecks_outside_domain"] == [False, False, False] and "warning" not in err
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
+
+    out = tmp_path / "far.json"  # a point 3 m up, above any workspace: planned with, and said
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+                     "--bottlenecks", "0.45,0,0.4;0.45,0,3", "--out", str(out))  # fmt: skip
+    assert rc == 0, err
+    assert json.loads(out.read_text())["bottlenecks_outside_domain"] == [False, True]
+    assert "warning: bottleneck 2 [0.45, 0.0, 3.0] is outside the sampling domain" in err
 
     out = tmp_path / "p.json"
     rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",

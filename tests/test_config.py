@@ -54,6 +54,33 @@ def test_committed_params_equal_the_composition_of_conf(tmp_path):
     assert committed == fresh, "params.yaml is stale: run `make params`"
 
 
+def test_a_negative_seed_names_its_key_in_every_section():
+    checked = set()
+    for key, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            if f.type in (int, "int") and (f.name == "seed" or f.name.endswith("_seed")):
+                with pytest.raises(ConfigError, match=rf"config key '{key}\.{f.name}' must be >= 0, got -1"):
+                    from_mapping(cls, {f.name: -1}, key)
+                checked.add(f"{key}.{f.name}")
+    assert checked == {"reachability.seed", "evaluate.seed", "label_expert.seed", "pretrain.seed", "finetune.seed",
+                       "scene.train_seed", "scene.eval_seed", "export_logs.seed"}  # fmt: skip
+
+
+@pytest.mark.parametrize("script, arg, says", [
+    ("reachability", "reachability.seed=-1", "config key 'reachability.seed' must be >= 0, got -1"),
+    ("synth_scenes", "workers=0", "config key 'workers' must be an integer >= 1, got 0"),
+    ("finetune", "finetune=heatmap", "python pipeline/compose_params.py finetune=heatmap"),
+    ("finetune", "finetune=nosuch", "'finetune' is a config group of conf/ (options: default, geodesic, heatmap)"),
+])
+def test_stage_refuses_with_one_line(tmp_path, script, arg, says):
+    res = _stage(arg, f"paths.data={tmp_path}/d", f"paths.reports={tmp_path}/r", script=script)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), res.stderr
+    assert says in res.stderr
+    assert not (tmp_path / "d").exists()
+
+
 @pytest.mark.parametrize("robot", ["ur5", "abb_irb1410"])
 @pytest.mark.parametrize("profile", ["tiny", "default", "paper"])
 def test_every_config_group_instantiates(tmp_path, robot, profile):
@@ -99,6 +126,13 @@ def test_mistyped_value_names_the_key():
         from_mapping(GridSettings, {"center": [0, 0]}, "grid")
 
 
+def test_checks_made_in_the_library_name_the_config_key():
+    with pytest.raises(ConfigError, match=r"config key 'scene\.min_distance' must be a number >= 0, got -1"):
+        from_mapping(SceneSettings, {"min_distance": -1}, "scene")
+    with pytest.raises(ConfigError, match=r"config key 'pretrain\.classes' names a class twice"):
+        from_mapping(PretrainSettings, {"classes": ["box", "box", "pole"]}, "pretrain")
+
+
 def test_dvc_yaml_declares_every_setting_the_stage_reads():
     stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     for key, cls in SECTIONS.items():
@@ -110,9 +144,9 @@ def test_dvc_yaml_declares_every_setting_the_stage_reads():
             assert f"{key}.{f.name}" in declared, f"dvc.yaml {name} does not declare {key}.{f.name}"
 
 
-def _stage(*args: str) -> subprocess.CompletedProcess:
+def _stage(*args: str, script: str = "synth_scenes") -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, str(REPO / "pipeline" / "synth_scenes.py"), *args],
+        [sys.executable, str(REPO / "pipeline" / f"{script}.py"), *args],
         cwd=REPO, capture_output=True, text=True, timeout=120,
     )
 

@@ -1,5 +1,8 @@
 """Typed settings from plain mappings: unknown or mistyped keys are errors that name the key.
 
+A seed (an integer field named ``seed`` or ``*_seed``) must be >= 0: NumPy's seeding refuses negative ones, and
+it is better said here, naming the key, than by a traceback inside a stage.
+
 The library never sees Hydra or OmegaConf objects: stage scripts turn their config section into a plain dict
 (``OmegaConf.to_container``) and call :func:`from_mapping` with the dataclass the library expects.
 """
@@ -82,6 +85,10 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     return value
 
 
+def _is_seed(name: str, tp: Any) -> bool:
+    return tp is int and (name == "seed" or name.endswith("_seed"))
+
+
 def from_mapping(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "") -> T:
     """Build the frozen dataclass ``cls`` from ``data``, rejecting unknown keys and wrong types.
 
@@ -102,6 +109,8 @@ def from_mapping(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "")
     for name, f in fields.items():
         if name in data:
             kwargs[name] = _coerce(data[name], hints[name], f"{dot}{name}")
+            if _is_seed(name, hints[name]) and kwargs[name] < 0:
+                raise ConfigError(f"config key '{dot}{name}' must be >= 0, got {kwargs[name]}")
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:  # type: ignore[misc]
             raise ConfigError(f"config key '{dot}{name}' is missing")
     try:

@@ -6,6 +6,7 @@ Defaults live here, in one place; ``conf/`` sets the values a profile uses. Buil
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal, Optional
 
@@ -147,6 +148,8 @@ class SceneSettings:
         for key in ("n_train", "n_eval_per_family", "problems_per_scene", "max_tries"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"config key 'scene.{key}' must be at least 1, got {getattr(self, key)}")
+        if not (math.isfinite(self.min_distance) and self.min_distance >= 0):
+            raise ConfigError(f"config key 'scene.min_distance' must be a number >= 0, got {self.min_distance}")
         if self.train_seed == self.eval_seed:
             raise ConfigError("config keys 'scene.train_seed' and 'scene.eval_seed' must differ")
 

@@ -225,6 +225,37 @@ def test_bad_settings_name_the_key(tmp_path):
         evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))
 
 
+def test_no_families_is_refused_by_its_key():
+    with pytest.raises(BrrtInputError, match="config key 'evaluate.families': empty"):
+        EvaluateSettings(families=())
+
+
+def test_settings_without_effect_are_named():
+    assert EvaluateSettings().without_effect() == []
+    assert EvaluateSettings(world="geometry", sensed_margin=0.0).without_effect() == []
+    ours = ("rrt_star", "ompl_rrt_connect")
+    s = EvaluateSettings(planners=ours, sigma=0.02, project_radius=0.1, p_goal=0.2, world="geometry",
+                         sensed_margin=0.01)  # fmt: skip
+    assert s.without_effect() == ["sigma", "project_radius", "sensed_margin"]
+    assert EvaluateSettings(planners=("rrt_star",), ompl_motion="discrete", n_random_bottlenecks=5).without_effect() \
+        == ["n_random_bottlenecks", "ompl_motion"]
+    assert EvaluateSettings(planners=("rrt_star", "b_rrt_star_oracle"), sigma=0.02).without_effect() == []
+
+
+def test_a_family_with_fewer_problems_than_asked_is_a_warning(tmp_path, caplog):
+    from brrt.evaluation.benchmark import load_eval_problems
+
+    make_eval_set(tmp_path / "data")
+    with caplog.at_level(logging.WARNING, logger="brrt.evaluation.benchmark"):
+        probs = load_eval_problems(tmp_path / "data" / "synth_scenes", [FAMILY], 5)
+    assert len(probs) == 2
+    assert f"2 held-out problems of family {FAMILY}, fewer than the 5 asked for" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="brrt.evaluation.benchmark"):
+        assert len(load_eval_problems(tmp_path / "data" / "synth_scenes", [FAMILY], 2)) == 2
+    assert caplog.text == ""
+
+
 def test_problems_invalid_under_the_safety_margin_are_counted_not_dropped(evaluated, tmp_path):
     tmp, _ = evaluated
     # 15 cm of margin: the starts and goals (19-21 cm from the wall) are free for the real sphere, not beyond it

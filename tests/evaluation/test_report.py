@@ -127,6 +127,22 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert eh_lim.endswith("| 33% (0.040 m) |") and "within 0.15 m first" in md and "planned as given" not in md
 
 
+def test_a_report_with_every_run_invalid_is_written_and_says_so(tmp_path):
+    rows = [{**r, "valid": False, "solved": False, "error": "start in collision"} for r in synthetic_rows(2, 1)]
+    summary = summarize(rows, PLANNERS, FAMILIES, n_boot=50, seed=0)
+    settings = {"world": "sensed", "domain": "reach_map", "n_seeds": 1, "time_limit_s": 1.0, "max_iterations": 10,
+                "step": 0.05, "rrt_p_goal": 0.1, "p_goal": 0.2, "p_bottleneck": 0.4, "sigma": 0.0, "n_bootstrap": 50}
+    meta = {"settings": settings,
+            "planners": list(PLANNERS), "n_runs": len(rows), "total_time_s": 1.0, "workers": 1}  # fmt: skip
+    fig = tmp_path / "fig"
+    doc = write_report(rows, summary, meta, json_path=tmp_path / "e.json", md_path=tmp_path / "e.md",
+                       figures_dir=fig)  # fmt: skip
+    assert len(doc["invalid"]) == len(rows)
+    assert all(g["n_problems_valid"] == 0 for g in doc["families"].values())
+    for name in ("tree_size.png", "planning_time.png"):
+        assert (fig / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_summary_line_gives_each_family_beside_the_paper():
     summary = summarize(synthetic_rows(), PLANNERS, FAMILIES, n_boot=50, seed=0)
     line = summary_line(summary)

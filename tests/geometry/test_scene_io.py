@@ -597,6 +597,16 @@ def test_a_truncated_binary_pcd_is_refused(tmp_path):
         read_point_cloud(path)
 
 
+@pytest.mark.parametrize("suffix", [".ply", ".pcd"])
+def test_a_binary_cloud_is_checked_from_its_header_and_size_alone(tmp_path, monkeypatch, suffix):
+    points = np.random.default_rng(0).uniform(-1, 1, (5000, 3))
+    path = tmp_path / f"c{suffix}"
+    write_point_cloud(path, points)
+    monkeypatch.setattr(Path, "read_bytes", lambda self: pytest.fail(f"{self} read whole"))
+    got, _ = read_point_cloud(path)  # open3d reads the body once; our checks read the header
+    assert np.allclose(got, points, atol=1e-6)
+
+
 def _ply_header(n: int) -> bytes:
     return (
         "ply\nformat binary_little_endian 1.0\n"

@@ -189,6 +189,18 @@ def test_a_reach_map_of_another_robot_is_refused(synth, ur5):
         label_expert.run(_cfg(synth, domain="reach_map"), synth)
 
 
+@pytest.mark.parametrize("key, value, says", [
+    ("p_goal", 2.0, "config key 'label_expert.p_goal': must be in [0, 1], got 2.0"),
+    ("step", -1.0, "config key 'label_expert.step': must be a positive finite number, got -1.0"),
+    ("n_labels", 0, "config key 'label_expert.n_labels': must be >= 1, got 0"),
+])
+def test_a_bad_expert_setting_names_its_config_key(key, value, says):
+    le = yaml.safe_load((REPO / "conf" / "label_expert" / "default.yaml").read_text())
+    with pytest.raises(ConfigError) as exc:
+        from_mapping(label_expert.LabelExpertSettings, {**le, key: value}, "label_expert")
+    assert str(exc.value) == says
+
+
 def test_a_negative_seed_names_its_key():
     le = yaml.safe_load((REPO / "conf" / "label_expert" / "default.yaml").read_text())
     with pytest.raises(ConfigError, match="label_expert.seed' must be >= 0"):

@@ -278,6 +278,17 @@ def test_ablations_reuse_the_main_fit_only_with_the_same_augmentation(ds):
     assert not set(fs) & set(ABLATION_KEYS) and fs["epochs"] == 10
 
 
+def test_a_small_n_not_below_the_pool_leaves_the_small_ablations_out_with_a_warning(ds, caplog):
+    from brrt.learning.finetune import run_ablations, scene_split
+
+    s = tiny_settings(epochs=2, patience=1, small_n=len(ds), ablation_epochs=1, ablation_patience=1)
+    split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
+    with caplog.at_level("WARNING", logger="brrt.learning.finetune"):
+        out = run_ablations(ds, tiny_voxnet(), s, modes=("frozen",))
+    assert set(out) == {"frozen_full"}
+    assert f"finetune.small_n={len(ds)} is not below the {len(split.train) + len(split.val)} problems" in caplog.text
+
+
 def test_stage_fails_clearly_without_inputs_or_with_a_wrong_pretrained_checkpoint(ds, tmp_path):
     from pipeline.finetune import run
 

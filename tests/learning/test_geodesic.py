@@ -63,6 +63,13 @@ def test_a_closed_wall_has_no_path():
     assert f[1].max() == pytest.approx(1.0)  # the clearance field does not need a path
 
 
+def test_a_grid_without_free_space_has_only_the_near_field_and_counts_as_a_query():
+    gf = GeodesicFields(np.zeros(3), VOXEL, tool_radius=0.03)
+    f = gf.fields(np.ones((16, 16, 16), np.float32), _centre((2, 2, 2)), _centre((13, 13, 13)))
+    assert np.all(f[[0, 2, 3]] == 0) and np.all(f[1] == pytest.approx(1.0))
+    assert (gf.n_prepare, gf.n_query) == (1, 1) and gf.query_s > 0
+
+
 def test_tool_radius_closes_a_narrow_hole():
     # the hole's centre voxel is two voxels (12 cm) from the rim: free for a small tool, blocked for a 13 cm one
     start, goal = _centre((2, 12, 12)), _centre((13, 12, 12))

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import subprocess
@@ -49,7 +50,7 @@ import threading
 import time
 import warnings
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
@@ -77,6 +78,8 @@ __all__ = [
     "read_runs",
     "write_runs",
 ]
+
+log = logging.getLogger(__name__)
 
 OURS = ("rrt_star", "b_rrt_star_learned", "b_rrt_star_oracle", "b_rrt_star_random")
 OMPL = {"ompl_rrt_star": "RRTstar", "ompl_rrt_connect": "RRTConnect"}
@@ -123,6 +126,8 @@ class EvaluateSettings:
 
         object.__setattr__(self, "families", tuple(self.families))
         object.__setattr__(self, "planners", tuple(self.planners))
+        if not self.families:
+            raise bad("families", f"empty (name at least one of {', '.join(FAMILIES)})")
         for f in self.families:
             if f not in FAMILIES:
                 raise bad("families", f"unknown family {f!r} (known: {', '.join(FAMILIES)})")
@@ -153,6 +158,20 @@ class EvaluateSettings:
                 raise bad(key, f"must be >= 0, got {getattr(self, key)}")
         if any(c in self.output_suffix for c in "/\\") or self.output_suffix in (".", ".."):
             raise bad("output_suffix", f"{self.output_suffix!r} must be a plain name (no path separators)")
+
+    def without_effect(self) -> list[str]:
+        """The keys set away from their defaults that do nothing with these planners and this world (the stage
+        warns of each)."""
+        b_rrt = [p for p in self.planners if p.startswith("b_rrt_star")]
+        unused = {
+            "p_goal": not b_rrt, "p_bottleneck": not b_rrt, "sigma": not b_rrt, "project_radius": not b_rrt,
+            "n_random_bottlenecks": "b_rrt_star_random" not in self.planners,
+            "ompl_motion": not any(p in OMPL for p in self.planners),
+            "sensed_margin": self.world == "geometry",
+        }  # fmt: skip
+        neutral = {f.name: [f.default] for f in fields(self)}
+        neutral["sensed_margin"].append(0.0)  # the conf's value; None (derived) is the library's
+        return [k for k, no_use in unused.items() if no_use and getattr(self, k) not in neutral[k]]
 
     def sweep_suffix(self) -> str:
         """``p<p_goal>_<p_bottleneck>`` (plus ``_s<sigma>`` when sigma > 0): the name of a sweep point."""
@@ -199,7 +218,11 @@ def load_eval_problems(synth_dir: Path, families: Sequence[str], n_per_family: i
         raise BrrtInputError(f"{Path(synth_dir) / 'problems.json'}: expected an 'eval' list")
     out: list[dict[str, Any]] = []
     for fam in families:
-        rows = [p for p in doc["eval"] if p.get("family") == fam][: int(n_per_family)]
+        rows = [p for p in doc["eval"] if p.get("family") == fam]
+        if len(rows) < int(n_per_family):
+            log.warning("%s: %d held-out problems of family %s, fewer than the %d asked for; evaluating those",
+                        Path(synth_dir) / "problems.json", len(rows), fam, int(n_per_family))  # fmt: skip
+        rows = rows[: int(n_per_family)]
         for p in rows:
             for key in ("id", "scene", "start", "goal"):
                 if key not in p:
@@ -391,6 +414,7 @@ def _base_row(job: Mapping[str, Any], planner: str) -> dict[str, Any]:
         "error": "", "invalid_reason": None, "bottleneck_source": None, "bottlenecks": None,
         "bottlenecks_moved_m": None,
         "bottlenecks_blocked": None,
+        "bottlenecks_outside_domain": None,
         "sensed_margin": float(job.get("sensed_margin", 0.0)),
     }  # fmt: skip
 
@@ -460,6 +484,7 @@ def run_ours_job(job: Mapping[str, Any]) -> list[dict[str, Any]]:
             message=res["message"],
             bottlenecks_moved_m=res["bottlenecks_moved_m"] if kind == "b_rrt_star" else None,
             bottlenecks_blocked=res["bottlenecks_blocked"] if kind == "b_rrt_star" else None,
+            bottlenecks_outside_domain=res["bottlenecks_outside_domain"] if kind == "b_rrt_star" else None,
             bottleneck_projection_s=res["timings"].get("bottleneck_projection_s", 0.0),
             total_time_s=time.perf_counter() - t0,
             path=raw,

@@ -334,7 +334,7 @@ def plot_csv(summary: Mapping[str, Any], metric: str, planners: Sequence[str]) -
 
 def box_plot_png(rows: Sequence[Mapping[str, Any]], metric: str, families: Sequence[str], planners: Sequence[str],
                  ylabel: str, title: str) -> bytes:  # fmt: skip
-    """One panel per family, one box per planner (log scale), every valid run."""
+    """One panel per family, one box per planner (log scale), every valid run; a panel without one says so."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -350,7 +350,10 @@ def box_plot_png(rows: Sequence[Mapping[str, Any]], metric: str, families: Seque
             labels.append(LABEL[p].replace(" (", "\n("))
         ax.boxplot(data, showfliers=True)
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=60, fontsize=7, ha="right")
-        ax.set_yscale("log")
+        if any(np.isfinite(v).any() for v in data):
+            ax.set_yscale("log")
+        else:  # a log axis has no range to show (matplotlib raises on it)
+            ax.text(0.5, 0.5, "no valid run", transform=ax.transAxes, ha="center", va="center", color="0.4")
         ax.set_title(fam.replace("_", " "), fontsize=10)
         ax.set_ylabel(ylabel)
         ax.grid(axis="y", lw=0.3, alpha=0.6)

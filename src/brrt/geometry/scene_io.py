@@ -632,16 +632,24 @@ def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what:
         raise BrrtInputError(f"{path}: {what}: a value is not a number ({exc})") from None
 
 
+_HEADER_BYTES = 65536  # where a cloud's header must end
+
+
+def _head(path: Path) -> bytes:
+    with path.open("rb") as fh:
+        return fh.read(_HEADER_BYTES)
+
+
 def _ply_header_check(path: Path) -> None:
     """Catch truncated binary PLY files and short or garbled ASCII ones, which open3d reads as garbage points with
-    only a warning."""
-    raw = path.read_bytes()
+    only a warning. Reads the header only, and the body only of an ASCII file (a binary one needs its size)."""
+    raw, size = _head(path), path.stat().st_size
     if not raw.startswith(b"ply"):
         raise BrrtInputError(f"{path}: not a PLY file (missing 'ply' magic)")
-    end = raw.find(b"end_header", 0, 65536)
+    end = raw.find(b"end_header")
     if end < 0:
         raise BrrtInputError(f"{path}: PLY header has no end_header")
-    data_start = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else len(raw)
+    data_start = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else size
     fmt = ""
     elements: list[list] = []  # [name, count, record bytes, n properties, scalar only]
     for line in raw[:end].decode("ascii", errors="replace").splitlines():
@@ -664,21 +672,22 @@ def _ply_header_check(path: Path) -> None:
                 el[2] += _PLY_SIZES[parts[1]]
     if fmt.startswith("binary") and all(el[4] for el in elements):
         expected = sum(el[1] * el[2] for el in elements)
-        if len(raw) - data_start < expected:
-            raise BrrtInputError(f"{path}: truncated PLY file ({len(raw) - data_start} data bytes, header needs "
+        if size - data_start < expected:
+            raise BrrtInputError(f"{path}: truncated PLY file ({size - data_start} data bytes, header needs "
                                  f"{expected})")  # fmt: skip
     elif fmt == "ascii" and elements and elements[0][0] == "vertex" and elements[0][4]:
-        _check_ascii_rows(path, raw[data_start:], elements[0][1], elements[0][3], "ASCII PLY")
+        _check_ascii_rows(path, path.read_bytes()[data_start:], elements[0][1], elements[0][3], "ASCII PLY")
 
 
 def _pcd_header_check(path: Path) -> None:
     """Reject PCD files whose x/y/z fields open3d would silently misread (8-byte or non-float fields), and
-    truncated, short or garbled bodies, which it reads as garbage points with only a warning."""
-    raw = path.read_bytes()
+    truncated, short or garbled bodies, which it reads as garbage points with only a warning. Reads the header
+    only, and the body only of an ASCII file (a binary one needs its size)."""
+    raw, size = _head(path), path.stat().st_size
     lines: dict[str, list[str]] = {}
-    data_start = len(raw)
+    data_start = size
     pos = 0
-    while pos < min(len(raw), 65536):
+    while pos < len(raw):
         nl = raw.find(b"\n", pos)
         nl = len(raw) if nl < 0 else nl
         parts = raw[pos:nl].decode("ascii", errors="replace").split()
@@ -715,11 +724,11 @@ def _pcd_header_check(path: Path) -> None:
         raise BrrtInputError(f"{path}: bad PCD header (FIELDS, SIZE and COUNT differ in length)")
     kind = lines["DATA"][0] if lines["DATA"] else ""
     if kind == "ascii":
-        _check_ascii_rows(path, raw[data_start:], n, sum(counts), "ASCII PCD")
+        _check_ascii_rows(path, path.read_bytes()[data_start:], n, sum(counts), "ASCII PCD")
     elif kind == "binary":
         expected = n * sum(c * b for c, b in zip(counts, byte_sizes))
-        if len(raw) - data_start < expected:
-            raise BrrtInputError(f"{path}: truncated PCD file ({len(raw) - data_start} data bytes, header needs "
+        if size - data_start < expected:
+            raise BrrtInputError(f"{path}: truncated PCD file ({size - data_start} data bytes, header needs "
                                  f"{expected})")  # fmt: skip
 
 

@@ -127,8 +127,6 @@ class FinetuneSettings:
     geodesic_tau: float = 0.12
 
     def __post_init__(self) -> None:
-        if self.seed < 0:
-            raise ConfigError(f"config key 'finetune.seed' must be >= 0, got {self.seed}")
         if self.frame not in ("world", "problem"):
             raise ConfigError(f"config key 'finetune.frame': 'world' or 'problem', got {self.frame!r}")
         if self.head not in HEADS:
@@ -594,7 +592,8 @@ def run_ablations(
     progress: Optional[bool] = None,
     tool_radius: Optional[float] = None,
 ) -> dict[str, dict[str, Any]]:
-    """Every ``mode`` on the whole training pool (``<mode>_full``) and on ``small_n`` problems (``<mode>_<n>``).
+    """Every ``mode`` on the whole training pool (``<mode>_full``) and on ``small_n`` problems (``<mode>_<n>``;
+    left out, with a warning, when ``small_n`` is not below the pool's size).
 
     All runs use the test split of :func:`scene_split`; the small runs take whole scenes of the training +
     validation pool and split their own validation scenes. ``ablation_epochs`` / ``ablation_patience`` cap
@@ -610,10 +609,16 @@ def run_ablations(
     s = dataclasses.replace(s, mirror_augment=s.ablation_mirror_augment, reverse_augment=s.ablation_reverse_augment)
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     pool = np.sort(np.concatenate([split.train, split.val]))
-    small = subset_by_scene(ds, pool, s.small_n, s.seed)
-    sub_rng = np.random.default_rng(np.random.SeedSequence([s.seed, 201]))
-    small_train, small_val = _split_scenes(small, ds.grid_index, s.val_fraction, sub_rng, "small validation split")
-    splits = {"full": split, str(s.small_n): SceneSplit(small_train, small_val, split.test)}
+    splits = {"full": split}
+    if s.small_n < len(pool):
+        small = subset_by_scene(ds, pool, s.small_n, s.seed)
+        sub_rng = np.random.default_rng(np.random.SeedSequence([s.seed, 201]))
+        small_train, small_val = _split_scenes(small, ds.grid_index, s.val_fraction, sub_rng,
+                                               "small validation split")  # fmt: skip
+        splits[str(s.small_n)] = SceneSplit(small_train, small_val, split.test)
+    else:  # the "small" runs would be the full pool again, under another name
+        log.warning("finetune.small_n=%d is not below the %d problems of the training pool: the small-data "
+                    "ablations are left out", s.small_n, len(pool))  # fmt: skip
     out: dict[str, dict[str, Any]] = {}
     for size, sp in splits.items():
         for mode in modes:

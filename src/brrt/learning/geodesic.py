@@ -176,18 +176,17 @@ class GeodesicFields:
         t0 = time.perf_counter()
         out = np.zeros((len(FIELDS), *edt.shape), np.float32)
         out[1] = near
-        if not free.any():  # nothing free: no path anywhere
-            return out
-        ends = nearest_free(free, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
-        d_s, d_g = geodesic_distances(free, self.voxel, ends, graph, self.native)
-        shortest = float(d_s.flat[ends[1]])
-        if np.isfinite(shortest):  # else no free path joins the start and the goal: no through or along field
-            total = d_s + d_g
-            ok = np.isfinite(total)
-            excess = np.where(ok, total - shortest, 0.0)
-            out[0] = np.where(ok, np.exp(-np.maximum(excess, 0.0) / self.tau), 0.0)
-            out[2] = np.where(ok, d_s / np.where(ok & (total > 0), total, 1.0), 0.0)
-            out[3] = out[0] * out[1]
+        if free.any():  # else nothing is free: no path anywhere, and only the near field
+            ends = nearest_free(free, self.origin, self.voxel, (np.asarray(start), np.asarray(goal)))
+            d_s, d_g = geodesic_distances(free, self.voxel, ends, graph, self.native)
+            shortest = float(d_s.flat[ends[1]])
+            if np.isfinite(shortest):  # else no free path joins the start and the goal: no through or along field
+                total = d_s + d_g
+                ok = np.isfinite(total)
+                excess = np.where(ok, total - shortest, 0.0)
+                out[0] = np.where(ok, np.exp(-np.maximum(excess, 0.0) / self.tau), 0.0)
+                out[2] = np.where(ok, d_s / np.where(ok & (total > 0), total, 1.0), 0.0)
+                out[3] = out[0] * out[1]
         self.query_s, self.n_query = self.query_s + time.perf_counter() - t0, self.n_query + 1
         return out
 

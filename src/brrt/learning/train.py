@@ -71,12 +71,12 @@ class PretrainSettings:
                 raise ConfigError(f"config key 'pretrain.{name}' must be at least 1, got {getattr(self, name)}")
         if not self.lr > 0:
             raise ConfigError(f"config key 'pretrain.lr' must be positive, got {self.lr}")
-        if self.seed < 0:
-            raise ConfigError(f"config key 'pretrain.seed' must be >= 0, got {self.seed}")
         if self.weight_decay < 0:
             raise ConfigError(f"config key 'pretrain.weight_decay' must be >= 0, got {self.weight_decay}")
         if self.classes is not None and len(self.classes) < 2:
             raise ConfigError("config key 'pretrain.classes' needs at least two classes (or null for all)")
+        if self.classes is not None and len(set(self.classes)) < len(self.classes):
+            raise ConfigError(f"config key 'pretrain.classes' names a class twice: {list(self.classes)}")
         if not (self.device == "cpu" or self.device == "cuda" or self.device.startswith("cuda:")):
             raise ConfigError(f"config key 'pretrain.device': 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 

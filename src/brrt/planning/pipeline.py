@@ -326,10 +326,12 @@ def plan_scene(
 
     B_given, B_moved, t_project = B, np.zeros(len(B)), 0.0
     B_blocked = np.zeros(len(B), dtype=bool)
+    B_outside = np.zeros(len(B), dtype=bool)
     if planner == "b_rrt_star":
         bs = BottleneckSettings.from_dict(sampler_settings)
         if len(B):  # which points the tool sphere cannot reach (inside an obstacle of the planner's map)
             B_blocked = ~np.asarray(checker.points_free(B), dtype=bool)
+            B_outside = ~np.asarray(domain.contains(B), dtype=bool)  # the tree can only steer towards these
         t0 = time.perf_counter()
         B, B_moved = project_to_free(B, checker, bs.project_radius, domain=domain, start=p_start, goal=p_goal,
                                      blocked=B_blocked)  # fmt: skip
@@ -366,6 +368,7 @@ def plan_scene(
         "bottlenecks_given": _rows(B_given),
         "bottlenecks_moved_m": [float(v) for v in B_moved],
         "bottlenecks_blocked": [bool(v) for v in B_blocked],
+        "bottlenecks_outside_domain": [bool(v) for v in B_outside],
         "message": res.message,
         "start": p_start.tolist(),
         "goal": p_goal.tolist(),
