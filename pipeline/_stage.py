@@ -41,15 +41,24 @@ def _known(params: dict, dotted: str) -> bool:
     return True
 
 
-def _group_switch(key: str, value: str, conf: Path) -> None:
+def _group_switch(key: str, value: str, conf: Path, params: dict) -> None:
     """Raise BrrtInputError for ``group=option`` (a config group of ``conf/``): params.yaml is composed already."""
     options = sorted(p.stem for p in (conf / key).glob("*.yaml"))
-    if value.split(",")[0] not in options:
-        raise BrrtInputError(f"'{key}={value}': '{key}' is a config group of conf/ (options: {', '.join(options)})")
+    bad = [v for v in value.split(",") if v not in options]
+    if bad:
+        raise BrrtInputError(f"'{bad[0]}' is not an option of the config group '{key}' (options: "
+                             f"{', '.join(options)}); and a stage script cannot switch groups anyway")  # fmt: skip
+    if "," in value:
+        raise BrrtInputError(f"'{key}={value}' sweeps the config group '{key}', which a stage script cannot do (it "
+                             f"reads params.yaml, composed already): run `.venv/bin/dvc exp run -S {key}=OPTION` "
+                             "once per option")  # fmt: skip
+    profile = params.get("profile_name", "default")
+    switch = f"{key}={value}" + (f" profile={profile}" if profile != "default" and key != "profile" else "")
     raise BrrtInputError(
         f"'{key}={value}' switches the config group '{key}', which a stage script cannot do: it reads params.yaml, "
-        f"composed already. Compose it with the switch (`python pipeline/compose_params.py {key}={value}`, then "
-        f"run the script; `make params` restores the default), or use `dvc exp run -S {key}={value}`"
+        f"composed already. Compose it with the switch (`.venv/bin/python pipeline/compose_params.py {switch}`, "
+        f"then run the script; `make params` restores the default), or use "
+        f"`.venv/bin/dvc exp run {' '.join('-S ' + w for w in switch.split())}`"
     )
 
 
@@ -62,8 +71,8 @@ def check_overrides(argv: list[str], params: dict, conf: Path | None = None) -> 
         key, value = arg.split("=", 1)
         if key.startswith(("+", "~", "hydra.", "hydra/")):
             continue
-        if conf is not None and "." not in key and (conf / key).is_dir():
-            _group_switch(key, value, conf)
+        if conf is not None and key and "." not in key and "/" not in key and (conf / key).is_dir():
+            _group_switch(key, value, conf, params)
         if not _known(params, key):
             top = key.split(".")[0]
             where = sorted(params[top]) if isinstance(params.get(top), dict) and "." in key else sorted(params)

@@ -58,6 +58,9 @@ def test_the_warm_up_takes_a_fixed_share_of_the_seeded_stream(benchmark_module, 
 
 
 @pytest.mark.parametrize("value", ["-1", "nan"])
-def test_refuses_a_bad_warm_up(benchmark_module, value):
-    with pytest.raises(SystemExit):
-        benchmark_module("bench_planners").main(["--warm-up", value])
+def test_refuses_a_bad_warm_up(benchmark_module, value, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        benchmark_module("bench_planners").main(["--warm-up", value, "--quick", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert f"--warm-up must be 0 or a positive number of seconds, got {float(value)}" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -147,7 +147,7 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
                      "--bottlenecks", "0.45,0,0.4;0.45,0,3", "--out", str(out))  # fmt: skip
     assert rc == 0, err
     assert json.loads(out.read_text())["bottlenecks_outside_domain"] == [False, True]
-    assert "warning: bottleneck 2 [0.45, 0.0, 3.0] is outside the sampling domain" in err
+    assert "warning: bottleneck 2 [0.45, 0.0, 3.0] is outside the sampling domain (the tree may leave the box" in err
 
     out = tmp_path / "p.json"
     rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",

@@ -69,8 +69,12 @@ def test_a_negative_seed_names_its_key_in_every_section():
 @pytest.mark.parametrize("script, arg, says", [
     ("reachability", "reachability.seed=-1", "config key 'reachability.seed' must be >= 0, got -1"),
     ("synth_scenes", "workers=0", "config key 'workers' must be an integer >= 1, got 0"),
-    ("finetune", "finetune=heatmap", "python pipeline/compose_params.py finetune=heatmap"),
-    ("finetune", "finetune=nosuch", "'finetune' is a config group of conf/ (options: default, geodesic, heatmap)"),
+    ("finetune", "finetune=heatmap", "(`.venv/bin/python pipeline/compose_params.py finetune=heatmap`, then run"),
+    ("finetune", "finetune=heatmap", "or use `.venv/bin/dvc exp run -S finetune=heatmap`"),
+    ("finetune", "finetune=nosuch", "'nosuch' is not an option of the config group 'finetune' (options: default, "
+                                    "geodesic, heatmap)"),
+    ("finetune", "finetune=heatmap,geodesic", "run `.venv/bin/dvc exp run -S finetune=OPTION` once per option"),
+    ("synth_scenes", "profile=tiny", "compose_params.py profile=tiny`"),
 ])
 def test_stage_refuses_with_one_line(tmp_path, script, arg, says):
     res = _stage(arg, f"paths.data={tmp_path}/d", f"paths.reports={tmp_path}/r", script=script)
@@ -165,6 +169,19 @@ def test_stage_rejects_mistyped_value_with_exit_2(tmp_path):
     assert "scene.n_train" in res.stderr
     assert "Traceback" not in res.stderr
     assert not (tmp_path / "d").exists()
+
+
+def test_a_group_switch_keeps_the_composed_profile_in_its_advice():
+    from _stage import check_overrides  # pipeline/_stage.py
+
+    from brrt.errors import BrrtInputError
+
+    with pytest.raises(BrrtInputError) as exc:
+        check_overrides(["finetune=heatmap"], {"profile_name": "tiny", "finetune": {}}, REPO / "conf")
+    assert "compose_params.py finetune=heatmap profile=tiny`" in str(exc.value)
+    assert "dvc exp run -S finetune=heatmap -S profile=tiny`" in str(exc.value)
+    check_overrides(["finetune.epochs=3", "seed=1", "paths.data=/tmp/x"],
+                    {"finetune": {"epochs": 1}, "seed": 0, "paths": {"data": "d"}}, REPO / "conf")  # fmt: skip
 
 
 @pytest.mark.parametrize("robot", ["ur5", "abb_irb1410"])

@@ -324,10 +324,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         sampler_settings={"project_radius": project} if args.planner == "b_rrt_star" else None,
     )  # fmt: skip
     tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
+    box = result["domain"]["type"] == "box"  # convex: the tree may leave it; the reach map's tree cannot
     for i, (outside, point) in enumerate(zip(result["bottlenecks_outside_domain"], result["bottlenecks_given"])):
         if outside:
             print(f"brrt plan: warning: bottleneck {i + 1} {[round(v, 4) for v in point]} is outside the sampling "
-                  "domain; the tree can only grow towards it", file=sys.stderr)  # fmt: skip
+                  f"domain ({'the tree may leave the box to reach it' if box else 'the tree can only grow towards it'}"
+                  ")", file=sys.stderr)  # fmt: skip
     if args.reach_map is not None:
         result["reach_map"] = str(args.reach_map)
     if predictor is not None:

@@ -240,6 +240,7 @@ def test_settings_without_effect_are_named():
     assert EvaluateSettings(planners=("rrt_star",), ompl_motion="discrete", n_random_bottlenecks=5).without_effect() \
         == ["n_random_bottlenecks", "ompl_motion"]
     assert EvaluateSettings(planners=("rrt_star", "b_rrt_star_oracle"), sigma=0.02).without_effect() == []
+    assert EvaluateSettings(planners=ours, sigma=0.02, output_suffix="auto").without_effect() == []  # names files
 
 
 def test_a_family_with_fewer_problems_than_asked_is_a_warning(tmp_path, caplog):

@@ -127,7 +127,7 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert eh_lim.endswith("| 33% (0.040 m) |") and "within 0.15 m first" in md and "planned as given" not in md
 
 
-def test_a_report_with_every_run_invalid_is_written_and_says_so(tmp_path):
+def test_a_report_with_every_run_invalid_is_written_figures_included(tmp_path):
     rows = [{**r, "valid": False, "solved": False, "error": "start in collision"} for r in synthetic_rows(2, 1)]
     summary = summarize(rows, PLANNERS, FAMILIES, n_boot=50, seed=0)
     settings = {"world": "sensed", "domain": "reach_map", "n_seeds": 1, "time_limit_s": 1.0, "max_iterations": 10,

@@ -607,6 +607,29 @@ def test_a_binary_cloud_is_checked_from_its_header_and_size_alone(tmp_path, monk
     assert np.allclose(got, points, atol=1e-6)
 
 
+def test_a_header_line_across_the_first_64_kib_is_read_whole(tmp_path):
+    points = np.random.default_rng(1).uniform(-1, 1, (10, 3))
+    head = _ply_header(10)
+    pad = 65536 - len(head) + len(b"\n")  # "end_header" ends at byte 65536, and its newline is the next byte
+    lines = [b"comment " + b"x" * 91 + b"\n"] * (pad // 100 - 1)  # short lines: open3d takes no long ones
+    rest = pad - sum(map(len, lines))
+    lines.append(b"comment " + b"x" * (rest - 9) + b"\n")
+    head = head.replace(b"end_header", b"".join(lines) + b"end_header")
+    assert head.find(b"end_header") + len(b"end_header") == 65536 == head.index(b"\n", head.find(b"end_header"))
+    path = tmp_path / "long.ply"
+    path.write_bytes(head + points.astype("<f8").tobytes())
+    got, _ = read_point_cloud(path)
+    assert np.allclose(got, points)
+
+
+def test_a_ply_header_line_open3d_would_overflow_on_is_refused(tmp_path):
+    path = tmp_path / "long_line.ply"
+    path.write_bytes(_ply_header(2).replace(b"end_header", b"comment " + b"x" * 1100 + b"\nend_header")
+                     + np.ones((2, 3), "<f8").tobytes())  # fmt: skip
+    with pytest.raises(BrrtInputError, match="PLY header line 7 is 1108 bytes long, over the 1000"):
+        read_point_cloud(path)  # open3d: "*** buffer overflow detected ***", the process aborted
+
+
 def _ply_header(n: int) -> bytes:
     return (
         "ply\nformat binary_little_endian 1.0\n"

@@ -163,8 +163,10 @@ class EvaluateSettings:
         """The keys set away from their defaults that do nothing with these planners and this world (the stage
         warns of each)."""
         b_rrt = [p for p in self.planners if p.startswith("b_rrt_star")]
+        named = self.output_suffix == "auto"  # p_goal, p_bottleneck and sigma name a sweep point's files
         unused = {
-            "p_goal": not b_rrt, "p_bottleneck": not b_rrt, "sigma": not b_rrt, "project_radius": not b_rrt,
+            "p_goal": not (b_rrt or named), "p_bottleneck": not (b_rrt or named), "sigma": not (b_rrt or named),
+            "project_radius": not b_rrt,
             "n_random_bottlenecks": "b_rrt_star_random" not in self.planners,
             "ompl_motion": not any(p in OMPL for p in self.planners),
             "sensed_margin": self.world == "geometry",

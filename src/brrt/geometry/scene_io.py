@@ -633,11 +633,13 @@ def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what:
 
 
 _HEADER_BYTES = 65536  # where a cloud's header must end
+_PLY_LINE_BYTES = 1000  # open3d's PLY reader (RPly) aborts the process on a header line of about 1030 bytes
 
 
 def _head(path: Path) -> bytes:
+    """The file's first ``_HEADER_BYTES``, and the rest of the line they end in."""
     with path.open("rb") as fh:
-        return fh.read(_HEADER_BYTES)
+        return fh.read(_HEADER_BYTES) + fh.readline()
 
 
 def _ply_header_check(path: Path) -> None:
@@ -646,13 +648,16 @@ def _ply_header_check(path: Path) -> None:
     raw, size = _head(path), path.stat().st_size
     if not raw.startswith(b"ply"):
         raise BrrtInputError(f"{path}: not a PLY file (missing 'ply' magic)")
-    end = raw.find(b"end_header")
+    end = raw.find(b"end_header", 0, _HEADER_BYTES)
     if end < 0:
         raise BrrtInputError(f"{path}: PLY header has no end_header")
     data_start = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else size
     fmt = ""
     elements: list[list] = []  # [name, count, record bytes, n properties, scalar only]
-    for line in raw[:end].decode("ascii", errors="replace").splitlines():
+    for i, line in enumerate(raw[:end].decode("ascii", errors="replace").splitlines()):
+        if len(line) > _PLY_LINE_BYTES:
+            raise BrrtInputError(f"{path}: PLY header line {i + 1} is {len(line)} bytes long, over the "
+                                 f"{_PLY_LINE_BYTES} that open3d's reader takes (it overflows its line buffer)")
         parts = line.split()
         if not parts:
             continue

@@ -331,7 +331,9 @@ def plan_scene(
         bs = BottleneckSettings.from_dict(sampler_settings)
         if len(B):  # which points the tool sphere cannot reach (inside an obstacle of the planner's map)
             B_blocked = ~np.asarray(checker.points_free(B), dtype=bool)
-            B_outside = ~np.asarray(domain.contains(B), dtype=bool)  # the tree can only steer towards these
+            contains = getattr(domain, "contains", None)  # a domain need only sample (planning/problem.py)
+            if callable(contains):  # outside a convex domain the tree leaves it for them; else it only nears them
+                B_outside = ~np.asarray(contains(B), dtype=bool).reshape(len(B))
         t0 = time.perf_counter()
         B, B_moved = project_to_free(B, checker, bs.project_radius, domain=domain, start=p_start, goal=p_goal,
                                      blocked=B_blocked)  # fmt: skip
