@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import shlex
 import statistics
 import sys
 import time
@@ -119,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {runs[name]['scene_ms']:.1f} ms per scene, {runs[name]['problem_ms']:.1f} ms per problem "
               f"(medians), {runs[name]['query_ms']:.1f} ms a query (the median of each query's sum)",
               flush=True)  # fmt: skip
-    argv_s = " ".join(sys.argv[1:] if argv is None else argv)
+    argv_s = shlex.join(sys.argv[1:] if argv is None else argv)  # quoted as a shell would need it
     out = {"command": f".venv/bin/python benchmarks/bench_geodesic.py {argv_s}".strip(),
            "query_ms_is": "the median over the queries of scene + problem ms (each query's own two parts)",
            "problems": len(problems), "source": source, "repeats": a.repeats, "tool_radius": a.tool_radius,
