@@ -25,7 +25,6 @@ import hashlib
 import json
 import logging
 import os
-import re
 import time
 from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, wait
@@ -37,7 +36,7 @@ import numpy as np
 
 from brrt.atomic import atomic_directory, atomic_write_json, dumps_json
 from brrt.config import from_mapping
-from brrt.errors import BrrtInputError, ConfigError
+from brrt.errors import BrrtInputError, ConfigError, SettingsError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
@@ -87,10 +86,11 @@ class LabelExpertSettings:
             raise ConfigError(f"config key 'label_expert.workers' must be >= 1, got {self.workers}")
         try:
             self.expert()
-        except BrrtInputError as exc:  # "ExpertSettings.p_goal: ..." names the library's field: name the key
-            m = re.match(r"\w+\.(\w+): (.*)", str(exc), re.S)
-            if m and m.group(1) in {f.name for f in fields(self)}:
-                raise ConfigError(f"config key 'label_expert.{m.group(1)}': {m.group(2)}") from exc
+        except SettingsError as exc:  # the library's field, which has this section's name for it: name the key
+            if exc.field in {f.name for f in fields(self)}:
+                raise ConfigError(f"config key 'label_expert.{exc.field}': {exc.reason}") from exc
+            raise ConfigError(f"config section 'label_expert': {exc}") from exc
+        except BrrtInputError as exc:
             raise ConfigError(f"config section 'label_expert': {exc}") from exc
 
     def expert(self) -> ExpertSettings:

@@ -12,3 +12,18 @@ class BrrtInputError(ValueError):
 
 class ConfigError(BrrtInputError):
     """An unknown, missing or mistyped configuration key (the message names the key)."""
+
+
+class SettingsError(BrrtInputError):
+    """A library settings object's field is out of range or of the wrong type.
+
+    ``str(exc)`` reads ``"<Settings>.<field>: <reason>"``; ``owner``, ``field`` and ``reason`` let a caller that
+    built the object from its own config say which of its keys is wrong (``config key 'label_expert.p_goal': ...``)
+    without parsing the message.
+    """
+
+    def __init__(self, owner: str, field: str, reason: str) -> None:
+        super().__init__(f"{owner}.{field}: {reason}")
+        self.owner = owner
+        self.field = field
+        self.reason = reason

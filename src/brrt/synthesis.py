@@ -69,9 +69,6 @@ class SynthSettings:
         scene = from_mapping(SceneSettings, cfg["scene"], "scene")
         if not scene.families:
             raise ConfigError("config key 'scene.families' is empty: there would be no held-out problems to evaluate")
-        for key in ("train_seed", "eval_seed"):
-            if getattr(scene, key) < 0:
-                raise ConfigError(f"config key 'scene.{key}' must be >= 0, got {getattr(scene, key)}")
         if scene.n_train > 0 and not scene.train_families:
             raise ConfigError(f"config key 'scene.train_families' is empty, with scene.n_train {scene.n_train}")
         return cls(

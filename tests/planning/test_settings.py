@@ -1,6 +1,6 @@
 import pytest
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, SettingsError
 from brrt.planning.settings import BottleneckSettings, GoalBiasedSettings, RRTStarSettings
 
 
@@ -45,8 +45,11 @@ def test_unknown_key_is_an_error_naming_it(cls):
 )
 def test_invalid_values_raise(bad):
     key = next(iter(bad))
-    with pytest.raises(BrrtInputError, match=key):
+    with pytest.raises(SettingsError, match=key) as info:
         RRTStarSettings.from_dict(bad)
+    # the field and the reason apart, so a stage can name its own config key without parsing the message
+    assert (info.value.owner, info.value.field) == ("RRTStarSettings", key)
+    assert str(info.value) == f"RRTStarSettings.{key}: {info.value.reason}"
 
 
 def test_sampler_probabilities_validated():

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, SettingsError
 from brrt.planning.collision import CollisionChecker
 from brrt.planning.problem import BoxDomain, PlanningProblem
 
@@ -66,13 +66,13 @@ class OmplSettings:
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
-            raise BrrtInputError(f"OmplSettings.planner: {self.planner!r} is not one of {list(PLANNERS)}")
+            raise SettingsError("OmplSettings", "planner", f"{self.planner!r} is not one of {list(PLANNERS)}")
         if self.motion not in MOTIONS:
-            raise BrrtInputError(f"OmplSettings.motion: {self.motion!r} is not one of {list(MOTIONS)}")
+            raise SettingsError("OmplSettings", "motion", f"{self.motion!r} is not one of {list(MOTIONS)}")
         if not self.range > 0 or not self.time_limit_s > 0:
             raise BrrtInputError("OmplSettings: range and time_limit_s must be positive")
         if self.resolution_m is not None and not self.resolution_m > 0:
-            raise BrrtInputError(f"OmplSettings.resolution_m: must be positive, got {self.resolution_m!r}")
+            raise SettingsError("OmplSettings", "resolution_m", f"must be positive, got {self.resolution_m!r}")
 
 
 @dataclass

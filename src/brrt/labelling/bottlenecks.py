@@ -47,7 +47,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, SettingsError
 from brrt.geometry.scene import Scene
 from brrt.planning.collision import CollisionChecker, SceneChecker
 from brrt.planning.problem import Domain, PlanningProblem, as_point
@@ -203,13 +203,15 @@ class ExpertSettings:
     def __post_init__(self) -> None:
         self.planner()  # validates step / max_iterations / time_limit_s
         if not 0.0 <= float(self.p_goal) <= 1.0:
-            raise BrrtInputError(f"ExpertSettings.p_goal: must be in [0, 1], got {self.p_goal!r}")
+            raise SettingsError("ExpertSettings", "p_goal", f"must be in [0, 1], got {self.p_goal!r}")
         if int(self.n_labels) < 1:
-            raise BrrtInputError(f"ExpertSettings.n_labels: must be >= 1, got {self.n_labels!r}")
+            raise SettingsError("ExpertSettings", "n_labels", f"must be >= 1, got {self.n_labels!r}")
         if not (math.isfinite(self.min_separation) and self.min_separation >= 0):
-            raise BrrtInputError(f"ExpertSettings.min_separation: must be >= 0, got {self.min_separation!r}")
+            raise SettingsError("ExpertSettings", "min_separation", f"must be >= 0, got {self.min_separation!r}")
         if not (math.isfinite(self.clearance_spacing) and self.clearance_spacing > 0):
-            raise BrrtInputError(f"ExpertSettings.clearance_spacing: must be positive, got {self.clearance_spacing!r}")
+            raise SettingsError(
+                "ExpertSettings", "clearance_spacing", f"must be positive, got {self.clearance_spacing!r}"
+            )
 
     def planner(self) -> RRTStarSettings:
         return RRTStarSettings(

@@ -11,32 +11,32 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, TypeVar
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, SettingsError
 
 T = TypeVar("T")
 
 
 def _number(cls_name: str, key: str, value: Any) -> float:
     if isinstance(value, bool):
-        raise BrrtInputError(f"{cls_name}.{key}: expected a number, got {value!r}")
+        raise SettingsError(cls_name, key, f"expected a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
-        raise BrrtInputError(f"{cls_name}.{key}: expected a number, got {value!r}") from exc
+        raise SettingsError(cls_name, key, f"expected a number, got {value!r}") from exc
     if math.isnan(v):
-        raise BrrtInputError(f"{cls_name}.{key}: NaN is not allowed")
+        raise SettingsError(cls_name, key, "NaN is not allowed")
     return v
 
 
 def _integer(cls_name: str, key: str, value: Any) -> int:
     if isinstance(value, bool) or not (isinstance(value, int) or (isinstance(value, float) and value.is_integer())):
-        raise BrrtInputError(f"{cls_name}.{key}: expected an integer, got {value!r}")
+        raise SettingsError(cls_name, key, f"expected an integer, got {value!r}")
     return int(value)
 
 
 def _boolean(cls_name: str, key: str, value: Any) -> bool:
     if not isinstance(value, bool):
-        raise BrrtInputError(f"{cls_name}.{key}: expected true/false, got {value!r}")
+        raise SettingsError(cls_name, key, f"expected true/false, got {value!r}")
     return value
 
 
@@ -54,7 +54,7 @@ def _from_dict(cls: type[T], d: Mapping[str, Any] | None) -> T:
 
 def _check_probability(cls_name: str, key: str, v: float) -> None:
     if not 0.0 <= v <= 1.0:
-        raise BrrtInputError(f"{cls_name}.{key}: must be a probability in [0, 1], got {v!r}")
+        raise SettingsError(cls_name, key, f"must be a probability in [0, 1], got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -85,25 +85,25 @@ class RRTStarSettings:
         n = type(self).__name__
         step = _number(n, "step", self.step)
         if not math.isfinite(step) or step <= 0:
-            raise BrrtInputError(f"{n}.step: must be a positive finite number, got {self.step!r}")
+            raise SettingsError(n, "step", f"must be a positive finite number, got {self.step!r}")
         k = _integer(n, "k_nearest", self.k_nearest)
         if k < 1:
-            raise BrrtInputError(f"{n}.k_nearest: must be >= 1, got {self.k_nearest!r}")
+            raise SettingsError(n, "k_nearest", f"must be >= 1, got {self.k_nearest!r}")
         it = _integer(n, "max_iterations", self.max_iterations)
         if it < 1:
-            raise BrrtInputError(f"{n}.max_iterations: must be >= 1, got {self.max_iterations!r}")
+            raise SettingsError(n, "max_iterations", f"must be >= 1, got {self.max_iterations!r}")
         tl = _number(n, "time_limit_s", self.time_limit_s)
         if tl <= 0:
-            raise BrrtInputError(f"{n}.time_limit_s: must be positive, got {self.time_limit_s!r}")
+            raise SettingsError(n, "time_limit_s", f"must be positive, got {self.time_limit_s!r}")
         gt = None
         if self.goal_tolerance is not None:
             gt = _number(n, "goal_tolerance", self.goal_tolerance)
             if not math.isfinite(gt) or gt <= 0:
-                raise BrrtInputError(f"{n}.goal_tolerance: must be a positive finite number, "
+                raise SettingsError(n, "goal_tolerance", f"must be a positive finite number, "
                                      f"got {self.goal_tolerance!r}")
         et = _number(n, "extra_time_s", self.extra_time_s)
         if not math.isfinite(et) or et < 0:
-            raise BrrtInputError(f"{n}.extra_time_s: must be a finite number >= 0, got {self.extra_time_s!r}")
+            raise SettingsError(n, "extra_time_s", f"must be a finite number >= 0, got {self.extra_time_s!r}")
         object.__setattr__(self, "step", step)
         object.__setattr__(self, "k_nearest", k)
         object.__setattr__(self, "max_iterations", it)
@@ -174,10 +174,10 @@ class BottleneckSettings:
         if pg + pb > 1.0 + 1e-12:
             raise BrrtInputError(f"{n}: p_goal + p_bottleneck must be <= 1, got {pg} + {pb}")
         if not math.isfinite(s) or s < 0:
-            raise BrrtInputError(f"{n}.sigma: must be a finite number >= 0, got {self.sigma!r}")
+            raise SettingsError(n, "sigma", f"must be a finite number >= 0, got {self.sigma!r}")
         pr = _number(n, "project_radius", self.project_radius)
         if not math.isfinite(pr) or pr < 0:
-            raise BrrtInputError(f"{n}.project_radius: must be a finite number >= 0, got {self.project_radius!r}")
+            raise SettingsError(n, "project_radius", f"must be a finite number >= 0, got {self.project_radius!r}")
         object.__setattr__(self, "project_radius", pr)
         object.__setattr__(self, "p_goal", pg)
         object.__setattr__(self, "p_bottleneck", pb)
