@@ -45,6 +45,9 @@ def synthetic_rows(n_problems: int = 4, n_seeds: int = 3) -> list[dict]:
                         # learned points: one of three moved 4 cm out of an obstacle in every run
                         "bottlenecks_moved_m": [0.0, 0.04, 0.0] if p == "b_rrt_star_learned" else None,
                         "bottlenecks_blocked": [False, True, False] if p == "b_rrt_star_learned" else None,
+                        # and, in short_cluttered only, its third point outside the sampling domain
+                        "bottlenecks_outside_domain": ([False, False, fam == "short_cluttered"]
+                                                       if p.startswith("b_rrt_star") else None),
                     })  # fmt: skip
     rows.append({"family": "narrow_circular", "problem": "narrow_circular-x", "scene": "s", "seed_index": 0, "seed": 0,
                  "planner": "rrt_star", "world": "geometry", "valid": False, "solved": False,
@@ -95,12 +98,19 @@ def test_report_on_a_synthetic_table(tmp_path):
     assert lim["planners"]["b_rrt_star_learned"]["median_shift_m"] == pytest.approx(0.04)
     assert lim["planners"]["b_rrt_star_learned"]["points_blocked"] == pytest.approx(1 / 3)
     assert "points_moved" not in lim["planners"]["rrt_star"] and "points_blocked" not in lim["planners"]["rrt_star"]
+    assert lim["planners"]["b_rrt_star_learned"]["points_outside_domain"] == 0.0
+    assert doc["limits"]["short_cluttered"]["planners"]["b_rrt_star_learned"]["points_outside_domain"] == 1 / 3
+    assert "points_outside_domain" not in lim["planners"]["rrt_star"]
 
     md = paths["md_path"].read_text()
     assert "## What limits the result" in md
     eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
     # no project_radius in the settings: the points were planned as given; the column is the share inside an obstacle
-    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim and eh_lim.endswith("| 33% |")
+    assert "| 94% |" in eh_lim and "| 2.00 / 3.00 / 2.00 |" in eh_lim and eh_lim.endswith("| 33% | 0% |")
+    sc_lim = next(x for x in md.splitlines() if x.startswith("| short_cluttered | -90 % / -95 % /"))
+    assert sc_lim.endswith("| 33% | 33% |")
+    assert "**short_cluttered**" in md and "33% of the learned points lie outside the sampling domain" in md
+    assert "0% of the learned points lie outside" not in md
     assert "planned as given" in md and "moved to the nearest free point" not in md
     assert "learned b-RRT* spends 1.5x the collision checks per vertex of RRT*" in md
     for paper in ("-87 %", "-96 %", "-95 %", "-56 %", "-72 %", "-68 %"):
@@ -124,7 +134,7 @@ def test_report_on_a_synthetic_table(tmp_path):
     write_report(rows, summary, meta, **paths)
     md = paths["md_path"].read_text()
     eh_lim = next(x for x in md.splitlines() if x.startswith("| elongated_human | -90 % / -95 % /"))
-    assert eh_lim.endswith("| 33% (0.040 m) |") and "within 0.15 m first" in md and "planned as given" not in md
+    assert eh_lim.endswith("| 33% (0.040 m) | 0% |") and "within 0.15 m first" in md and "planned as given" not in md
 
 
 def test_a_report_with_every_run_invalid_is_written_figures_included(tmp_path):

@@ -113,6 +113,9 @@ def limits(rows: Sequence[Mapping[str, Any]], summary: Mapping[str, Any]) -> dic
             blocked = [bool(v) for r in rs for v in (r.get("bottlenecks_blocked") or [])]
             if blocked:  # b-RRT*: the points given inside an obstacle of the planner's map
                 per[p]["points_blocked"] = float(np.mean(blocked))
+            outside = [bool(v) for r in rs for v in (r.get("bottlenecks_outside_domain") or [])]
+            if outside:  # b-RRT*: the points given outside the sampling domain (the tree can only grow towards them)
+                per[p]["points_outside_domain"] = float(np.mean(outside))
             moved = [float(v) for r in rs for v in (r.get("bottlenecks_moved_m") or [])]
             if moved:  # b-RRT*: the points moved out of obstacles before planning (project_radius)
                 shifts = [v for v in moved if v > 0]
@@ -132,8 +135,8 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
                      project_radius: float = 0.0) -> list[str]:  # fmt: skip
     if project_radius > 0:
         where = (f"Learned points whose tool sphere collides in the planner's map are moved to the nearest free point "
-                 f"within {project_radius:g} m first (`evaluate.project_radius`); the last column is the share of "
-                 "them moved and the median move.")  # fmt: skip
+                 f"within {project_radius:g} m first (`evaluate.project_radius`); the next-to-last column is the "
+                 "share of them moved and the median move.")  # fmt: skip
         last = "learned points moved (median move)"
 
         def last_cell(get: Any) -> str:
@@ -141,8 +144,8 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
                     f"({_fmt(get('b_rrt_star_learned', 'median_shift_m'), '{:.3f} m')})")  # fmt: skip
     else:
         where = ("The learned points are planned as given (`evaluate.project_radius` 0, the paper's algorithm); the "
-                 "last column is the share of them where the tool sphere collides in the planner's map (a sample "
-                 "drawn there is rejected).")  # fmt: skip
+                 "next-to-last column is the share of them where the tool sphere collides in the planner's map (a "
+                 "sample drawn there is rejected).")  # fmt: skip
         last = "learned points inside an obstacle"
 
         def last_cell(get: Any) -> str:
@@ -154,8 +157,8 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
          "at points in or behind obstacles cost checks and add nothing).", "", where, "",
          "| family | tree reduction: learned / oracle / random | learned share of the oracle's gain | unsolved: "
          "RRT* / learned | checks per vertex: RRT* / learned / oracle | us per vertex: RRT* / learned | "
-         f"{last} |",
-         "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+         f"{last} | learned points outside the sampling domain |",
+         "|---|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
 
     f = _fmt
     for fam, d in lim.items():
@@ -170,7 +173,7 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
             f"{f(get('b_rrt_star_oracle', 'checks_per_vertex'), '{:.2f}')} | "
             f"{f(get('rrt_star', 'us_per_vertex'), '{:.0f}')} / "
             f"{f(get('b_rrt_star_learned', 'us_per_vertex'), '{:.0f}')} | "
-            f"{last_cell(get)} |"
+            f"{last_cell(get)} | {f(get('b_rrt_star_learned', 'points_outside_domain'), '{:.0%}')} |"
         )  # fmt: skip
     L.append("")
     for fam, d in lim.items():
@@ -190,6 +193,11 @@ def _limits_markdown(lim: Mapping[str, Any], time_limit: float, max_iterations: 
         if cr and cl and cl > 1.15 * cr:
             words.append(f"learned b-RRT* spends {cl / cr:.1f}x the collision checks per vertex of RRT*, so its time "
                          "falls less than its tree")  # fmt: skip
+        out_share = (d["planners"].get("b_rrt_star_learned") or {}).get("points_outside_domain")
+        if out_share:
+            words.append(f"{out_share:.0%} of the learned points lie outside the sampling domain, so the samples "
+                         "aimed at them grow the tree towards the domain's edge (a reach map) or out of it "
+                         "(a box)")  # fmt: skip
         if words:
             L.append(f"* **{fam}**: " + "; ".join(words) + ".")
     return L + [""]
