@@ -64,6 +64,9 @@ def test_channels_schemas_and_counts(decoded):
     assert counts["/tf"] == N_SAMPLES and counts["/joint_states"] == N_SAMPLES
     assert all(counts[t] == 1 for t in TOPICS if t not in ("/tf", "/joint_states"))
     assert summary.statistics.message_count == 2 * N_SAMPLES + len(TOPICS) - 2
+    # one schema per message type, shared by its topics
+    assert sorted(s.name for s in summary.schemas.values()) == sorted(set(topics.values()))
+    assert summary.statistics.schema_count == 4 and summary.statistics.channel_count == len(TOPICS)
 
 
 def test_times_come_from_the_trajectory(decoded, demo_run):

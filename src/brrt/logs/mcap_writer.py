@@ -76,7 +76,12 @@ try:
     from foxglove_schemas_protobuf.TriangleListPrimitive_pb2 import TriangleListPrimitive
     from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
     from google.protobuf.timestamp_pb2 import Timestamp
-    from mcap_protobuf.writer import Writer
+    from mcap.well_known import MessageEncoding
+    from mcap.writer import LIBRARY_IDENTIFIER as MCAP_LIBRARY
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
+    from mcap_protobuf import __version__ as MCAP_PROTOBUF_VERSION
+    from mcap_protobuf.schema import register_schema
 except ImportError as exc:  # a declared optional dependency ([logs]): fail loudly, never silently skip
     raise ImportError(
         "brrt.logs.mcap_writer needs the 'logs' extras: mcap, mcap-protobuf-support, foxglove-schemas-protobuf"
@@ -329,14 +334,28 @@ def mcap_bytes(run: RunLog, robot: "RobotModel") -> bytes:
     if run.robot != robot.name:
         raise BrrtInputError(f"run {run.name!r}: logged for robot {run.robot!r}, got robot {robot.name!r}")
     buf = io.BytesIO()
-    with Writer(buf) as writer:
-        meta = {"name": run.name, "robot": run.robot, "tool_radius": json.dumps(run.tool_radius)}
-        meta.update({f"metadata.{k}": json.dumps(v, sort_keys=True) for k, v in sorted(run.metadata.items())})
-        writer.add_metadata("brrt.run", meta)
-        seq: dict[str, int] = {}
-        for topic, msg, ns in _messages(run, robot):
-            seq[topic] = seq.get(topic, -1) + 1
-            writer.write_message(topic, msg, log_time=ns, publish_time=ns, sequence=seq[topic])
+    # mcap's own writer, not mcap_protobuf's, which registers the schema again for every topic (ten copies of
+    # foxglove.SceneUpdate): each message type's schema is written once and shared by its topics
+    writer = McapWriter(buf, chunk_size=1024 * 1024, compression=CompressionType.ZSTD, enable_crcs=True)
+    writer.start(profile="", library=f"{MCAP_LIBRARY} mcap-protobuf-support/{MCAP_PROTOBUF_VERSION}")
+    meta = {"name": run.name, "robot": run.robot, "tool_radius": json.dumps(run.tool_radius)}
+    meta.update({f"metadata.{k}": json.dumps(v, sort_keys=True) for k, v in sorted(run.metadata.items())})
+    writer.add_metadata("brrt.run", meta)
+    schemas: dict[str, int] = {}
+    channels: dict[str, int] = {}
+    seq: dict[str, int] = {}
+    for topic, msg, ns in _messages(run, robot):
+        if topic not in channels:
+            kind = type(msg).DESCRIPTOR.full_name
+            if kind not in schemas:
+                schemas[kind] = register_schema(writer, type(msg))
+            channels[topic] = writer.register_channel(
+                topic=topic, message_encoding=MessageEncoding.Protobuf, schema_id=schemas[kind]
+            )
+        seq[topic] = seq.get(topic, -1) + 1
+        writer.add_message(channels[topic], log_time=ns, data=msg.SerializeToString(), publish_time=ns,
+                           sequence=seq[topic])  # fmt: skip
+    writer.finish()
     return buf.getvalue()
 
 

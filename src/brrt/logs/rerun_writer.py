@@ -18,9 +18,11 @@ Entities (base frame = the ``world`` space; z up):
   (``TextDocument``, JSON).
 
 Determinism: the recording id is a UUID derived from the run's name (:func:`recording_id`), the wall-clock
-``log_time`` timeline is disabled, no start time is sent, and every time point comes from ``t``. Chunk ids
-inside the file are still random, so two writes of the same run are *semantically* identical
-(``rerun rrd compare`` passes) but not byte-identical.
+``log_time`` timeline is disabled, no start time is sent, and every time point comes from ``t``. Rerun 0.41 still
+gives every chunk and row an id made of the clock and a random counter, writes the blueprint with random store,
+view and container ids (and its own ``log_time``), and orders the footer's columns per process, with no API to fix
+any of them, so two writes of the same run are *semantically* identical (``rerun rrd compare`` passes) but not
+byte-identical; a file without a footer could be made byte-identical, but ``rerun rrd verify`` refuses those.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from typing import TYPE_CHECKING, Union
 
 import numpy as np
 
+from brrt.atomic import file_target
 from brrt.errors import BrrtInputError
 from brrt.geometry.meshing import scene_meshes
 from brrt.logs.run_log import (
@@ -206,7 +209,8 @@ def write_rrd(run: RunLog, robot: "RobotModel", path: PathLike) -> Path:
     """Write the run as one ``.rrd`` at ``path`` (via a temporary file renamed into place); returns the path."""
     if run.robot != robot.name:
         raise BrrtInputError(f"run {run.name!r}: logged for robot {run.robot!r}, got robot {robot.name!r}")
-    out = Path(path)
+    given = Path(path)
+    out = file_target(given)  # a link is written through; a device or folder is refused
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(run.name), send_properties=False)
@@ -229,4 +233,4 @@ def write_rrd(run: RunLog, robot: "RobotModel", path: PathLike) -> Path:
         raise
     rec.disconnect()
     os.replace(tmp, out)
-    return out
+    return given
