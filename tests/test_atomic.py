@@ -43,3 +43,29 @@ def test_an_error_on_a_first_run_leaves_nothing(tmp_path):
             (tmp / "x").write_text("partial")
             raise KeyboardInterrupt
     assert list((tmp_path / "deep").iterdir()) == []
+
+
+def test_a_symlink_is_written_through_and_a_non_regular_target_is_never_replaced(tmp_path):
+    import errno
+    import os
+
+    from brrt.atomic import atomic_directory, atomic_write_text
+
+    target = tmp_path / "data" / "f.txt"
+    target.parent.mkdir()
+    target.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(target)
+    assert atomic_write_text(link, "new") == link
+    assert link.is_symlink() and target.read_text() == "new"
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(OSError) as info:
+        atomic_write_text(fifo, "x")
+    assert info.value.errno == errno.EEXIST and "not a regular file" in str(info.value) and fifo.is_fifo()
+    with pytest.raises(OSError, match="a folder"):
+        atomic_write_text(tmp_path / "data", "x")
+    with pytest.raises(OSError, match="not a folder"), atomic_directory(target):
+        pytest.fail("a file is not replaced by a folder")
+    assert target.read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "fifo", "link.txt"]  # no temporary left behind

@@ -341,7 +341,11 @@ def test_plan_samples_a_reach_map_and_refuses_another_robots(files, tmp_path, ca
     (["--bottlenecks", "0.45,0,0.4"], "--bottlenecks: only b_rrt_star"),
     (["--project-radius", "0.1"], "--project-radius: only b_rrt_star"),
     (["--unknown", "free"], "--unknown free: only a sensed world"),
-    (["--max-iterations", "0"], "--max-iterations: must be >= 1"),
+    (["--max-iterations", "0"], "--max-iterations: must be from 1 to 1e+15, got 0"),
+    (["--max-iterations", "99999999999999999999"], "--max-iterations: must be from 1 to 1e+15"),  # C's int64
+    (["--unknown", "occupied"], "--unknown occupied: only a sensed world has unseen space"),
+    (["--planner", "b_rrt_star", "--bottlenecks", "0.45,0,0.4;nan,0,0.4"],
+     "--bottlenecks: point 2 [nan, 0.0, 0.4] has a non-finite value"),
 ])
 def test_options_that_would_do_nothing_or_crash_are_bad_input(files, tmp_path, capsys, extra, needle):
     out = tmp_path / "r.json"
@@ -352,6 +356,81 @@ def test_options_that_would_do_nothing_or_crash_are_bad_input(files, tmp_path, c
 def test_out_naming_a_folder_is_bad_input(files, tmp_path, capsys):
     rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(tmp_path))
     assert rc == 2 and "is a folder" in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("option", ["--single-camera", "--unknown free", "--unknown occupied"])
+def test_camera_options_on_a_point_cloud_are_bad_input(files, tmp_path, capsys, option):
+    out = tmp_path / "r.json"
+    rc, _, err = run(capsys, str(files["cloud"]), "--start", START, "--goal", GOAL, *option.split(), "--out", str(out))
+    assert rc == 2 and err.startswith(f"brrt plan: error: {option.split()[0]}") and "point cloud" in err, err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_a_folder_given_as_the_scene_is_named_so(tmp_path, capsys):
+    folder = tmp_path / "scene.json"
+    folder.mkdir()
+    rc, _, err = run(capsys, str(folder), "--start", START, "--goal", GOAL, "--out", str(tmp_path / "r.json"))
+    assert rc == 2 and "is a folder, not a scene file" in err, err
+
+
+def _plan_must_not_run(monkeypatch):
+    import brrt.planning.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "plan_scene", lambda *a, **k: pytest.fail("planned before checking the outputs"))
+
+
+@pytest.mark.parametrize("flag", ["--out", "--mcap", "--rrd"])
+def test_an_output_under_a_file_is_bad_input_before_any_planning(files, tmp_path, capsys, monkeypatch, flag):
+    _plan_must_not_run(monkeypatch)
+    blocker = tmp_path / "b.json"
+    blocker.write_text("{}")
+    suffix = {"--out": ".json", "--mcap": ".mcap", "--rrd": ".rrd"}[flag]
+    paths = {"--out": str(tmp_path / "r.json"), flag: str(blocker / f"x{suffix}")}
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL,
+                     *[x for kv in paths.items() for x in kv])  # fmt: skip
+    assert rc == 2 and f"{flag} {blocker / f'x{suffix}'}: {blocker} is a file, not a folder" in err, err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r.json").exists()
+    assert blocker.read_text() == "{}"
+
+
+def test_a_log_file_that_is_a_folder_or_the_result_itself_is_bad_input(files, tmp_path, capsys, monkeypatch):
+    _plan_must_not_run(monkeypatch)
+    (tmp_path / "d.mcap").mkdir()
+    out = tmp_path / "r.json"
+    (tmp_path / "link.mcap").symlink_to(out)  # a log that would overwrite the result
+    for extra, needle in ((["--mcap", str(tmp_path / "d.mcap")], "is a folder; give the name of the .mcap file"),
+                          (["--mcap", str(tmp_path / "link.mcap")], "the same file as --out")):  # fmt: skip
+        rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, *extra, "--out", str(out))
+        assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1 and not out.exists(), err
+
+
+def test_an_out_that_is_a_symlink_is_written_through_and_a_fifo_is_refused(files, tmp_path, capsys):
+    import os
+
+    target = tmp_path / "target" / "res.json"
+    target.parent.mkdir()
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(link))
+    assert rc == 0, err
+    assert link.is_symlink() and json.loads(target.read_text())["solved"] is True  # the link stays, its file is new
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(fifo))
+    assert rc == 2 and "exists and is not a regular file" in err and fifo.is_fifo(), err
+
+
+def test_a_write_that_fails_past_the_checks_is_one_line(files, tmp_path, capsys, monkeypatch):
+    import brrt.atomic
+
+    def full_disk(path, obj):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(brrt.atomic, "atomic_write_json", full_disk)
+    out = tmp_path / "r.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(out))
+    assert rc == 2 and err == f"brrt plan: error: {out}: No space left on device\n" and not out.exists()
 
 
 def test_coordinates_may_start_with_a_minus_sign(files, tmp_path, capsys):

@@ -173,3 +173,17 @@ def test_a_negative_seed_is_bad_input(scene_file, tmp_path):
     res = _run("sense", str(scene_file), "--out", str(tmp_path / "o"), "--seed", "-1")
     assert res.returncode == 2 and "--seed: must be >= 0" in res.stderr and "Traceback" not in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_an_out_under_a_file_is_bad_input_and_a_linked_folder_is_written_through(scene_file, tmp_path):
+    blocker = tmp_path / "b.json"
+    blocker.write_text("{}")
+    res = _run("sense", str(scene_file), "--out", str(blocker / "sub"))
+    assert res.returncode == 2 and f"{blocker} is a file, not a folder" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and blocker.read_text() == "{}"
+    real = tmp_path / "real"
+    real.mkdir()
+    (tmp_path / "link").symlink_to(real)
+    res = _run("sense", str(scene_file), "--out", str(tmp_path / "link"))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "link").is_symlink() and (real / "grid.npy").is_file()  # the link stays; its folder is new

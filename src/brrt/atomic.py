@@ -1,10 +1,13 @@
 """Atomic file output: write to a temporary file beside the target, then rename over it.
 
-A reader (or an interrupted run) never sees a half-written file; a failed write leaves no partial output.
+A reader (or an interrupted run) never sees a half-written file; a failed write leaves no partial output. A target
+that is a symbolic link is written through: the file it points to is replaced and the link stays. A target that
+exists and is not a regular file (a device, FIFO or socket; a folder, for a file) is refused, never replaced.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -23,8 +26,26 @@ def _umask() -> int:
 _UMASK = _umask()
 
 
+def _target(path: str | os.PathLike) -> Path:
+    """The path a write replaces: a symbolic link's target (the link itself stays), else the path itself."""
+    p = Path(path)
+    return Path(os.path.realpath(p)) if p.is_symlink() else p
+
+
+def file_target(path: str | os.PathLike) -> Path:
+    """The file a write of ``path`` by renaming replaces: a symbolic link's target, else ``path``; ``OSError``
+    (EEXIST) where that exists and is not a regular file."""
+    target = _target(path)
+    if target.exists() and not target.is_file():
+        what = "a folder" if target.is_dir() else "not a regular file (a device, FIFO or socket)"
+        raise OSError(errno.EEXIST, f"exists and is {what}, so it is not replaced", str(path))
+    return target
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    path = Path(path)
+    """Write ``data`` to ``path`` atomically; returns ``path`` as given."""
+    given = Path(path)
+    path = file_target(given)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -38,7 +59,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+    return given
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
@@ -57,7 +78,10 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
 @contextmanager
 def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary directory next to ``path``; on success it replaces ``path`` whole, on error it goes."""
-    path = Path(path)
+    given = Path(path)
+    path = _target(given)
+    if path.exists() and not path.is_dir():
+        raise OSError(errno.EEXIST, "exists and is not a folder, so it is not replaced", str(given))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     os.chmod(tmp, 0o777 & ~_UMASK)

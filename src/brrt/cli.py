@@ -9,7 +9,8 @@
     brrt predict SCENE --start X,Y,Z --goal X,Y,Z --model CKPT [--seed N] [--robot NAME] [--camera-yaw DEG|auto]
               --out bottlenecks.json
 
-Exit codes: 0 success, 2 bad input (one line on stderr, no traceback, no partial output), 3 no plan found.
+Exit codes: 0 success, 2 bad input (one line on stderr, no traceback, no partial output; a file that cannot be read
+or written too), 3 no plan found.
 A coordinate list that starts with a minus sign may follow its option directly (``--start -0.2,0.1,0.3``).
 Heavy libraries (open3d, pinocchio, torch) are imported inside the subcommands, so ``brrt --help`` and the
 planning path start fast.
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -26,6 +28,9 @@ from typing import Any, Callable, Sequence
 from brrt.errors import BrrtInputError
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_NO_PLAN = 0, 2, 3
+
+#: The largest ``--max-iterations`` (a budget no search reaches; the C search counts in 64-bit integers)
+MAX_ITERATIONS = 10**15
 
 
 def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
@@ -78,10 +83,27 @@ def _check_seed(seed: int) -> None:
         raise BrrtInputError(f"--seed: must be >= 0, got {seed}")
 
 
-def _check_out_file(out: Path) -> None:
-    """``--out`` names a file to write: not an existing folder."""
+def _check_parent(flag: str, out: Path) -> None:
+    """The folder ``out`` goes in exists or can be made, and can be written: checked before any work."""
+    folder = Path(os.path.realpath(out)).parent
+    existing = folder
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise BrrtInputError(f"{flag} {out}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise BrrtInputError(f"{flag} {out}: cannot write in {existing} (permission denied)")
+
+
+def _check_out_file(out: Path, flag: str = "--out", what: str = "the JSON file") -> None:
+    """An output file to write: not an existing folder, device, FIFO or socket (a symbolic link is written through,
+    to its target), in a folder that exists or can be made and can be written."""
     if out.is_dir():
-        raise BrrtInputError(f"--out {out}: is a folder; give the name of the JSON file to write")
+        raise BrrtInputError(f"{flag} {out}: is a folder; give the name of {what} to write")
+    if out.exists() and not out.is_file():
+        raise BrrtInputError(f"{flag} {out}: exists and is not a regular file (a device, FIFO or socket); give the "
+                             f"name of {what} to write")  # fmt: skip
+    _check_parent(flag, out)
 
 
 def _check_sense_out(out: Path) -> None:
@@ -91,6 +113,7 @@ def _check_sense_out(out: Path) -> None:
 
     if out.exists() and not out.is_dir():
         raise BrrtInputError(f"--out {out}: exists and is not a folder")
+    _check_parent("--out", out)
     if out.is_dir():
         foreign = sorted(p.name for p in out.iterdir() if p.name not in SENSED_FILES)
         if foreign:
@@ -221,8 +244,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if project > 0 and args.planner != "b_rrt_star":
         raise BrrtInputError(f"--project-radius: only b_rrt_star moves bottleneck points "
                              f"(got --planner {args.planner})")  # fmt: skip
-    if args.max_iterations is not None and args.max_iterations < 1:
-        raise BrrtInputError(f"--max-iterations: must be >= 1, got {args.max_iterations}")
+    if args.max_iterations is not None and not 1 <= args.max_iterations <= MAX_ITERATIONS:
+        raise BrrtInputError(f"--max-iterations: must be from 1 to {MAX_ITERATIONS:.0e}, got {args.max_iterations}")
     radius = None
     if args.tool_radius is not None:
         radius = parse_number(args.tool_radius, "--tool-radius")
@@ -248,9 +271,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise BrrtInputError("--single-camera: only a sensed world is sensed with cameras")
     if args.unknown == "free" and kind == "geometry":
         raise BrrtInputError("--unknown free: only a sensed world has unseen space (the geometry is exact)")
-    if args.unknown == "occupied" and (cloud or kind == "geometry"):
-        raise BrrtInputError("--unknown occupied: needs a scene file sensed by the cameras (--world sensed); a point "
-                             "cloud has no depth images to tell seen-empty space from unseen space")  # fmt: skip
+    if args.unknown == "occupied" and kind == "geometry":
+        raise BrrtInputError("--unknown occupied: only a sensed world has unseen space (the geometry is exact)")
+    if args.unknown is not None and cloud:
+        raise BrrtInputError(f"--unknown {args.unknown}: a point cloud is planned against its own points; it has no "
+                             "depth images to tell seen-empty space from unseen space")  # fmt: skip
+    if args.single_camera and cloud:
+        raise BrrtInputError("--single-camera: a point cloud is planned as it is, not sensed with cameras")
+    if use_model and cloud:
+        raise BrrtInputError(f"--model: predicting needs a scene file to sense (got the point cloud {scene_path}); "
+                             "pass --bottlenecks instead")  # fmt: skip
+    if scene_path.is_dir():
+        raise BrrtInputError(f"{scene_path}: is a folder, not a scene file")
     if not scene_path.is_file():
         raise BrrtInputError(f"{scene_path}: file does not exist")
     out = Path(args.out)
@@ -287,9 +319,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
         res = float(robot_defaults(args.robot, reach=robot.reach_radius())["octree"]["resolution"])
         world = sensed_world(points, res, source=str(scene_path),
                              margin=default_sensed_margin(res) if margin is None else margin)  # fmt: skip
-        if predictor is not None:
-            raise BrrtInputError(f"--model: predicting needs a scene file to sense (got the point cloud {scene_path}); "
-                                 "pass --bottlenecks instead")  # fmt: skip
     else:
         from brrt.geometry.scene_io import load_scene
 
@@ -334,9 +363,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         result["reach_map"] = str(args.reach_map)
     if predictor is not None:
         result["model"] = str(model_path)
-    atomic_write_json(out, result)
-    if want_logs:
+    if want_logs:  # before the result, so that a failure leaves no result file behind
         _write_plan_logs(args, result, robot, world, sensed, tree)
+    atomic_write_json(out, result)
     if not result["solved"]:
         print(f"brrt plan: no path found ({result['message']}, {result['iterations']} iterations, "
               f"{_duration(result['planning_time_s'])}); wrote {out}", file=sys.stderr)  # fmt: skip
@@ -354,9 +383,17 @@ def _duration(seconds: float) -> str:
 
 
 def _check_log_paths(args: argparse.Namespace) -> None:
+    names = {"--out": Path(os.path.realpath(args.out))}
     for flag, path, suffix in (("--mcap", args.mcap, ".mcap"), ("--rrd", args.rrd, ".rrd")):
-        if path is not None and Path(path).suffix.lower() != suffix:
+        if path is None:
+            continue
+        if Path(path).suffix.lower() != suffix:
             raise BrrtInputError(f"{flag}: expected a {suffix} file name, got {path!r}")
+        _check_out_file(Path(path), flag, f"the {suffix} file")
+        same = [f for f, p in names.items() if p == Path(os.path.realpath(path))]
+        if same:
+            raise BrrtInputError(f"{flag} {path}: the same file as {same[0]}")
+        names[flag] = Path(os.path.realpath(path))
 
 
 def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sensed, tree: dict | None) -> None:
@@ -509,6 +546,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return func(args)
     except BrrtInputError as exc:
         print(f"brrt {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:  # a file that could not be read or written, past the checks above (a full disk, /proc)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"brrt {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"brrt {args.command}: interrupted", file=sys.stderr)

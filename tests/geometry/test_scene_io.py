@@ -581,6 +581,9 @@ _PCD = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {
     ("ragged.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1\n", "point 1 has 2 values, the header declares 3"),
     ("short.pcd", _PCD.format(n=5, kind="ascii") + "0 0 0\n1 1 1\n", "declares 5 points, the file holds 2 rows"),
     ("junk.pcd", _PCD.format(n=1, kind="ascii") + "0 x 0\n", "not a number"),
+    # open3d keeps the first POINTS / element-count rows and drops the rest without a word
+    ("long.pcd", _PCD.format(n=2, kind="ascii") + "0 0 0\n1 1 1\n2 2 2\n", "declares 2 points, the file holds 3"),
+    ("long.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1 1\n2 2 2\n3 3 3\n", "declares 2 points, the file holds 4"),
 ])
 def test_short_or_garbled_ascii_clouds_are_refused(tmp_path, name, content, needle):
     """open3d reads these as zeros or uninitialised memory, with only a warning (RPly: Unexpected end of file)."""
@@ -588,6 +591,14 @@ def test_short_or_garbled_ascii_clouds_are_refused(tmp_path, name, content, need
     path.write_text(content)
     with pytest.raises(BrrtInputError, match=needle):
         read_point_cloud(path)
+
+
+def test_an_ascii_ply_with_faces_after_its_vertices_is_read(tmp_path):
+    path = tmp_path / "mesh.ply"
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                    "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                    "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")  # fmt: skip
+    np.testing.assert_allclose(read_point_cloud(path)[0], [[0, 0, 0], [1, 0, 0], [0, 1, 0]], atol=1e-6)
 
 
 def test_a_truncated_binary_pcd_is_refused(tmp_path):

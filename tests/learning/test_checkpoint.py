@@ -53,6 +53,18 @@ def test_missing_and_corrupt_files_are_clear_errors(tmp_path):
         load_checkpoint(trunc)
 
 
+def test_a_torch_file_of_other_objects_is_not_a_checkpoint_and_the_message_gives_no_unsafe_advice(tmp_path):
+    import fractions
+
+    path = tmp_path / "objects.pt"
+    torch.save({"model_type": fractions.Fraction(1, 3)}, path)  # a class weights_only=True refuses to unpickle
+    with pytest.raises(BrrtInputError) as info:
+        load_checkpoint(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: not a brrt checkpoint") and "\n" not in text
+    assert "weights_only` set to `False`" not in text and "arbitrary code" not in text  # torch's own advice
+
+
 def test_inconsistent_checkpoints_are_rejected(tmp_path):
     path = tmp_path / "m.pt"
     save_checkpoint(path, VoxNet(VoxNetConfig(n_classes=3)), VoxNetConfig(n_classes=3), {})

@@ -229,7 +229,8 @@ def scene_to_json(scene: Scene) -> str:
 
 def _shape_from_json(kind: str, entry: dict[str, Any], where: str) -> Shape:
     if kind == "box":
-        return _guard(where, lambda: Box(tuple(_numbers(_get(entry, "size", where), 3, f"{where}.size"))))
+        size = tuple(_numbers(_get(entry, "size", where), 3, f"{where}.size"))  # its own messages, not _guard's
+        return _guard(where, lambda: Box(size))
     if kind in ("cylinder", "capsule"):
         r = _number(_get(entry, "radius", where), f"{where}.radius")
         h = _number(_get(entry, "height", where), f"{where}.height")
@@ -616,11 +617,12 @@ _PLY_SIZES = {
 }
 
 
-def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what: str) -> None:
+def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what: str, exact: bool) -> None:
     """The first ``n_rows`` non-empty lines of ``data`` hold ``n_values`` numbers each: open3d reads a short or
-    garbled ASCII body as zeros or uninitialised memory, with only a warning."""
+    garbled ASCII body as zeros or uninitialised memory, with only a warning. ``exact``: there are no other lines
+    (open3d drops rows past the header's count without a word; a PLY with more elements has their rows after)."""
     lines = [ln for ln in data.split(b"\n") if ln.strip()]
-    if len(lines) < n_rows:
+    if len(lines) < n_rows or (exact and len(lines) > n_rows):
         raise BrrtInputError(f"{path}: {what}: the header declares {n_rows} points, the file holds {len(lines)} rows")
     for i, ln in enumerate(lines[:n_rows]):
         tokens = ln.split()
@@ -681,7 +683,8 @@ def _ply_header_check(path: Path) -> None:
             raise BrrtInputError(f"{path}: truncated PLY file ({size - data_start} data bytes, header needs "
                                  f"{expected})")  # fmt: skip
     elif fmt == "ascii" and elements and elements[0][0] == "vertex" and elements[0][4]:
-        _check_ascii_rows(path, path.read_bytes()[data_start:], elements[0][1], elements[0][3], "ASCII PLY")
+        _check_ascii_rows(path, path.read_bytes()[data_start:], elements[0][1], elements[0][3], "ASCII PLY",
+                          exact=len(elements) == 1)  # fmt: skip
 
 
 def _pcd_header_check(path: Path) -> None:
@@ -729,7 +732,7 @@ def _pcd_header_check(path: Path) -> None:
         raise BrrtInputError(f"{path}: bad PCD header (FIELDS, SIZE and COUNT differ in length)")
     kind = lines["DATA"][0] if lines["DATA"] else ""
     if kind == "ascii":
-        _check_ascii_rows(path, path.read_bytes()[data_start:], n, sum(counts), "ASCII PCD")
+        _check_ascii_rows(path, path.read_bytes()[data_start:], n, sum(counts), "ASCII PCD", exact=True)
     elif kind == "binary":
         expected = n * sum(c * b for c, b in zip(counts, byte_sizes))
         if size - data_start < expected:

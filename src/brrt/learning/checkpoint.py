@@ -17,6 +17,8 @@ import dataclasses
 import io
 import math
 import os
+import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -108,10 +110,16 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     path = Path(path)
     if not path.is_file():
         raise BrrtInputError(f"{path}: checkpoint file not found")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; torch.load reads anything else as a pickle
+        raise BrrtInputError(f"{path}: not a brrt checkpoint (not the zip archive torch.save writes)")
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:  # torch's text here advises weights_only=False, which is not for users
+        raise BrrtInputError(f"{path}: not a brrt checkpoint (torch.load with weights_only=True cannot read it: not a "
+                             "torch file, or one holding objects other than tensors and plain data)") from exc
     except Exception as exc:  # torch raises many types for a corrupt/foreign file
-        raise BrrtInputError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from exc
+        first = (str(exc).strip().splitlines() or [""])[0][:200]
+        raise BrrtInputError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {first})") from exc
     if not isinstance(payload, dict) or not {"model_type", "model_config", "state_dict"} <= set(payload):
         raise BrrtInputError(f"{path}: not a brrt checkpoint (expected keys model_type, model_config, state_dict)")
     if payload.get("format", CHECKPOINT_FORMAT) != CHECKPOINT_FORMAT:

@@ -175,7 +175,8 @@ def parse_bottlenecks(value: Any, what: str = "bottlenecks") -> np.ndarray:
         if b.ndim != 2 or b.shape[1] != 3:
             raise BrrtInputError(f"{what}: expected a (K, 3) array, got shape {b.shape}")
     if not np.all(np.isfinite(b)):
-        raise BrrtInputError(f"{what}: non-finite value")
+        k = int(np.flatnonzero(~np.all(np.isfinite(b), axis=1))[0])
+        raise BrrtInputError(f"{what}: point {k + 1} {[float(v) for v in b[k]]} has a non-finite value")
     return b
 
 
