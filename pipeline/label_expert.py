@@ -86,11 +86,9 @@ class LabelExpertSettings:
             raise ConfigError(f"config key 'label_expert.workers' must be >= 1, got {self.workers}")
         try:
             self.expert()
-        except SettingsError as exc:  # the library's field, which has this section's name for it: name the key
-            if exc.field in {f.name for f in fields(self)}:
-                raise ConfigError(f"config key 'label_expert.{exc.field}': {exc.reason}") from exc
-            raise ConfigError(f"config section 'label_expert': {exc}") from exc
         except BrrtInputError as exc:
+            if isinstance(exc, SettingsError) and exc.field in {f.name for f in fields(self)}:
+                raise ConfigError(f"config key 'label_expert.{exc.field}': {exc.reason}") from exc  # this key's name
             raise ConfigError(f"config section 'label_expert': {exc}") from exc
 
     def expert(self) -> ExpertSettings:

@@ -27,3 +27,6 @@ class SettingsError(BrrtInputError):
         self.owner = owner
         self.field = field
         self.reason = reason
+
+    def __reduce__(self) -> tuple:  # so it crosses a process pool whole (the default would call it with one arg)
+        return (type(self), (self.owner, self.field, self.reason))

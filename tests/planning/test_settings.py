@@ -69,3 +69,12 @@ def test_settings_are_frozen():
     s = RRTStarSettings()
     with pytest.raises(AttributeError):
         s.step = 1.0  # type: ignore[misc]
+
+
+def test_a_settings_error_crosses_a_process_boundary_whole():
+    import pickle
+
+    err = SettingsError("ExpertSettings", "p_goal", "must be in [0, 1], got 2.0")
+    back = pickle.loads(pickle.dumps(err))  # as a worker process's exception reaches the parent
+    assert type(back) is SettingsError and str(back) == str(err) == "ExpertSettings.p_goal: must be in [0, 1], got 2.0"
+    assert (back.owner, back.field, back.reason) == (err.owner, err.field, err.reason)

@@ -69,8 +69,9 @@ class OmplSettings:
             raise SettingsError("OmplSettings", "planner", f"{self.planner!r} is not one of {list(PLANNERS)}")
         if self.motion not in MOTIONS:
             raise SettingsError("OmplSettings", "motion", f"{self.motion!r} is not one of {list(MOTIONS)}")
-        if not self.range > 0 or not self.time_limit_s > 0:
-            raise BrrtInputError("OmplSettings: range and time_limit_s must be positive")
+        for name in ("range", "time_limit_s"):
+            if not getattr(self, name) > 0:
+                raise SettingsError("OmplSettings", name, f"must be positive, got {getattr(self, name)!r}")
         if self.resolution_m is not None and not self.resolution_m > 0:
             raise SettingsError("OmplSettings", "resolution_m", f"must be positive, got {self.resolution_m!r}")
 

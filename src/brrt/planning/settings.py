@@ -99,8 +99,8 @@ class RRTStarSettings:
         if self.goal_tolerance is not None:
             gt = _number(n, "goal_tolerance", self.goal_tolerance)
             if not math.isfinite(gt) or gt <= 0:
-                raise SettingsError(n, "goal_tolerance", f"must be a positive finite number, "
-                                     f"got {self.goal_tolerance!r}")
+                why = f"must be a positive finite number, got {self.goal_tolerance!r}"
+                raise SettingsError(n, "goal_tolerance", why)
         et = _number(n, "extra_time_s", self.extra_time_s)
         if not math.isfinite(et) or et < 0:
             raise SettingsError(n, "extra_time_s", f"must be a finite number >= 0, got {self.extra_time_s!r}")
