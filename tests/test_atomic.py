@@ -69,3 +69,15 @@ def test_a_symlink_is_written_through_and_a_non_regular_target_is_never_replaced
         pytest.fail("a file is not replaced by a folder")
     assert target.read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "fifo", "link.txt"]  # no temporary left behind
+
+
+def test_a_failed_write_names_the_file_asked_for_and_leaves_nothing(tmp_path, monkeypatch):
+    import os
+
+    from brrt.atomic import atomic_write_text
+
+    monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(28, "No space left on device")))
+    with pytest.raises(OSError) as info:
+        atomic_write_text(tmp_path / "r.json", "x")
+    assert (info.value.errno, info.value.filename) == (28, str(tmp_path / "r.json"))
+    assert list(tmp_path.iterdir()) == []

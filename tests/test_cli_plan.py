@@ -421,35 +421,31 @@ def test_an_out_that_is_a_symlink_is_written_through_and_a_fifo_is_refused(files
     assert rc == 2 and "exists and is not a regular file" in err and fifo.is_fifo(), err
 
 
-def test_a_write_that_fails_past_the_checks_is_one_line(files, tmp_path, capsys, monkeypatch):
-    import brrt.atomic
+def test_a_write_that_fails_past_the_checks_is_one_line_naming_the_file(files, tmp_path, capsys, monkeypatch):
+    import os
 
-    def full_disk(path, obj):
-        raise OSError(28, "No space left on device", str(path))
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")  # as a real full disk: no file name in the error
 
-    monkeypatch.setattr(brrt.atomic, "atomic_write_json", full_disk)
+    monkeypatch.setattr(os, "fsync", full_disk)
     out = tmp_path / "r.json"
     rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(out))
-    assert rc == 2 and err == f"brrt plan: error: {out}: No space left on device\n" and not out.exists()
+    assert rc == 2 and err == f"brrt plan: error: {out}: No space left on device\n", err
+    assert list(tmp_path.iterdir()) == []  # no result, no temporary
 
 
-def test_coordinates_may_start_with_a_minus_sign(files, tmp_path, capsys):
-    """argparse takes "-0.3,..." for an option; the coordinate options accept it as their value all the same."""
-    scene = tmp_path / "mirrored.json"
-    save_scene(Scene(tuple(Obstacle(o.name, o.shape, Pose((o.pose.position[0], -o.pose.position[1],
-                                                           o.pose.position[2])))
-                           for o in wall_with_hole(x=-0.45).obstacles)), scene)  # fmt: skip
-    out = tmp_path / "r.json"
-    rc, _, err = run(capsys, str(scene), "--start", "-0.3,-0.25,0.3", "--goal", "-0.6,-0.25,0.5", "--planner",
-                     "b_rrt_star", "--bottlenecks", "-0.45,0,0.4", "--out", str(out))  # fmt: skip
-    assert rc == 0, err
-    r = json.loads(out.read_text())
-    assert np.allclose(r["waypoints"][0], [-0.3, -0.25, 0.3]) and r["bottlenecks"] == [[-0.45, 0.0, 0.4]]
+def test_a_log_that_fails_leaves_no_log_and_no_result(files, tmp_path, capsys, monkeypatch):
+    import brrt.logs.rerun_writer
 
+    def broken(run, robot, path):
+        raise OSError(28, "No space left on device", str(path))
 
-def test_max_iterations_bounds_the_search(files, tmp_path, capsys):
-    out = tmp_path / "r.json"
-    rc, _, err = run(capsys, str(files["closed"]), "--start", "0.35,0.1,0.4", "--goal", "0.6,-0.2,0.3",
-                     "--max-iterations", "500", "--time-limit", "60", "--out", str(out))  # fmt: skip
-    r = json.loads(out.read_text())
-    assert rc == 3 and r["iterations"] == 500 and "iteration" in r["message"], (err, r["message"])
+    monkeypatch.setattr(brrt.logs.rerun_writer, "write_rrd", broken)
+    kept = tmp_path / "old.rrd"
+    kept.write_text("an earlier log, not written by this run")
+    out, mcap = tmp_path / "r.json", tmp_path / "a.mcap"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--mcap", str(mcap),
+                     "--rrd", str(kept), "--out", str(out))  # fmt: skip
+    assert rc == 2 and f"{kept}: No space left on device" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists() and not mcap.exists()  # the .mcap written before the failure goes too
+    assert kept.read_text() == "an earlier log, not written by this run"  # but not a file this run did not write

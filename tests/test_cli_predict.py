@@ -70,7 +70,7 @@ def test_predict_writes_three_finite_points_in_metres(capsys, files, tmp_path):
 @pytest.mark.parametrize(
     "model, args, message",
     [
-        ("corrupt", (), "not a brrt checkpoint (not the zip archive torch.save writes)"),
+        ("corrupt", (), "not a brrt checkpoint (not a complete zip archive: truncated, or not written by torch.save)"),
         ("no_frame", (), "label_frame"),
         ("model", ("--start", "nan,0,0.3"), "non-finite"),
         ("model", ("--start", "1,2"), "3 comma-separated"),

@@ -42,12 +42,23 @@ def file_target(path: str | os.PathLike) -> Path:
     return target
 
 
+def raise_naming(exc: OSError, given: Path) -> None:
+    """Raise ``exc`` again as naming the file asked for, not the hidden temporary (a full disk names none); an
+    error without an errno is left as it is."""
+    if exc.errno is not None:
+        raise OSError(exc.errno, exc.strerror, str(given)) from exc
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically; returns ``path`` as given."""
     given = Path(path)
     path = file_target(given)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise_naming(exc, given)
+        raise
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -55,9 +66,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file the usual permissions
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise_naming(exc, given)
         raise
     return given
 

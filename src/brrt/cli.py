@@ -98,11 +98,14 @@ def _check_parent(flag: str, out: Path) -> None:
 def _check_out_file(out: Path, flag: str = "--out", what: str = "the JSON file") -> None:
     """An output file to write: not an existing folder, device, FIFO or socket (a symbolic link is written through,
     to its target), in a folder that exists or can be made and can be written."""
+    from brrt.atomic import file_target
+
     if out.is_dir():
         raise BrrtInputError(f"{flag} {out}: is a folder; give the name of {what} to write")
-    if out.exists() and not out.is_file():
-        raise BrrtInputError(f"{flag} {out}: exists and is not a regular file (a device, FIFO or socket); give the "
-                             f"name of {what} to write")  # fmt: skip
+    try:
+        file_target(out)  # the writer's own test
+    except OSError as exc:
+        raise BrrtInputError(f"{flag} {out}: {exc.strerror}; give the name of {what} to write") from None
     _check_parent(flag, out)
 
 
@@ -364,7 +367,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if predictor is not None:
         result["model"] = str(model_path)
     if want_logs:  # before the result, so that a failure leaves no result file behind
-        _write_plan_logs(args, result, robot, world, sensed, tree)
+        logs = [Path(p) for p in (args.mcap, args.rrd) if p is not None]
+        before = {p: _stamp(p) for p in logs}
+        try:
+            _write_plan_logs(args, result, robot, world, sensed, tree)
+        except BaseException:
+            for p in logs:  # nor a log written before the one that failed
+                if _stamp(p) != before[p]:
+                    p.unlink(missing_ok=True)
+            raise
     atomic_write_json(out, result)
     if not result["solved"]:
         print(f"brrt plan: no path found ({result['message']}, {result['iterations']} iterations, "
@@ -375,6 +386,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"{out}: solved in {_duration(result['planning_time_s'])}, tree {result['tree_size']}, "
           f"length {result['path_length']:.3f} m, {len(result['waypoints'])} waypoints, {arm_text}")  # fmt: skip
     return EXIT_OK
+
+
+def _stamp(path: Path) -> tuple[int, int] | None:
+    """What tells a file this command wrote from the one that was there: its inode and change time."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_ctime_ns)
 
 
 def _duration(seconds: float) -> str:

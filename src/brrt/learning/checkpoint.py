@@ -111,7 +111,8 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if not path.is_file():
         raise BrrtInputError(f"{path}: checkpoint file not found")
     if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; torch.load reads anything else as a pickle
-        raise BrrtInputError(f"{path}: not a brrt checkpoint (not the zip archive torch.save writes)")
+        raise BrrtInputError(f"{path}: not a brrt checkpoint (not a complete zip archive: truncated, or not written "
+                             "by torch.save)")
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:  # torch's text here advises weights_only=False, which is not for users

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Union
 
 import numpy as np
 
-from brrt.atomic import file_target
+from brrt.atomic import file_target, raise_naming
 from brrt.errors import BrrtInputError
 from brrt.geometry.meshing import scene_meshes
 from brrt.logs.run_log import (
@@ -227,10 +227,12 @@ def write_rrd(run: RunLog, robot: "RobotModel", path: PathLike) -> Path:
         _log_scene(rec, run)
         _log_plan(rec, run)
         rec.flush()
-    except BaseException:
+        rec.disconnect()
+        os.replace(tmp, out)
+    except BaseException as exc:
         rec.disconnect()
         tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):  # name the file asked for, not the temporary
+            raise_naming(exc, given)
         raise
-    rec.disconnect()
-    os.replace(tmp, out)
     return given

@@ -321,7 +321,8 @@ def load_reach_map(path: str | os.PathLike) -> ReachMap:
     if not path.is_file():
         raise BrrtInputError(f"{path}: reach map file not found")
     if not zipfile.is_zipfile(path):  # np.load would take any other file for a pickle and say so
-        raise BrrtInputError(f"{path}: not a reach map (not an .npz archive; the reachability stage writes one)")
+        raise BrrtInputError(f"{path}: not a reach map (not a complete .npz archive: truncated, or not written by "
+                             "the reachability stage)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             keys = set(npz.files)
