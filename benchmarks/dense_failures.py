@@ -28,7 +28,9 @@ sensed world, run after the stage.
 from __future__ import annotations
 
 import argparse
+import io
 import json
+import shlex
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -39,6 +41,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from brrt.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
 from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.geometry.meshing import scene_meshes  # noqa: E402
 from brrt.geometry.scene_io import load_scene, read_point_cloud  # noqa: E402
@@ -152,13 +155,17 @@ def _md(summary: dict[str, Any], meta: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _figure(failures: list[dict[str, Any]], path: Path) -> None:
+def _figure(failures: list[dict[str, Any]], path: Path, n_checked: int) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
+    if not failures:  # a figure all the same, so that an older one with failures does not stay behind
+        ax.text(0.5, 0.5, f"every one of the {n_checked} checked paths passes", ha="center", va="center",
+                transform=ax.transAxes, fontsize=12)  # fmt: skip
+        ax.set_yticks([])
     bins = np.linspace(0, max([f["depth_m"] for f in failures] + [0.01]), 30)
     for cause, colour in (("unseen_surface", "tab:red"), ("seen_surface", "tab:blue")):
         d = [f["depth_m"] for f in failures if f["cause"] == cause]
@@ -166,25 +173,32 @@ def _figure(failures: list[dict[str, Any]], path: Path) -> None:
     ax.set_xlabel("penetration of the true obstacle (m)")
     ax.set_ylabel("failing paths")
     ax.set_title("Evaluated paths failing the dense check")
-    ax.legend()
+    if failures:
+        ax.legend()
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", type=Path, default=ROOT / "data/evaluate/runs.jsonl")
-    ap.add_argument("--synth", type=Path, default=ROOT / "data/synth_scenes")
+    ap.add_argument("--runs", type=Path, default=ROOT / "data/evaluate/runs.jsonl",
+                    help="evaluate's runs table (default: %(default)s)")
+    ap.add_argument("--synth", type=Path, default=ROOT / "data/synth_scenes",
+                    help="synth_scenes' output folder, for the true scenes (default: %(default)s)")
     ap.add_argument("--out-name", default="dense_failures",
                     help="reports/NAME.{json,md} and reports/figures/NAME.png (an absolute path: PATH.{json,md,png})")
     ap.add_argument("--spacing", type=float, default=0.005, help="dense re-check spacing along the path, m")
     ap.add_argument("--sample", type=float, default=0.01, help="true-surface sample spacing, m")
     ap.add_argument("--seen-radius", type=float, default=None, help="m; default: the octree resolution")
     a = ap.parse_args(argv)
+    for name, v in (("--spacing", a.spacing), ("--sample", a.sample), ("--seen-radius", a.seen_radius)):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            ap.error(f"{name} must be a positive number of metres, got {v}")
     if not a.runs.is_file():
-        raise SystemExit(f"{a.runs}: not found; run `dvc repro evaluate` first")
+        raise BrrtInputError(f"{a.runs}: not found; run `dvc repro evaluate` first")
     manifest = json.loads((a.synth / "manifest.json").read_text())
     seen_radius = float(a.seen_radius if a.seen_radius is not None else manifest["octree_resolution"])
     rows = [json.loads(line) for line in a.runs.read_text().splitlines() if line.strip()]
@@ -204,17 +218,17 @@ def main(argv: list[str] | None = None) -> int:
             failures.append(classify(r, cache, a.spacing))
             bar.update(1)
     summary = summarise(checked, failures)
-    args_s = " ".join(sys.argv[1:] if argv is None else argv)
+    args_s = shlex.join(sys.argv[1:] if argv is None else argv)
     rel = lambda p: str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p)  # noqa: E731
     meta = {"runs": rel(a.runs), "synth": rel(a.synth), "seen_radius": seen_radius, "spacing": a.spacing,
             "sample": a.sample, "command": f".venv/bin/python benchmarks/dense_failures.py {args_s}".strip()}
     reports = ROOT / "reports"
-    (reports / f"{a.out_name}.json").write_text(json.dumps({"meta": meta, "summary": summary, "failures": failures},
-                                                           indent=1, sort_keys=True) + "\n")  # fmt: skip
-    (reports / f"{a.out_name}.md").write_text(_md(summary, meta))
-    if failures:
-        _figure(failures, reports / "figures" / f"{a.out_name}.png")
-    print((reports / f"{a.out_name}.md").read_text())
+    md = _md(summary, meta)
+    atomic_write_text(reports / f"{a.out_name}.json", json.dumps({"meta": meta, "summary": summary,
+                                                                "failures": failures}, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(reports / f"{a.out_name}.md", md)
+    _figure(failures, reports / "figures" / f"{a.out_name}.png", len(checked))
+    print(md)
     return 0
 
 

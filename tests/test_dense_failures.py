@@ -59,3 +59,20 @@ def test_summary_counts_every_checked_path(df, tmp_path):
     assert (s["paths"], s["failed"], s["unseen_surface"], s["seen_surface"]) == (3, 2, 1, 1)
     assert "b_rrt_star_learned" not in doc["summary"]["f"]  # unsolved runs are not checked
     assert "| f | rrt_star | 3 | 2 | 1 | 1 |" in out.with_suffix(".md").read_text()
+
+
+def test_a_run_without_failures_replaces_an_older_figure_and_bad_spacings_are_refused(df, tmp_path, capsys):
+    synth = _synth(tmp_path)
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text(json.dumps(_row("rrt_star", 0.75, True)) + "\n")
+    out = tmp_path / "sub" / "clean"  # a folder that does not exist yet
+    out.parent.mkdir()
+    out.with_suffix(".png").write_bytes(b"an older figure, with failures")
+    assert df.main(["--runs", str(runs), "--synth", str(synth), "--out-name", str(out)]) == 0
+    assert out.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # replaced, not left behind
+    assert json.loads(out.with_suffix(".json").read_text())["failures"] == []
+    for bad in (["--spacing", "-1"], ["--sample", "0"], ["--seen-radius", "nan"]):
+        with pytest.raises(SystemExit) as info:
+            df.main(["--runs", str(runs), "--synth", str(synth), "--out-name", str(tmp_path / "bad"), *bad])
+        assert info.value.code == 2 and f"{bad[0]} must be a positive number" in capsys.readouterr().err
+    assert not (tmp_path / "bad.json").exists()
