@@ -194,3 +194,39 @@ def test_cli_robot_defaults_match_conf(tmp_path, robot):
         assert cfg[section] == table[section], section
     base = compose("robot=ur5", tmp_path=tmp_path)["sensor"]
     assert cfg["sensor"] == {**base, **table["sensor"]}
+
+
+def _compose_script(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / "pipeline" / "compose_params.py"), *args],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+
+
+@pytest.mark.parametrize("override, says", [
+    ("scene.n_trian=5", "compose_params.py: error: Could not override 'scene.n_trian'."),
+    ("profile=tny", "compose_params.py: error: In 'config': Could not find 'profile/tny'"),
+    ("scene.n_train=abc", "config key 'scene.n_train': expected an integer, got 'abc'"),
+    ("evaluate.n_seeds=-1", "config key 'evaluate.n_seeds': must be >= 1, got -1"),
+    ("label_expert.p_goal=2", "config key 'label_expert.p_goal': must be in [0, 1], got 2"),
+    ("workers=0", "config key 'workers' must be an integer >= 1, got 0"),
+])
+def test_compose_refuses_a_bad_key_or_value_in_one_line_and_writes_nothing(tmp_path, override, says):
+    out = tmp_path / "params.yaml"
+    out.write_text("as it was\n")
+    res = _compose_script("profile=tiny", override, "--output", str(out))
+    assert res.returncode == 2 and says in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert out.read_text() == "as it was\n" and [p.name for p in tmp_path.iterdir()] == ["params.yaml"]
+
+
+def test_compose_writes_what_dvc_composes_with_the_usual_permissions(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "params.yaml"
+    res = _compose_script("profile=tiny", "--output", str(out))
+    assert res.returncode == 0, res.stderr
+    (tmp_path / "c").mkdir()
+    assert yaml.safe_load(out.read_text()) == compose("profile=tiny", tmp_path=tmp_path / "c")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask  # not a temporary file's 0600
+    assert _compose_script("profile=tiny", "--check", "--output", str(out)).returncode == 0
