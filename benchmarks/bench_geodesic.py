@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import shlex
@@ -89,8 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_geodesic.json",
                     help="the JSON report (default reports/bench_geodesic.json, the committed one replaced)")
     a = ap.parse_args(argv)
-    if a.problems < 1 or a.repeats < 1 or a.tool_radius < 0:
-        ap.error("--problems and --repeats must be >= 1, --tool-radius >= 0")
+    if a.problems < 1 or a.repeats < 1 or not (math.isfinite(a.tool_radius) and a.tool_radius >= 0):
+        ap.error("--problems and --repeats must be >= 1, --tool-radius a number >= 0")
+    if a.out.is_dir():
+        ap.error(f"--out {a.out}: is a folder; give the report's file name")
     if a.random and a.data is not None:
         ap.error("--random and --data: give one of them")
     if a.data is not None and not (a.data / "labels" / "eval").is_dir():
@@ -128,11 +131,15 @@ def main(argv: list[str] | None = None) -> int:
            "date": time.strftime("%Y-%m-%d"), "runs": runs}  # fmt: skip
     if "native" in runs:
         out["speedup"] = runs["scipy"]["query_ms"] / runs["native"]["query_ms"]
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    from brrt.atomic import atomic_write_text
+
+    atomic_write_text(a.out, json.dumps(out, indent=2, sort_keys=True) + "\n")
     print(json.dumps(out, indent=2, sort_keys=True))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import _portable  # one line for bad input, as the studies (this timing benchmark keeps the native kernels)
+
+    with _portable.one_line_errors():
+        raise SystemExit(main())

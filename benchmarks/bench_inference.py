@@ -27,7 +27,9 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shlex
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -111,7 +113,9 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     counts = list(dict.fromkeys(_thread_counts(args.threads)))
     if args.repeats < 1:
-        raise SystemExit("--repeats: at least 1")
+        ap.error("--repeats: at least 1")
+    if args.out.is_dir():
+        ap.error(f"--out {args.out}: is a folder; give the report's file name")
     if args.random and args.model is not None:
         ap.error("--random and --model: give one of them")
     if args.model is not None and not args.model.is_file():
@@ -156,6 +160,9 @@ def main(argv: list[str] | None = None) -> dict:
         "torch": torch.__version__,
         "machine": platform.machine(),
         "processor": cpu_name or platform.processor() or platform.machine(),
+        "load_avg_1min": os.getloadavg()[0],  # what else ran: a contended run reads slower
+        "command": shlex.join([".venv/bin/python", "benchmarks/bench_inference.py",
+                               *(sys.argv[1:] if argv is None else argv)]),
     }
     atomic_write_json(args.out, result)
     print(f"{args.out}: written (top level: the {last['threads']}-thread run)")
@@ -174,4 +181,7 @@ def _cpu() -> tuple[str, bool | None]:
 
 
 if __name__ == "__main__":
-    main()
+    import _portable  # one line for bad input, as the studies (this timing benchmark keeps the native kernels)
+
+    with _portable.one_line_errors():
+        main()

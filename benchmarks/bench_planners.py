@@ -59,6 +59,7 @@ import json
 import os
 import pickle
 import platform
+import shlex
 import socket
 import subprocess
 import sys
@@ -479,7 +480,7 @@ def main(argv: list[str] | None = None) -> int:
     groups["families (no synthetic)"] = group_stats(runs, [n for n, c in cases.items() if c["family"] in FAMILIES],
                                                     planners)
     groups["overall"] = group_stats(runs, list(cases), planners)
-    argv_s = " ".join(sys.argv[1:]) if argv is None else " ".join(argv)
+    argv_s = shlex.join(sys.argv[1:] if argv is None else argv)
     meta = {
         "command": f".venv/bin/python benchmarks/bench_planners.py {argv_s}".strip(),
         "seeds": seeds, "time_limit_s": time_limit, "scenes_per_family": n_scenes, "problems_per_scene": n_problems,

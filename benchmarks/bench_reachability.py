@@ -13,11 +13,14 @@ import argparse
 import json
 import os
 import platform
+import shlex
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from brrt.atomic import atomic_write_text
 from brrt.errors import BrrtInputError
 from brrt.reachability import ReachSettings, compute_reach_map
 from brrt.robots.catalog import load_robot
@@ -32,6 +35,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_reachability.json",
                     help="the JSON report (default reports/bench_reachability.json)")
     args = ap.parse_args(argv)
+    if args.out.is_dir():
+        ap.error(f"--out {args.out}: is a folder; give the report's file name")
     if not args.resolution > 0:
         ap.error(f"--resolution must be a positive length in m, got {args.resolution}")
     try:
@@ -70,10 +75,14 @@ def main(argv: list[str] | None = None) -> dict:
             "load_avg_1min": os.getloadavg()[0],
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    given = sys.argv[1:] if argv is None else argv
+    result["command"] = shlex.join([".venv/bin/python", "benchmarks/bench_reachability.py", *given])
+    atomic_write_text(args.out, json.dumps(result, indent=2, sort_keys=True) + "\n")
     return result
 
 
 if __name__ == "__main__":
-    print(json.dumps(main()["runs"], indent=1))
+    import _portable  # one line for bad input, as the studies (this timing benchmark keeps the native kernels)
+
+    with _portable.one_line_errors():
+        print(json.dumps(main()["runs"], indent=1))

@@ -17,12 +17,15 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
+import shlex  # noqa: E402
+import sys  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.geometry.voxel_grid import GridSpec, occupancy_grid  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,6 +51,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_voxel_grid.json",
                     help="the JSON report (default reports/bench_voxel_grid.json, the committed one replaced)")
     args = ap.parse_args(argv)
+    if args.out.is_dir():
+        ap.error(f"--out {args.out}: is a folder; give the report's file name")
     if args.n_points < 1 or args.repeats < 1:
         ap.error(f"--n-points and --repeats must be at least 1, got {args.n_points} and {args.repeats}")
 
@@ -79,11 +84,15 @@ def main(argv: list[str] | None = None) -> dict:
             "cpu_count": os.cpu_count(),
         },
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    given = sys.argv[1:] if argv is None else argv
+    result["command"] = shlex.join([".venv/bin/python", "benchmarks/bench_voxel_grid.py", *given])
+    atomic_write_text(args.out, json.dumps(result, indent=2, sort_keys=True) + "\n")
     return result
 
 
 if __name__ == "__main__":
-    res = main()
+    import _portable  # one line for bad input, as the studies (this timing benchmark keeps the native kernels)
+
+    with _portable.one_line_errors():
+        res = main()
     print(json.dumps({k: res[k] for k in ("n_points", "median_s", "repeats")}))

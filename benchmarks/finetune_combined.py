@@ -121,7 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling if not cached")
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
-    counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
+    try:
+        counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
+    except ValueError:
+        ap.error(f"--scenes: comma-separated numbers, got {a.scenes!r}")
     if not counts or min(counts) < 1 or counts[-1] > CACHED_SCENES or min(a.runs, a.seeds, a.workers, a.threads) < 1:
         ap.error(f"--scenes: positive integers up to {CACHED_SCENES}; --runs, --seeds, --workers and --threads must "
                  "be >= 1")

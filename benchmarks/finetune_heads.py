@@ -78,6 +78,12 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.seeds < 1:
         ap.error("--seeds must be >= 1")
+    try:  # parsed before the fits, not after them
+        per_scene = [int(v) for v in a.per_scene.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--per-scene: comma-separated numbers, got {a.per_scene!r}")
+    if any(k < 1 for k in per_scene):
+        ap.error(f"--per-scene: each a number of problems >= 1, got {a.per_scene!r}")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     default = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
     ds = load_label_dataset(a.data / "labels" / "train")
@@ -98,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)  # fmt: skip
     curve = []
     gi = ds.grid_index
-    for k in [int(v) for v in a.per_scene.split(",") if v.strip()]:
+    for k in per_scene:
         rng = np.random.default_rng(k)  # the same k problems of each scene whatever else runs
         keep = np.sort(np.concatenate([rng.permutation(split.train[gi[split.train] == sc])[:k]
                                        for sc in np.unique(gi[split.train])]))  # fmt: skip

@@ -156,8 +156,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eps", type=float, default=EPS,
                     help=f"relaxed winner-takes-all weight of the losers (default {EPS})")
     a = ap.parse_args(argv)
-    ks = [int(v) for v in a.k.split(",") if v.strip()]
-    lams = [float(v) for v in a.lambdas.split(",") if v.strip()]
+    try:
+        ks = [int(v) for v in a.k.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--k: comma-separated numbers, got {a.k!r}")
+    try:
+        lams = [float(v) for v in a.lambdas.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--lambdas: comma-separated numbers, got {a.lambdas!r}")
     if not ks or min(ks) < 1 or a.seeds < 1 or not lams:
         ap.error("--k needs positive integers, --lambdas at least one value, --seeds >= 1")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())

@@ -174,10 +174,18 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.seeds < 1:
         ap.error("--seeds must be >= 1")
-    fractions = [float(v) for v in a.fractions.split(",") if v.strip()]
+    try:
+        fractions = [float(v) for v in a.fractions.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--fractions: comma-separated numbers, got {a.fractions!r}")
     if any(not 0 < f < 1 for f in fractions):
         ap.error("--fractions: each in (0, 1); the whole set is a row of its own")
-    run_counts = [int(v) for v in a.runs.split(",") if v.strip()]
+    try:
+        run_counts = [int(v) for v in a.runs.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--runs: comma-separated numbers, got {a.runs!r}")
+    if any(n < 1 for n in run_counts):
+        ap.error(f"--runs: each a number of expert runs >= 1, got {a.runs!r}")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     le = params["label_expert"]
@@ -186,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     seg = _baselines(ds, split.train, split.test)["segment_even"]
-    floor_path = a.out / "label_predictors.json"
+    floor_path = next((d / "label_predictors.json" for d in (a.out, ROOT / "reports")
+                       if (d / "label_predictors.json").is_file()), a.out / "label_predictors.json")  # fmt: skip
     floor = float(json.loads(floor_path.read_text())["floor_pool"]) if floor_path.is_file() else None
     # per-fit results, keyed by the labels themselves (problem ids and targets), so that new labels start a new cache
     # and a relabelling with the same result (say, after a code change of the planner) keeps it
