@@ -8,10 +8,11 @@ benchmarks (``bench_*``) stay native: they measure what the library costs as it 
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import sys
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 _SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -41,3 +42,12 @@ def one_line_errors() -> Iterator[None]:
         print(f"{Path(sys.argv[0]).name}: error: {exc.filename or exc}: not found (the pipeline's outputs: make run)",
               file=sys.stderr)  # fmt: skip
         raise SystemExit(2) from None
+
+
+def number_list(ap: argparse.ArgumentParser, text: str, option: str, kind: Callable[[str], float] = int) -> list:
+    """A comma-separated option (``--scenes 0,162,486``) as numbers of ``kind``; a bad one is ``ap.error``, before
+    any work."""
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"{option}: comma-separated numbers, got {text!r}")

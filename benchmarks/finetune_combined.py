@@ -44,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
 from finetune_problems import (CACHED_SCENES, _law, fit_frozen, stage_context, train_key,  # noqa: E402
                                with_cached_scenes)  # fmt: skip
@@ -121,10 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling if not cached")
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
-    try:
-        counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
-    except ValueError:
-        ap.error(f"--scenes: comma-separated numbers, got {a.scenes!r}")
+    counts = sorted(set(_portable.number_list(ap, a.scenes, "--scenes")))
     if not counts or min(counts) < 1 or counts[-1] > CACHED_SCENES or min(a.runs, a.seeds, a.workers, a.threads) < 1:
         ap.error(f"--scenes: positive integers up to {CACHED_SCENES}; --runs, --seeds, --workers and --threads must "
                  "be >= 1")

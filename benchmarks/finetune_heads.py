@@ -27,7 +27,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
+import _portable  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
@@ -78,10 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.seeds < 1:
         ap.error("--seeds must be >= 1")
-    try:  # parsed before the fits, not after them
-        per_scene = [int(v) for v in a.per_scene.split(",") if v.strip()]
-    except ValueError:
-        ap.error(f"--per-scene: comma-separated numbers, got {a.per_scene!r}")
+    per_scene = _portable.number_list(ap, a.per_scene, "--per-scene")
     if any(k < 1 for k in per_scene):
         ap.error(f"--per-scene: each a number of problems >= 1, got {a.per_scene!r}")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())

@@ -36,7 +36,9 @@ from torch import nn
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
+import _portable  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
@@ -156,14 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eps", type=float, default=EPS,
                     help=f"relaxed winner-takes-all weight of the losers (default {EPS})")
     a = ap.parse_args(argv)
-    try:
-        ks = [int(v) for v in a.k.split(",") if v.strip()]
-    except ValueError:
-        ap.error(f"--k: comma-separated numbers, got {a.k!r}")
-    try:
-        lams = [float(v) for v in a.lambdas.split(",") if v.strip()]
-    except ValueError:
-        ap.error(f"--lambdas: comma-separated numbers, got {a.lambdas!r}")
+    ks = _portable.number_list(ap, a.k, "--k")
+    lams = _portable.number_list(ap, a.lambdas, "--lambdas", float)
     if not ks or min(ks) < 1 or a.seeds < 1 or not lams:
         ap.error("--k needs positive integers, --lambdas at least one value, --seeds >= 1")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())

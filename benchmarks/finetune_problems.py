@@ -45,6 +45,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
 from label_shortcut import _label_all  # noqa: E402
 
 STREAM = 7331  # the new problems' seed stream (synth_scenes uses its train_seed / eval_seed streams)
@@ -328,14 +329,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="fits per row (new layers' seeds; default 2)")
     ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling (default 2)")
     a = ap.parse_args(argv)
-    try:
-        extras = sorted({int(v) for v in a.extra.split(",") if v.strip()})
-    except ValueError:
-        ap.error(f"--extra: comma-separated numbers, got {a.extra!r}")
-    try:
-        scene_counts = sorted({int(v) for v in a.scenes.split(",") if v.strip()})
-    except ValueError:
-        ap.error(f"--scenes: comma-separated numbers, got {a.scenes!r}")
+    extras = sorted(set(_portable.number_list(ap, a.extra, "--extra")))
+    scene_counts = sorted(set(_portable.number_list(ap, a.scenes, "--scenes")))
     if any(v < 1 for v in extras + scene_counts) or a.runs < 1 or a.seeds < 1 or a.workers < 1:
         ap.error("--extra and --scenes: positive integers; --runs, --seeds and --workers >= 1")
     params, s, ds, spec, voxnet, split = stage_context(a.data)

@@ -41,7 +41,9 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
+import _portable  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.bottlenecks import combine_runs  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
@@ -174,16 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.seeds < 1:
         ap.error("--seeds must be >= 1")
-    try:
-        fractions = [float(v) for v in a.fractions.split(",") if v.strip()]
-    except ValueError:
-        ap.error(f"--fractions: comma-separated numbers, got {a.fractions!r}")
+    fractions = _portable.number_list(ap, a.fractions, "--fractions", float)
     if any(not 0 < f < 1 for f in fractions):
         ap.error("--fractions: each in (0, 1); the whole set is a row of its own")
-    try:
-        run_counts = [int(v) for v in a.runs.split(",") if v.strip()]
-    except ValueError:
-        ap.error(f"--runs: comma-separated numbers, got {a.runs!r}")
+    run_counts = _portable.number_list(ap, a.runs, "--runs")
     if any(n < 1 for n in run_counts):
         ap.error(f"--runs: each a number of expert runs >= 1, got {a.runs!r}")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())

@@ -410,10 +410,11 @@ def _check_log_paths(args: argparse.Namespace) -> None:
         if Path(path).suffix.lower() != suffix:
             raise BrrtInputError(f"{flag}: expected a {suffix} file name, got {path!r}")
         _check_out_file(Path(path), flag, f"the {suffix} file")
-        same = [f for f, p in names.items() if p == Path(os.path.realpath(path))]
-        if same:
-            raise BrrtInputError(f"{flag} {path}: the same file as {same[0]}")
-        names[flag] = Path(os.path.realpath(path))
+        real = Path(os.path.realpath(path))
+        same = next((f for f, p in names.items() if p == real), None)
+        if same is not None:
+            raise BrrtInputError(f"{flag} {path}: the same file as {same}")
+        names[flag] = real
 
 
 def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sensed, tree: dict | None) -> None:
