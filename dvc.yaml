@@ -1,10 +1,44 @@
 # The pipeline. Each stage declares the params it reads key by key, so a change re-runs only what it touches.
 # Commands call `python` from the project's venv (`make run` puts .venv/bin first on PATH).
 stages:
+  # First whenever a parameter changes: every stage's settings built from params.yaml, so that a bad value fails
+  # here in one line, before DVC removes any stage's outputs to run it. Its output does not change with the values
+  # (it lists the sections checked), so a change still re-runs only the stages that declare the key.
+  check_params:
+    cmd: python pipeline/check_params.py
+    deps:
+      - pipeline/check_params.py
+      - pipeline/_stage.py
+      - pipeline/label_expert.py
+      - src/brrt/__init__.py
+      - src/brrt/atomic.py
+      - src/brrt/config.py
+      - src/brrt/errors.py
+      - src/brrt/numerics.py
+      - src/brrt/parallel.py
+      - src/brrt/progress.py
+      - src/brrt/settings.py
+      - src/brrt/synthesis.py
+      - src/brrt/evaluation
+      - src/brrt/geometry
+      - src/brrt/labelling
+      - src/brrt/learning
+      - src/brrt/logs
+      - src/brrt/planning
+      - src/brrt/reachability
+      - src/brrt/robots
+      - src/brrt/scenes
+      - src/brrt/sensing
+    params:
+      - params.yaml:
+    outs:
+      - data/params_check.json
+
   synth_scenes:
     cmd: python pipeline/synth_scenes.py
     deps:
       - pipeline/synth_scenes.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/synthesis.py
       - src/brrt/settings.py
@@ -70,6 +104,7 @@ stages:
     cmd: python pipeline/reachability.py
     deps:
       - pipeline/reachability.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/reachability
       - src/brrt/robots
@@ -114,6 +149,7 @@ stages:
     cmd: python pipeline/label_expert.py
     deps:
       - pipeline/label_expert.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/labelling
       - src/brrt/planning
@@ -159,6 +195,7 @@ stages:
     cmd: python pipeline/pretrain.py
     deps:
       - pipeline/pretrain.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/objects.py
@@ -214,12 +251,14 @@ stages:
     cmd: python pipeline/finetune.py
     deps:
       - pipeline/finetune.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/learning/finetune.py
       - src/brrt/learning/metrics.py
       - src/brrt/learning/voxnet.py
       - src/brrt/learning/_warpcore.c
       - src/brrt/learning/train.py
+      - src/brrt/learning/objects.py  # PretrainSettings' class check (train.py); never run here
       - src/brrt/learning/checkpoint.py
       - src/brrt/learning/heatmap.py
       - src/brrt/learning/geodesic.py
@@ -250,6 +289,8 @@ stages:
       - src/brrt/planning/settings.py
       - src/brrt/planning/smoothing.py
       - src/brrt/reachability
+      - src/brrt/sensing/__init__.py
+      - src/brrt/sensing/camera.py
       - src/brrt/robots
     params:
       - finetune.epochs
@@ -301,6 +342,7 @@ stages:
     cmd: python pipeline/evaluate.py
     deps:
       - pipeline/evaluate.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/planning
       - src/brrt/learning/predict.py
@@ -388,6 +430,7 @@ stages:
     cmd: python pipeline/export_logs.py
     deps:
       - pipeline/export_logs.py
+      - data/params_check.json
       - pipeline/_stage.py
       - src/brrt/logs
       - src/brrt/planning

@@ -5,8 +5,10 @@
 * points Hydra at the repository's ``params.yaml`` (the composition of ``conf/``),
 * keeps Hydra from creating timestamped run folders in the repository (run dir ``.``, no ``.hydra/``
   output subdir, multirun sweeps under the system temp dir),
-* rejects an override of a key that does not exist with one line naming the key (exit 2), and a config group
-  switch (``finetune=heatmap``), which only a composition of ``conf/`` can make, with one line saying how,
+* rejects an override of a key that does not exist with one line naming the key (exit 2), also when it is added
+  with ``+``/``++``; a ``~key`` deletion, which would fall back to the library's default rather than the profile's;
+  and a config group switch (``finetune=heatmap``), which only a composition of ``conf/`` can make, with one line
+  saying how,
 * checks the top-level ``workers`` (an integer >= 1),
 * turns :class:`brrt.errors.BrrtInputError` into one line on stderr and exit code 2, no traceback,
 * holds NumPy, OpenBLAS and PyTorch to their AVX2 code paths on x86-64 (:mod:`brrt.numerics`), re-executing
@@ -66,10 +68,17 @@ def check_overrides(argv: list[str], params: dict, conf: Path | None = None) -> 
     """Raise BrrtInputError for ``key=value`` overrides whose key is not in ``params``, and for config group
     switches (``key`` a folder of ``conf``)."""
     for arg in argv:
+        if arg.startswith("~") and not arg.startswith(("~hydra.", "~hydra/")):
+            key = arg[1:].split("=", 1)[0]
+            raise BrrtInputError(
+                f"'{arg}' deletes the config key '{key}', which a stage cannot do: the stage would fall back to the "
+                f"library's default, not the profile's. Set it instead (`{key}=VALUE`)"
+            )
         if arg.startswith("-") or "=" not in arg:
             continue
         key, value = arg.split("=", 1)
-        if key.startswith(("+", "~", "hydra.", "hydra/")):
+        key = key.lstrip("+")  # `+key=v` adds a key and `++key=v` adds or sets one: only known keys are read
+        if key.startswith(("hydra.", "hydra/")):
             continue
         if conf is not None and key and "." not in key and "/" not in key and (conf / key).is_dir():
             _group_switch(key, value, conf, params)

@@ -25,26 +25,12 @@ def compose(overrides: list[str], output: Path) -> None:
 
 
 def validate(cfg: dict) -> None:
-    """Build every stage's settings from ``cfg`` as the stage does, so that a bad value fails here, in one line
-    naming its key, and not under ``dvc repro``, which removes a stage's outputs before it runs the stage."""
-    sys.path.insert(0, str(REPO / "src"))
-    from _stage import check_top_level
-    from label_expert import LabelExpertSettings
+    """Build every stage's settings from ``cfg`` as the stage does (``check_params.validate``, the pipeline's first
+    stage), so that a bad value fails here, in one line naming its key, and not under ``dvc repro``."""
+    sys.path.insert(0, str(REPO / "pipeline"))
+    from check_params import validate as check
 
-    from brrt.config import from_mapping
-    from brrt.evaluation.benchmark import EvaluateSettings
-    from brrt.learning.finetune import FinetuneSettings
-    from brrt.learning.train import PretrainSettings
-    from brrt.logs.export import ExportSettings
-    from brrt.reachability import ReachSettings
-    from brrt.synthesis import SynthSettings
-
-    check_top_level(cfg)
-    SynthSettings.from_config(cfg)
-    for key, cls in (("reachability", ReachSettings), ("label_expert", LabelExpertSettings),
-                     ("pretrain", PretrainSettings), ("finetune", FinetuneSettings), ("evaluate", EvaluateSettings),
-                     ("export_logs", ExportSettings)):  # fmt: skip
-        from_mapping(cls, cfg.get(key), key)
+    check(cfg)
 
 
 def _compose_checked(overrides: list[str], output: Path) -> None:

@@ -90,7 +90,7 @@ def run(cfg: dict, repo: Path) -> dict[str, Any]:
     if "finetune" not in cfg:
         raise ConfigError("config section 'finetune' is missing (conf/config.yaml needs `- finetune: default`)")
     s = from_mapping(FinetuneSettings, cfg["finetune"], "finetune")
-    resolve_device(s.device)  # fail before anything is read
+    resolve_device(s.device, "finetune.device")  # fail before anything is read
     data = repo / cfg["paths"]["data"]
     reports = repo / cfg["paths"]["reports"]
     labels_dir = data / "labels"

@@ -81,7 +81,7 @@ def run(cfg: dict, repo: Path) -> None:
     from torch.utils.data import TensorDataset
 
     s = from_mapping(PretrainSettings, cfg["pretrain"], "pretrain")
-    resolve_device(s.device)  # fail before the dataset is built
+    resolve_device(s.device, "pretrain.device")  # fail before the dataset is built
     torch.set_num_threads(s.threads)
     data_dir = repo / cfg["paths"]["data"] / "pretrain"
     reports = repo / cfg["paths"]["reports"]

@@ -75,6 +75,8 @@ def test_a_negative_seed_names_its_key_in_every_section():
                                     "geodesic, heatmap)"),
     ("finetune", "finetune=heatmap,geodesic", "run `.venv/bin/dvc exp run -S finetune=OPTION` once per option"),
     ("synth_scenes", "profile=tiny", "compose_params.py profile=tiny`"),
+    ("evaluate", "~evaluate.n_seeds", "'~evaluate.n_seeds' deletes the config key 'evaluate.n_seeds'"),
+    ("evaluate", "+evaluate.n_seedz=3", "unknown config key 'evaluate.n_seedz'"),
 ])
 def test_stage_refuses_with_one_line(tmp_path, script, arg, says):
     res = _stage(arg, f"paths.data={tmp_path}/d", f"paths.reports={tmp_path}/r", script=script)
@@ -137,6 +139,32 @@ def test_checks_made_in_the_library_name_the_config_key():
         from_mapping(PretrainSettings, {"classes": ["box", "box", "pole"]}, "pretrain")
 
 
+@pytest.mark.parametrize("cls, key, value, says", [
+    (SensorSettings, "hfov_deg", 200, "config key 'sensor.hfov_deg' must be in (0, 180) degrees, got 200"),
+    (SensorSettings, "vfov_deg", 0, "config key 'sensor.vfov_deg' must be in (0, 180) degrees, got 0.0"),
+    (SensorSettings, "tilt_deg", 90, "config key 'sensor.tilt_deg' must be in (-90, 90) or null, got 90.0"),
+    (SensorSettings, "min_range", 5.0,
+     "'sensor.min_range' < 'sensor.max_range' must both be positive, got 5.0 and 4.5"),
+    (PreprocessSettings, "kinematic_padding", -0.01,
+     "config key 'preprocess.kinematic_padding' must be a length >= 0 in m, got -0.01"),
+    (FinetuneSettings, "weight_decay", -1, "config key 'finetune.weight_decay' must be >= 0, got -1.0"),
+    (FinetuneSettings, "min_delta", -0.5, "config key 'finetune.min_delta' must be >= 0, got -0.5"),
+    (PretrainSettings, "classes", ["chair", "foo"],
+     "config key 'pretrain.classes': unknown object class 'foo' (known: "),
+])  # fmt: skip
+def test_a_bad_value_names_its_key_and_the_value(cls, key, value, says):
+    section = {v: k for k, v in SECTIONS.items()}[cls]
+    with pytest.raises(ConfigError) as exc:
+        from_mapping(cls, {key: value}, section)
+    assert says in str(exc.value)
+    from_mapping(cls, {}, section)  # the defaults pass
+
+
+def test_sensor_tilt_may_be_null_and_padding_zero():
+    assert from_mapping(SensorSettings, {"tilt_deg": None}, "sensor").tilt_deg is None
+    assert from_mapping(PreprocessSettings, {"kinematic_padding": 0}, "preprocess").kinematic_padding == 0
+
+
 def test_dvc_yaml_declares_every_setting_the_stage_reads():
     stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     for key, cls in SECTIONS.items():
@@ -182,6 +210,69 @@ def test_a_group_switch_keeps_the_composed_profile_in_its_advice():
     assert "dvc exp run -S finetune=heatmap -S profile=tiny`" in str(exc.value)
     check_overrides(["finetune.epochs=3", "seed=1", "paths.data=/tmp/x"],
                     {"finetune": {"epochs": 1}, "seed": 0, "paths": {"data": "d"}}, REPO / "conf")  # fmt: skip
+
+
+@pytest.mark.parametrize("arg, says", [
+    ("~finetune.epochs", "'~finetune.epochs' deletes the config key 'finetune.epochs'"),
+    ("~finetune.epochs=3", "'~finetune.epochs=3' deletes the config key 'finetune.epochs'"),
+    ("~finetune", "'~finetune' deletes the config key 'finetune'"),
+    ("+finetune.epocs=3", "unknown config key 'finetune.epocs'"),
+    ("++finetune.epocs=3", "unknown config key 'finetune.epocs'"),
+    ("+finetune=heatmap", "switches the config group 'finetune'"),
+])
+def test_overrides_may_not_delete_or_add_keys(arg, says):
+    from _stage import check_overrides  # pipeline/_stage.py
+
+    from brrt.errors import BrrtInputError
+
+    params = {"finetune": {"epochs": 1}, "profile_name": "default"}
+    with pytest.raises(BrrtInputError) as exc:
+        check_overrides([arg], params, REPO / "conf")
+    assert says in str(exc.value)
+    check_overrides(["++finetune.epochs=3", "hydra.verbose=true", "+hydra/sweeper=basic"], params,
+                    REPO / "conf")  # a known key, and Hydra's own  # fmt: skip
+
+
+def _check_params(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO / "pipeline" / "check_params.py"), *args],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+
+
+def test_check_params_refuses_a_bad_value_in_one_line_and_writes_nothing(tmp_path):
+    cfg = compose("profile=tiny", tmp_path=tmp_path)
+    cfg["evaluate"]["n_seeds"] = -1
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(cfg))
+    res = _check_params("--params", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "out.json"))
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip() == ("error: config key 'evaluate.n_seeds': must be >= 1, got -1 (in bad.yaml; no stage "
+                                  "was run)")  # fmt: skip
+    assert not (tmp_path / "out.json").exists()
+    del cfg["scene"]
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(cfg))
+    res = _check_params("--params", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "out.json"))
+    assert res.returncode == 2 and "config section 'scene' is missing" in res.stderr, res.stderr
+
+
+def test_check_params_output_does_not_change_with_the_values(tmp_path):
+    """Its output is every stage's dependency: if it moved with the values, any change would re-run every stage."""
+    outs = []
+    for i, overrides in enumerate((["profile=tiny"], ["profile=default", "evaluate.n_seeds=2"])):
+        (tmp_path / f"c{i}").mkdir()
+        cfg = compose(*overrides, tmp_path=tmp_path / f"c{i}")
+        (tmp_path / f"p{i}.yaml").write_text(yaml.safe_dump(cfg))
+        res = _check_params("--params", str(tmp_path / f"p{i}.yaml"), "--out", str(tmp_path / f"o{i}.json"))
+        assert res.returncode == 0, res.stderr
+        outs.append((tmp_path / f"o{i}.json").read_bytes())
+    assert outs[0] == outs[1] and b'"evaluate"' in outs[0]
+
+
+def test_every_stage_waits_for_check_params():
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    check = stages.pop("check_params")
+    assert check["params"] == [{"params.yaml": None}]  # the whole file: any change runs it first
+    assert check["outs"] == ["data/params_check.json"]
+    for name, st in stages.items():
+        assert "data/params_check.json" in st["deps"], name
 
 
 @pytest.mark.parametrize("robot", ["ur5", "abb_irb1410"])

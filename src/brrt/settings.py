@@ -114,7 +114,16 @@ class SensorSettings:
         if self.width <= 0 or self.height <= 0:
             raise ConfigError("config keys 'sensor.width'/'sensor.height' must be positive")
         if not 0 < self.min_range < self.max_range:
-            raise ConfigError("config keys 'sensor.min_range' < 'sensor.max_range' must both be positive")
+            raise ConfigError("config keys 'sensor.min_range' < 'sensor.max_range' must both be positive, got "
+                              f"{self.min_range} and {self.max_range}")  # fmt: skip
+        for name in ("hfov_deg", "vfov_deg"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 < v < 180.0):
+                raise ConfigError(f"config key 'sensor.{name}' must be in (0, 180) degrees, got {v!r}")
+        if self.tilt_deg is not None and not (isinstance(self.tilt_deg, (int, float)) and -90.0 < self.tilt_deg < 90.0):
+            raise ConfigError(f"config key 'sensor.tilt_deg' must be in (-90, 90) or null, got {self.tilt_deg!r}")
+        if not (isinstance(self.yaw_deg, (int, float)) and math.isfinite(self.yaw_deg)):
+            raise ConfigError(f"config key 'sensor.yaw_deg' must be a finite angle in degrees, got {self.yaw_deg!r}")
 
 
 @dataclass(frozen=True)
@@ -126,6 +135,13 @@ class PreprocessSettings:
     def __post_init__(self) -> None:
         if self.voxel_size <= 0:
             raise ConfigError(f"config key 'preprocess.voxel_size' must be positive, got {self.voxel_size}")
+        if self.self_filter not in ("kinematic", "colour"):
+            raise ConfigError("config key 'preprocess.self_filter' must be kinematic or colour, "
+                              f"got {self.self_filter!r}")
+        if not (isinstance(self.kinematic_padding, (int, float)) and math.isfinite(self.kinematic_padding)
+                and self.kinematic_padding >= 0):
+            raise ConfigError("config key 'preprocess.kinematic_padding' must be a length >= 0 in m, "
+                              f"got {self.kinematic_padding!r}")
 
 
 @dataclass(frozen=True)

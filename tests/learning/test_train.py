@@ -115,6 +115,8 @@ def test_device_setting():
     assert resolve_device("cpu").type == "cpu"
     with pytest.raises(BrrtInputError, match="only 'cpu'"):
         resolve_device("mps")
+    with pytest.raises(BrrtInputError, match=r"^config key 'pretrain\.device': device 'mps': only 'cpu'"):
+        resolve_device("mps", "pretrain.device")
     if not torch.cuda.is_available():
         with pytest.raises(BrrtInputError, match="CUDA is not available"):
             resolve_device("cuda")

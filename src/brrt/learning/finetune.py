@@ -150,8 +150,9 @@ class FinetuneSettings:
                 raise ConfigError(f"config key 'finetune.{name}' must be an integer >= 1, got {v!r}")
         if not self.lr > 0:
             raise ConfigError(f"config key 'finetune.lr' must be positive, got {self.lr}")
-        if self.weight_decay < 0 or self.min_delta < 0:
-            raise ConfigError("config keys 'finetune.weight_decay' and 'finetune.min_delta' must be >= 0")
+        for name in ("weight_decay", "min_delta"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"config key 'finetune.{name}' must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"config key 'finetune.dropout' must be in [0, 1), got {self.dropout}")
         for name in ("test_fraction", "val_fraction"):

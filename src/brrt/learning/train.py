@@ -77,24 +77,33 @@ class PretrainSettings:
             raise ConfigError("config key 'pretrain.classes' needs at least two classes (or null for all)")
         if self.classes is not None and len(set(self.classes)) < len(self.classes):
             raise ConfigError(f"config key 'pretrain.classes' names a class twice: {list(self.classes)}")
+        if self.classes is not None:
+            from brrt.learning.objects import CLASS_NAMES
+
+            unknown = [c for c in self.classes if c not in CLASS_NAMES]
+            if unknown:
+                raise ConfigError(f"config key 'pretrain.classes': unknown object class {unknown[0]!r} "
+                                  f"(known: {', '.join(CLASS_NAMES)})")  # fmt: skip
         if not (self.device == "cpu" or self.device == "cuda" or self.device.startswith("cuda:")):
             raise ConfigError(f"config key 'pretrain.device': 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 
 
 # ------------------------------------------------------------------------------------------ plumbing
-def resolve_device(device: str | torch.device = "cpu") -> torch.device:
-    """``torch.device`` for a setting; CUDA requested but unavailable is a clear error."""
+def resolve_device(device: str | torch.device = "cpu", key: str | None = None) -> torch.device:
+    """``torch.device`` for a setting; CUDA requested but unavailable is a clear error, which names the config
+    ``key`` the setting came from when one is given (``"pretrain.device"``)."""
+    what = f"config key '{key}': device" if key else "device"
     try:
         dev = torch.device(device)
     except (RuntimeError, TypeError) as exc:
-        raise BrrtInputError(f"device {device!r}: not a torch device ({exc})") from exc
+        raise BrrtInputError(f"{what} {device!r}: not a torch device ({exc})") from exc
     if dev.type == "cuda":
         if not torch.cuda.is_available():
-            raise BrrtInputError(f"device {str(device)!r} requested but CUDA is not available on this machine")
+            raise BrrtInputError(f"{what} {str(device)!r} requested but CUDA is not available on this machine")
         if dev.index is not None and dev.index >= torch.cuda.device_count():
-            raise BrrtInputError(f"device {str(device)!r}: only {torch.cuda.device_count()} CUDA device(s) here")
+            raise BrrtInputError(f"{what} {str(device)!r}: only {torch.cuda.device_count()} CUDA device(s) here")
     elif dev.type != "cpu":
-        raise BrrtInputError(f"device {str(device)!r}: only 'cpu' and 'cuda[:N]' are supported")
+        raise BrrtInputError(f"{what} {str(device)!r}: only 'cpu' and 'cuda[:N]' are supported")
     return dev
 
 
