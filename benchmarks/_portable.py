@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
 from pathlib import Path
 from typing import Callable, Iterator
@@ -44,6 +45,32 @@ def one_line_errors() -> Iterator[None]:
         raise SystemExit(2) from None
 
 
+def at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``minimum``, else argparse's one line naming the option."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def positive(text: str) -> float:
+    """An argparse ``type``: a finite number > 0, else argparse's one line naming the option."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
 def number_list(ap: argparse.ArgumentParser, text: str, option: str, kind: Callable[[str], float] = int) -> list:
     """A comma-separated option (``--scenes 0,162,486``) as numbers of ``kind``; a bad one is ``ap.error``, before
     any work."""
@@ -51,3 +78,17 @@ def number_list(ap: argparse.ArgumentParser, text: str, option: str, kind: Calla
         return [kind(v) for v in text.split(",") if v.strip()]
     except ValueError:
         ap.error(f"{option}: comma-separated numbers, got {text!r}")
+
+
+def save_figure(fig, path: Path, dpi: int = 120) -> None:
+    """Write a matplotlib figure as PNG atomically (:mod:`brrt.atomic`): a killed run leaves the committed figure
+    whole, not a truncated one; the folder is made if missing."""
+    import io
+
+    if str(_SRC) not in sys.path:
+        sys.path.insert(0, str(_SRC))
+    from brrt.atomic import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())

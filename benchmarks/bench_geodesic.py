@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--random", action="store_true",
                     help="time grids of random boxes instead (also what it times where the stages have not run)")
     ap.add_argument("--problems", type=int, default=60, help="problems to time (default 60, the evaluation set's)")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=3, help="timed repeats per case (default 3)")
     ap.add_argument("--tool-radius", type=float, default=0.05, help="m (default 0.05, params' robot.tool_radius)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_geodesic.json",
                     help="the JSON report (default reports/bench_geodesic.json, the committed one replaced)")

@@ -65,13 +65,13 @@ def _predictor(model: Path | None, head: str = "dense"):
     return Predictor(net, frame, spec, 3, "random"), f"random {name} ({head}, default config)"
 
 
-def _thread_counts(text: str) -> list[int]:
+def _thread_counts(ap: argparse.ArgumentParser, text: str) -> list[int]:
     try:
         counts = [int(t) for t in text.split(",") if t.strip()]
     except ValueError:
         counts = []
     if not counts or min(counts) < 1:
-        raise SystemExit(f"--threads: a comma-separated list of positive integers, got {text!r}")
+        ap.error(f"--threads: a comma-separated list of positive integers, got {text!r}")
     return counts
 
 
@@ -105,13 +105,13 @@ def main(argv: list[str] | None = None) -> dict:
                     help="time a randomly initialised network of --head instead of a checkpoint")
     ap.add_argument("--threads", default=f"1,{os.cpu_count() or 1}",
                     help="comma-separated torch intra-op thread counts (default: 1 and every core)")  # fmt: skip
-    ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=200, help="timed queries per thread count (default 200)")
     ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default=None,
                     help="the random network's head (default dense); a checkpoint has its own")  # fmt: skip
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_inference.json",
                     help="the JSON report (default reports/bench_inference.json, the committed one replaced)")
     args = ap.parse_args(argv)
-    counts = list(dict.fromkeys(_thread_counts(args.threads)))
+    counts = list(dict.fromkeys(_thread_counts(ap, args.threads)))
     if args.repeats < 1:
         ap.error("--repeats: at least 1")
     if args.out.is_dir():

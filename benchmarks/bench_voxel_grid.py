@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-points", type=int, default=50_000, help="points in the cloud (default 50000)")
     ap.add_argument("--repeats", type=int, default=7, help="timed calls after one warm-up (default 7)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the random clouds (default 0)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_voxel_grid.json",
                     help="the JSON report (default reports/bench_voxel_grid.json, the committed one replaced)")
     args = ap.parse_args(argv)

@@ -44,6 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from brrt.atomic import atomic_write_text  # noqa: E402
+
 import _portable  # noqa: E402
 from finetune_heatmap import Lattice, _family_ratios, fit_heatmap  # noqa: E402
 from finetune_problems import (CACHED_SCENES, _law, fit_frozen, stage_context, train_key,  # noqa: E402
@@ -101,8 +103,7 @@ def _plot(rows: list[dict], laws: dict[str, Any], path: Path) -> None:
     ax.set_title("every lever at once: data, heads, averages of fits")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _portable.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -111,21 +112,22 @@ def main(argv: list[str] | None = None) -> int:
     from finetune_scaling import power_law_n
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--scenes", default="162,486", help="new training scenes added, one data set each (default "
                     f"162,486; at most {CACHED_SCENES}: the first k of finetune_problems.py's cached new "
                     "scenes)")  # fmt: skip
-    ap.add_argument("--runs", type=int, default=4, help="expert runs per new problem (finetune_problems' default 4)")
-    ap.add_argument("--seeds", type=int, default=3, help="fits per data and head (default 3)")
-    ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling if not cached")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--runs", type=_portable.at_least(1), default=4,
+                    help="expert runs per new problem (finetune_problems' default 4)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=3, help="fits per data and head (default 3)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2,
+                    help="processes for synthesis and labelling if not cached")
+    ap.add_argument("--threads", type=_portable.at_least(1), default=2, help="torch threads (default 2)")
     a = ap.parse_args(argv)
     counts = sorted(set(_portable.number_list(ap, a.scenes, "--scenes")))
-    if not counts or min(counts) < 1 or counts[-1] > CACHED_SCENES or min(a.runs, a.seeds, a.workers, a.threads) < 1:
-        ap.error(f"--scenes: positive integers up to {CACHED_SCENES}; --runs, --seeds, --workers and --threads must "
-                 "be >= 1")
+    if not counts or min(counts) < 1 or counts[-1] > CACHED_SCENES:
+        ap.error(f"--scenes: positive integers up to {CACHED_SCENES}, got {a.scenes!r}")
     torch.set_num_threads(a.threads)
     params, s, ds, spec, voxnet, split = stage_context(a.data)
     t0 = time.perf_counter()
@@ -216,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
            "new_problems_labelled": int(len(rows(counts[-1]))), "segment_even_m": float(seg.mean()), "prep_s": prep_s,
            "fit_s": fit_s, "power_law": laws, "fits": fits, "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_combined.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_combined.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     n_test = {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}
     lines = [
         f"# Every lever at once ({len(split.val)} validation and {len(split.test)} test problems of the stage)", "",
@@ -246,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     lines += ["", "Seconds of fitting on 2 cores (all seeds): " + ", ".join(f"{k} {v:.0f}" for k, v in fit_s.items())
               + f"; reading the new scenes and labels {prep_s:.0f} s."]  # fmt: skip
     _plot(rows, laws, a.out / "figures" / "finetune_combined.png")
-    (a.out / "finetune_combined.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "finetune_combined.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

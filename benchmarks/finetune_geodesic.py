@@ -66,6 +66,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.geodesic import FIELDS, TAU, GeodesicFields, pool_to_lattice  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
@@ -277,27 +280,29 @@ def render(out: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=2, help="fits per head (seeds 0, 1, ...; default 2)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=2, help="fits per head (seeds 0, 1, ...; default 2)")
     ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
     ap.add_argument("--reverse", action="store_true",
                     help="also train on every training problem reversed, and score with test-time reversal too")
-    ap.add_argument("--epochs", type=int, help="epoch cap (default: the heatmap head's, conf/finetune/heatmap.yaml)")
-    ap.add_argument("--tau", type=float, default=TAU, help=f"the fields' length scale in m (default {TAU})")
+    ap.add_argument("--epochs", type=_portable.at_least(1),
+                    help="epoch cap (default: the heatmap head's, conf/finetune/heatmap.yaml)")
+    ap.add_argument("--tau", type=_portable.positive, default=TAU,
+                    help=f"the fields' length scale in m (default {TAU})")
     ap.add_argument("--scenes", type=int, default=0,
                     help=f"also train on the first N of finetune_problems.py's {NEW_SCENES} new scenes (default 0)")
     ap.add_argument("--loss", choices=LOSSES, default="mse",
                     help="the fit's loss: mse (the stage's), dist (mean distance of each point to its label), "
                          "matched (mean distance under the best matching: the test metric)")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=_portable.at_least(1), default=2, help="torch threads (default 2)")
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
-    if a.seeds < 1 or a.threads < 1 or not a.tau > 0 or (a.epochs is not None and a.epochs < 1) or not heads or any(
-            h not in HEADS for h in heads) or not 0 <= a.scenes <= NEW_SCENES:  # fmt: skip
-        ap.error(f"--seeds, --epochs and --threads must be >= 1, --tau > 0, --scenes in 0..{NEW_SCENES}, --heads a "
-                 f"list of {', '.join(HEADS)}")
+    if not heads or any(h not in HEADS for h in heads):
+        ap.error(f"--heads: a comma-separated list of {', '.join(HEADS)}, got {a.heads!r}")
+    if not 0 <= a.scenes <= NEW_SCENES:
+        ap.error(f"--scenes: must lie in 0..{NEW_SCENES}, got {a.scenes}")
     torch.set_num_threads(a.threads)
     s = settings("heatmap")
     epochs = s.epochs if a.epochs is None else a.epochs
@@ -374,9 +379,9 @@ def main(argv: list[str] | None = None) -> int:
     suffix = ("_reverse" if a.reverse else "") + (f"_scenes{a.scenes}" if a.scenes else "") + (
         f"_loss{a.loss}" if a.loss != "mse" else "")
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / f"finetune_geodesic{suffix}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / f"finetune_geodesic{suffix}.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)
-    (a.out / f"finetune_geodesic{suffix}.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / f"finetune_geodesic{suffix}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
 import _portable  # noqa: E402
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
@@ -72,14 +73,13 @@ def _fit(ds, voxnet, s: FinetuneSettings, split: SceneSplit, seeds: int, b: floa
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=3, help="fits per variant (initialization seeds; default 3)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=3,
+                    help="fits per variant (initialization seeds; default 3)")
     ap.add_argument("--per-scene", default="1,2,3", help="problems per training scene for the second table ('' skips)")
     a = ap.parse_args(argv)
-    if a.seeds < 1:
-        ap.error("--seeds must be >= 1")
     per_scene = _portable.number_list(ap, a.per_scene, "--per-scene")
     if any(k < 1 for k in per_scene):
         ap.error(f"--per-scene: each a number of problems >= 1, got {a.per_scene!r}")
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
            "seeds": a.seeds, "labels_settings_key": ds.meta.get("settings_key"), "rows": rows,
            "per_scene": curve}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_heads.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_heads.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
         f"# Fine-tuning heads (frozen features; {out['n_train']} train / {out['n_val']} val / "
         f"{out['n_test']} test problems)",
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         default_row = next(row for row in rows if row["variant"] == DEFAULT_ROW)
         lines.append(f"| all | {out['n_train']} | {default_row['best_val_loss']:.5f} | "
                      f"{default_row['test_error_m']:.4f} | {default_row['ratio']:.3f} |")  # fmt: skip
-    (a.out / "finetune_heads.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "finetune_heads.md", "\n".join(lines) + "\n")
     return 0
 
 

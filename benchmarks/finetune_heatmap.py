@@ -41,7 +41,11 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
@@ -184,18 +188,17 @@ def fit_heatmap(lat: Lattice, train: np.ndarray, val: np.ndarray, seed: int, epo
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=3, help="fits (seeds 0, 1, ...; default 3)")
-    ap.add_argument("--epochs", type=int, default=40)
-    ap.add_argument("--patience", type=int, default=10)
-    ap.add_argument("--width", type=int, default=32, help="channels of the head's convolutions")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=3, help="fits (seeds 0, 1, ...; default 3)")
+    ap.add_argument("--epochs", type=_portable.at_least(1), default=40, help="epoch cap (default 40)")
+    ap.add_argument("--patience", type=_portable.at_least(1), default=10,
+                    help="early-stopping patience in epochs (default 10)")
+    ap.add_argument("--width", type=_portable.at_least(1), default=32, help="channels of the head's convolutions")
     ap.add_argument("--mirror", action="store_true", help="also train on the problem-frame mirror images")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=_portable.at_least(1), default=2, help="torch threads (default 2)")
     a = ap.parse_args(argv)
-    if min(a.seeds, a.epochs, a.patience, a.width, a.threads) < 1:
-        ap.error("--seeds, --epochs, --patience, --width and --threads must be >= 1")
     torch.set_num_threads(a.threads)
     ds = load_label_dataset(a.data / "labels" / "train")
     s = from_mapping(FinetuneSettings, yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text()),
@@ -241,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
            "epochs": a.epochs, "patience": a.patience, "params": sum(p.numel() for p in head.parameters()),
            "feature_time_s": lat.feature_s, "ensembles": ens}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_heatmap.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_heatmap.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     counts = {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}
     rng = {g: (min(f["ratios"][g] for f in fits), max(f["ratios"][g] for f in fits)) for g in groups}
     flags = f"--seeds {a.seeds}" + (" --mirror" if a.mirror else "")
@@ -260,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         "", f"Test error: heatmap head {out['mean_test_error_m']:.4f} m, the stage's model "
         f"{out['stage_model']['test_error_m']:.4f} m, `segment_even` {out['segment_even_m']:.4f} m.",
     ]  # fmt: skip
-    (a.out / "finetune_heatmap.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "finetune_heatmap.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -39,6 +39,8 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
 import _portable  # noqa: E402
+from brrt.atomic import atomic_write_text  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
@@ -147,12 +149,13 @@ def score(head: MultiHead, feats, ds, test_idx) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--k", default="1,2,3", help="hypothesis counts (comma-separated)")
     ap.add_argument("--lambdas", default="0.01,0.1", help="classifier loss weights (comma-separated; K = 1 has none)")
-    ap.add_argument("--seeds", type=int, default=2, help="fits per row (seeds of the new layers and batch order)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=2,
+                    help="fits per row (seeds of the new layers and batch order)")
     ap.add_argument("--spread", type=float, default=0.0,
                     help="start hypothesis j this far to the side of the segment (normalized units; 0: 2 cm noise)")
     ap.add_argument("--eps", type=float, default=EPS,
@@ -160,12 +163,14 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     ks = _portable.number_list(ap, a.k, "--k")
     lams = _portable.number_list(ap, a.lambdas, "--lambdas", float)
-    if not ks or min(ks) < 1 or a.seeds < 1 or not lams:
-        ap.error("--k needs positive integers, --lambdas at least one value, --seeds >= 1")
+    if not ks or min(ks) < 1:
+        ap.error(f"--k: positive integers, got {a.k!r}")
+    if not lams:
+        ap.error("--lambdas: at least one value")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
     if not (s.frame == "problem" and s.output_offset == "segment"):
-        raise SystemExit("finetune_modes.py builds the stage's problem-frame, segment-offset head: "
+        raise BrrtInputError("finetune_modes.py builds the stage's problem-frame, segment-offset head: "
                          f"conf/finetune/default.yaml has frame {s.frame!r}, "
                          f"output_offset {s.output_offset!r}")  # fmt: skip
     ds = load_label_dataset(a.data / "labels" / "train")
@@ -201,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {"segment_even_m": b, "spread": a.spread, "n_train": int(len(split.train)), "n_val": int(len(split.val)),
            "n_test": int(len(split.test)), "seeds": a.seeds, "eps": a.eps, "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_modes.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_modes.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [f"# K-hypothesis heads ({out['n_train']} train / {out['n_val']} val / {out['n_test']} test problems)", "",
              f"Written by `benchmarks/finetune_modes.py --k {a.k} --lambdas {a.lambdas} --seeds {a.seeds} "
              f"--spread {a.spread:g} --eps {a.eps:g}`: the stage's head with K hypotheses and a mode classifier, "
@@ -212,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         lines.append(f"| {r['k']} | {r['lambda']:g} | {r['top1_m']:.4f} | {r['top1_ratio']:.3f} | "
                      f"{r['best_of_k_m']:.4f} | {r['best_of_k_ratio']:.3f} | {r['classifier_acc']:.0%} |")  # fmt: skip
-    (a.out / "finetune_modes.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "finetune_modes.md", "\n".join(lines) + "\n")
     return 0
 
 

@@ -44,6 +44,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.evaluation.benchmark import (  # noqa: E402
     EvaluateSettings, learned_bottlenecks, load_eval_problems, oracle_bottlenecks, run_benchmark)
@@ -145,15 +148,14 @@ def render(out: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=3, help="fits per training set (seeds 0, 1, ...; default 3)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=3,
+                    help="fits per training set (seeds 0, 1, ...; default 3)")
     ap.add_argument("--families", default="elongated_human,short_cluttered", help="evaluation families to plan")
-    ap.add_argument("--workers", type=int, default=2, help="planner processes")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2, help="planner processes")
     a = ap.parse_args(argv)
-    if a.seeds < 1 or a.workers < 1:
-        ap.error("--seeds and --workers must be >= 1")
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     families = tuple(f.strip() for f in a.families.split(",") if f.strip())
     try:
@@ -221,9 +223,9 @@ def main(argv: list[str] | None = None) -> int:
            "networks": networks, "means": means, "reference": reference, "correlation": corr,
            "time_s": time.perf_counter() - t0}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_planning.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_planning.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     md = "\n".join(render(out))
-    (a.out / "finetune_planning.md").write_text(md + "\n")
+    atomic_write_text(a.out / "finetune_planning.md", md + "\n")
     print(md)
     return 0
 

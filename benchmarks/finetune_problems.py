@@ -45,6 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from brrt.atomic import atomic_write_text  # noqa: E402
+
 import _portable  # noqa: E402
 from label_shortcut import _label_all  # noqa: E402
 
@@ -113,7 +115,7 @@ def new_problems(scenes: list[tuple[str, str]], n: int, params: dict, data: Path
                 done[job["scene"]] = {"n": n, "problems": probs}
                 bar.update(1)
         cache.parent.mkdir(parents=True, exist_ok=True)
-        cache.write_text(json.dumps(done, indent=1, sort_keys=True) + "\n")
+        atomic_write_text(cache, json.dumps(done, indent=1, sort_keys=True) + "\n")
     return {sc: done[sc]["problems"][:n] for sc, _ in scenes}
 
 
@@ -184,7 +186,7 @@ def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int
     if not (synth / "problems.json").is_file() or not stamp.is_file() or stamp.read_text() != key:
         root.mkdir(parents=True, exist_ok=True)
         synthesize(s, synth, report_path=root / "scenes.json", figures_dir=None, workers=workers)
-        stamp.write_text(key)
+        atomic_write_text(stamp, key)
     t_synth = time.perf_counter() - t0
     link = root / "reachability"
     if not link.exists():
@@ -310,8 +312,7 @@ def _plot(rows: list[dict], target: float, path: Path, laws: dict | None = None)
     ax.set_title("more data for the stage's fit (mean and range of the fits)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _portable.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -320,19 +321,22 @@ def main(argv: list[str] | None = None) -> int:
     from brrt.learning.metrics import even_fractions, matched_error, segment_baseline
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
     ap.add_argument("--extra", default="5,15", help="new problems per training scene, one row each ('' skips)")
     ap.add_argument("--scenes", default="162,486", help="new training scenes, one row each ('' skips)")
-    ap.add_argument("--runs", type=int, default=4, help="expert runs per new problem (default 4)")
-    ap.add_argument("--seeds", type=int, default=2, help="fits per row (new layers' seeds; default 2)")
-    ap.add_argument("--workers", type=int, default=2, help="processes for synthesis and labelling (default 2)")
+    ap.add_argument("--runs", type=_portable.at_least(1), default=4, help="expert runs per new problem (default 4)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=2,
+                    help="fits per row (new layers' seeds; default 2)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2,
+                    help="processes for synthesis and labelling (default 2)")
     a = ap.parse_args(argv)
     extras = sorted(set(_portable.number_list(ap, a.extra, "--extra")))
     scene_counts = sorted(set(_portable.number_list(ap, a.scenes, "--scenes")))
-    if any(v < 1 for v in extras + scene_counts) or a.runs < 1 or a.seeds < 1 or a.workers < 1:
-        ap.error("--extra and --scenes: positive integers; --runs, --seeds and --workers >= 1")
+    for option, values, text in (("--extra", extras, a.extra), ("--scenes", scene_counts, a.scenes)):
+        if any(v < 1 for v in values):
+            ap.error(f"{option}: positive integers, got {text!r}")
     params, s, ds, spec, voxnet, split = stage_context(a.data)
     seg = _baselines(ds, split.train, split.test)["segment_even"]
     fam_of = {str(ds.scene_ids[ds.grid_index[i]]): str(ds.families[i]) for i in range(len(ds))}
@@ -417,7 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     wall_path = work / "wall_s.json"
     wall_all = json.loads(wall_path.read_text()) if wall_path.is_file() else {}
     wall_all.update({k: v for k, v in wall.items() if v > 2.0 or k not in wall_all})
-    wall_path.write_text(json.dumps(wall_all, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(wall_path, json.dumps(wall_all, indent=1, sort_keys=True) + "\n")
     wall = wall_all
     n_scene_kept = sum(1 for p in kept if "key_scene" in p)
     n_new = {"problems": len(kept) - n_scene_kept, "scenes": n_scene_kept}
@@ -434,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
         out["power_law_check"] = {name: [float(_law(f, r["n_train"])) for r in checks]
                                   for name, f in laws.items() if f}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_problems.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_problems.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     R = int(params["label_expert"]["runs_per_problem"])
     lines = [
         f"# More training data for the stage's fit ({len(train_scenes)} training scenes, the stage's {len(split.val)} "
@@ -475,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(f"* {name}: predicted " + ", ".join(f"{v:.3f} at {r['n_train']}" for v, r in zip(pred, checks))
                          + "; measured " + ", ".join(f"{r['ratio']:.3f}" for r in checks))  # fmt: skip
     _plot(rows, 0.5, a.out / "figures" / "finetune_problems.png", laws)
-    (a.out / "finetune_problems.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "finetune_problems.md", "\n".join(lines) + "\n")
     return 0
 
 

@@ -51,6 +51,8 @@ from torch.utils.data import TensorDataset
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from brrt.atomic import atomic_write_text  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.checkpoint import load_checkpoint  # noqa: E402
@@ -60,6 +62,8 @@ from brrt.learning.metrics import even_fractions, matched_error, segment_baselin
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT / "pipeline"))
+
+import _portable  # noqa: E402
 from compose_params import compose  # noqa: E402
 from finetune_heatmap import _family_ratios  # noqa: E402
 from label_shortcut import _label_all, _medoid_labels  # noqa: E402
@@ -106,7 +110,7 @@ def expert_symmetry(ds, idx: np.ndarray, data: Path, runs: int, workers: int, se
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     le = params["label_expert"]
     if seed == int(le["seed"]):
-        raise SystemExit(f"--seed {seed} is label_expert's own seed: those are the stage's runs, not new ones")
+        raise BrrtInputError(f"--seed {seed} is label_expert's own seed: those are the stage's runs, not new ones")
     problems = {p["id"]: p for p in json.loads((data / "synth_scenes" / "problems.json").read_text())["train"]}
     ids = [str(ds.problem_ids[i]) for i in idx]
     fwd = [problems[i] for i in ids]
@@ -168,18 +172,19 @@ def render(out: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=3, help="fits per training set (seeds 0, 1, ...; default 3)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=3,
+                    help="fits per training set (seeds 0, 1, ...; default 3)")
     ap.add_argument("--head", choices=("dense", "heatmap"), default="dense",
                     help="the stage's head to fit (default dense)")
-    ap.add_argument("--expert-runs", type=int, default=16, help="expert runs per direction on the test split (0 skips)")
-    ap.add_argument("--seed", type=int, default=1000, help="seed of those runs (not the stage's; default 1000)")
-    ap.add_argument("--workers", type=int, default=2, help="processes for the expert runs")
+    ap.add_argument("--expert-runs", type=_portable.at_least(0), default=16,
+                    help="expert runs per direction on the test split (0 skips)")
+    ap.add_argument("--seed", type=_portable.at_least(0), default=1000,
+                    help="seed of those runs (not the stage's; default 1000)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2, help="processes for the expert runs")
     a = ap.parse_args(argv)
-    if a.seeds < 1 or a.expert_runs < 0 or a.workers < 1:
-        ap.error("--seeds and --workers must be >= 1, --expert-runs >= 0")
     s = settings(a.head)
     ds, voxnet, split = stage_inputs(a.data, s)
     k = ds.n_labels
@@ -233,9 +238,9 @@ def main(argv: list[str] | None = None) -> int:
            "n_test_by_family": {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     stem = "finetune_reverse" if a.head == "dense" else f"finetune_reverse_{a.head}"
-    (a.out / f"{stem}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / f"{stem}.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     md = "\n".join(render(out))
-    (a.out / f"{stem}.md").write_text(md + "\n")
+    atomic_write_text(a.out / f"{stem}.md", md + "\n")
     print(md)
     return 0
 

@@ -44,6 +44,8 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
 import _portable  # noqa: E402
+from brrt.atomic import atomic_write_text  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.labelling.bottlenecks import combine_runs  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
@@ -160,22 +162,20 @@ def _plot(scenes: list[dict], runs: list[dict], fits: dict, path: Path) -> None:
     ax[1].set_title("less noisy labels")
     ax[1].legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _portable.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=2, help="fits per row (new layers' seeds; default 2)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=2,
+                    help="fits per row (new layers' seeds; default 2)")
     ap.add_argument("--fractions", default="0.125,0.25,0.5", help="fractions of the training problems (whole scenes)")
     ap.add_argument("--runs", default="1,4,16,32", help="expert runs per problem for the label rows ('' skips)")
     a = ap.parse_args(argv)
-    if a.seeds < 1:
-        ap.error("--seeds must be >= 1")
     fractions = _portable.number_list(ap, a.fractions, "--fractions", float)
     if any(not 0 < f < 1 for f in fractions):
         ap.error("--fractions: each in (0, 1); the whole set is a row of its own")
@@ -231,8 +231,8 @@ def main(argv: list[str] | None = None) -> int:
         ids = [str(x) for x in ds.problem_ids]
         missing = [i for i in ids if i not in stage_runs or i not in extra_runs]
         if missing:
-            raise SystemExit(f"run caches lack {len(missing)} problems (e.g. {missing[0]}): run label_shortcut.py and "
-                             "label_predictors.py first")  # fmt: skip
+            raise BrrtInputError(f"run caches lack {len(missing)} problems (e.g. {missing[0]}): run "
+                                 "label_shortcut.py and label_predictors.py first")  # fmt: skip
         pools = [pooled_runs(stage_runs[i], extra_runs[i], R) for i in ids]
 
         def targets(n: int) -> np.ndarray:
@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         n_differ_16 = int(np.sum(np.any(targets_R != ds.targets, axis=1)))
         for n in run_counts:
             if n > 2 * R:
-                raise SystemExit(f"--runs: at most {2 * R} runs are cached per problem, got {n}")
+                raise BrrtInputError(f"--runs: at most {2 * R} runs are cached per problem, got {n}")
             ds_n = dataclasses.replace(ds, targets=targets_R if n == R else targets(n))
             seg_n = _baselines(ds_n, split.train, split.test)["segment_even"]
             t0 = time.perf_counter()
@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
            "power_law": fits, "label_runs": runs_rows, "labels_differing_from_stage_at_16": n_differ_16,
            "labels_settings_key": ds.meta.get("settings_key")}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "finetune_scaling.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "finetune_scaling.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     _plot(scenes, runs_rows, fits, a.out / "figures" / "finetune_scaling.png")
     lines = [
         f"# The fine-tune's test ratio against its training data ({out['n_train']} train / {out['n_val']} val / "
@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
             lines.append(f"| {r['runs']} | {r['test_error_m_same']:.4f} | {r['segment_even_m_same']:.4f} | "
                          f"{r['ratio_same']:.3f} | {r['test_error_m_stage']:.4f} | "
                          f"{r['ratio_stage']:.3f} |")  # fmt: skip
-    (a.out / "finetune_scaling.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "finetune_scaling.md", "\n".join(lines) + "\n")
     return 0
 
 

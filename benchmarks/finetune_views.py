@@ -61,6 +61,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.finetune import predict_normalized, tensor_dataset  # noqa: E402
 from finetune_geodesic import NEW_SCENES, field_lattices, scorer, with_channels, with_new_scenes  # noqa: E402
@@ -245,29 +248,33 @@ def render(out: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=2, help="fits per head and grid (default 2)")
-    ap.add_argument("--first-seed", type=int, default=0, help="the fits' seeds start here (default 0)")
-    ap.add_argument("--epochs", type=int, default=100, help="the fields-only head's epoch cap (default 100)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=2, help="fits per head and grid (default 2)")
+    ap.add_argument("--first-seed", type=_portable.at_least(0), default=0,
+                    help="the fits' seeds start here (default 0)")
+    ap.add_argument("--epochs", type=_portable.at_least(1), default=100,
+                    help="the fields-only head's epoch cap (default 100)")
     ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
     ap.add_argument("--grids", default=",".join(GRIDS),
                     help=f"comma-separated, of {', '.join(GRIDS)} (both: the fields-only head only)")
     ap.add_argument("--scenes", type=int, default=0,
                     help=f"also train on the first N of finetune_problems.py's {NEW_SCENES} new scenes (default 0)")
-    ap.add_argument("--expert-runs", type=int, default=16, help="expert runs per test problem on the grid (0 skips)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--expert-runs", type=_portable.at_least(0), default=16,
+                    help="expert runs per test problem on the grid (0 skips)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2,
+                    help="processes for synthesis and labelling (default 2)")
+    ap.add_argument("--threads", type=_portable.at_least(1), default=2, help="torch threads (default 2)")
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
     grids = [g.strip() for g in a.grids.split(",") if g.strip()]
-    if min(a.seeds, a.epochs, a.workers, a.threads) < 1 or min(a.first_seed, a.expert_runs) < 0 or not heads or any(
-            h not in HEADS for h in heads) or not grids or any(g not in GRIDS for g in grids):  # fmt: skip
-        ap.error(f"--seeds, --epochs, --workers and --threads must be >= 1, --first-seed and --expert-runs >= 0, "
-                 f"--heads a list of {', '.join(HEADS)}, --grids a list of {', '.join(GRIDS)}")
+    if not heads or any(h not in HEADS for h in heads):
+        ap.error(f"--heads: a comma-separated list of {', '.join(HEADS)}, got {a.heads!r}")
+    if not grids or any(g not in GRIDS for g in grids):
+        ap.error(f"--grids: a comma-separated list of {', '.join(GRIDS)}, got {a.grids!r}")
     if not 0 <= a.scenes <= NEW_SCENES:
-        ap.error(f"--scenes must lie in 0..{NEW_SCENES} (finetune_problems.py's new scenes)")
+        ap.error(f"--scenes must lie in 0..{NEW_SCENES} (finetune_problems.py's new scenes), got {a.scenes}")
     torch.set_num_threads(a.threads)
     t0 = time.perf_counter()
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -339,9 +346,9 @@ def main(argv: list[str] | None = None) -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     name = "finetune_views" + (f"_scenes{a.scenes}" if a.scenes else "") + (
         f"_seeds{seeds.start}-{seeds.stop - 1}" if a.first_seed else "")
-    (a.out / f"{name}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / f"{name}.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)
-    (a.out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / f"{name}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

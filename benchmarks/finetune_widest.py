@@ -59,6 +59,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.geodesic import TAU, GeodesicFields, geodesic_distances, nearest_free  # noqa: E402
 from finetune_geodesic import field_lattices, on_lattice, scorer, standardize, with_channels  # noqa: E402
@@ -218,21 +221,21 @@ def render(out: dict) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--seeds", type=int, default=2, help="fits per head (seeds 0, 1, ...; default 2)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=2, help="fits per head (seeds 0, 1, ...; default 2)")
     ap.add_argument("--heads", default=",".join(HEADS), help=f"comma-separated, of {', '.join(HEADS)}")
-    ap.add_argument("--levels", type=int, default=LEVELS,
+    ap.add_argument("--levels", type=_portable.at_least(1), default=LEVELS,
                     help=f"clearance levels, half a voxel apart (default {LEVELS})")
     ap.add_argument("--bounded", action="store_true", help="the grid's faces count as obstacles for the widest fields")
-    ap.add_argument("--epochs", type=int, help="epoch cap (default: the heatmap head's, conf/finetune/heatmap.yaml)")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--epochs", type=_portable.at_least(1),
+                    help="epoch cap (default: the heatmap head's, conf/finetune/heatmap.yaml)")
+    ap.add_argument("--threads", type=_portable.at_least(1), default=2, help="torch threads (default 2)")
     a = ap.parse_args(argv)
     heads = [h.strip() for h in a.heads.split(",") if h.strip()]
-    if a.seeds < 1 or a.threads < 1 or a.levels < 1 or (a.epochs is not None and a.epochs < 1) or not heads or any(
-            h not in HEADS for h in heads):  # fmt: skip
-        ap.error(f"--seeds, --levels, --epochs and --threads must be >= 1, --heads a list of {', '.join(HEADS)}")
+    if not heads or any(h not in HEADS for h in heads):
+        ap.error(f"--heads: a comma-separated list of {', '.join(HEADS)}, got {a.heads!r}")
     torch.set_num_threads(a.threads)
     s = settings("heatmap")
     epochs = s.epochs if a.epochs is None else a.epochs
@@ -280,9 +283,9 @@ def main(argv: list[str] | None = None) -> int:
         out["heads"][name] = {"channels": lt.channels, "fits": fits, "averaged": ens}
     a.out.mkdir(parents=True, exist_ok=True)
     name = "finetune_widest" + (f"_levels{a.levels}" if a.levels != LEVELS else "") + ("_bounded" if a.bounded else "")
-    (a.out / f"{name}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / f"{name}.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)
-    (a.out / f"{name}.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / f"{name}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -32,6 +32,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from brrt.atomic import atomic_write_text  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.labelling.bottlenecks import combine_runs  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 
@@ -45,10 +47,11 @@ def combine(runs: list[dict], method: str, k: int, radius: float, min_sep: float
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--split", default="train", choices=("train", "eval"))
+    ap.add_argument("--split", default="train", choices=("train", "eval"),
+                    help="the label split whose runs are compared (default train)")
     a = ap.parse_args(argv)
     meta = json.loads((a.data / "labels" / a.split / "meta.json").read_text())
     s = meta["settings"]
@@ -62,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     for p in problems:
         f = work / f"{p['id']}.json"
         if not f.is_file():
-            raise SystemExit(f"{f}: missing; re-run `dvc repro label_expert`")
+            raise BrrtInputError(f"{f}: missing; re-run `dvc repro label_expert`")
         r = json.loads(f.read_text())["result"]
         runs.append(r.get("runs") or [])
         sg.append([p["start"], p["goal"]])
@@ -96,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         n *= 2
     out = {"split": a.split, "runs_per_problem": R, "settings_key": meta["settings_key"], "rows": rows}
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "label_noise.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "label_noise.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
         f"# Expert label noise ({a.split} split, {R} runs per problem, two disjoint halves of {half} runs)", "",
         "Matched distance between the labels of two independent sets of n expert runs, against the `segment_even`",
@@ -109,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"| {r['runs']} | {r['consensus']} | {r['n_problems']} | {r['set_to_set_m']:.3f} | "
                      f"{r['set_to_set_median_m']:.3f} | {r['segment_even_m']:.3f} | {r['ratio']:.2f} | "
                      f"{r['ratio'] / 2:.2f} |")  # fmt: skip
-    (a.out / "label_noise.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "label_noise.md", "\n".join(lines) + "\n")
     return 0
 
 

@@ -44,6 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.learning.geodesic import nearest_free, voxel_graph  # noqa: E402
 from brrt.parallel import process_pool  # noqa: E402
 from label_shortcut import _label_all, _medoid_labels  # noqa: E402
@@ -240,8 +242,7 @@ def _plot(rerun: list[dict], rows: list[dict], families: list[str], path: Path) 
     bx.legend(fontsize=7)
     bx.set_title("By family, test split")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    _portable.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -253,16 +254,16 @@ def main(argv: list[str] | None = None) -> int:
     from brrt.learning.predict import load_predictor
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
-    ap.add_argument("--seed", type=int, default=1000, help="seed of the rerun (not the stage's; default 1000)")
-    ap.add_argument("--exact-res", type=float, default=0.03, help="voxel of the exact-geometry grid (m; 0.03)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2, help="processes (default 2)")
+    ap.add_argument("--seed", type=_portable.at_least(0), default=1000,
+                    help="seed of the rerun (not the stage's; default 1000)")
+    ap.add_argument("--exact-res", type=_portable.positive, default=0.03,
+                    help="voxel of the exact-geometry grid (m; 0.03)")
     ap.add_argument("--pool", action="store_true", help="also the grid paths on the whole pool (25 min more)")
     a = ap.parse_args(argv)
-    if a.workers < 1 or not a.exact_res > 0:
-        ap.error("--workers must be >= 1 and --exact-res > 0")
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     le, tool_r = params["label_expert"], float(params["robot"]["tool_radius"])
     if a.seed == int(le["seed"]):
@@ -316,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
            "rerun_plan_time_per_run_s": float(np.nanmean(times) / R),
            "wall_s": {"rerun": t_rerun, "sensed_paths": t_sensed, "exact_paths": t_exact}}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "label_predictors.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "label_predictors.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     _plot(rerun, rows, fams, a.out / "figures" / "label_predictors.png")
     lines = [
         f"# What predicts the expert's labels ({len(ids)} training problems, test split {len(test)})", "",
@@ -347,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
     lines.append("| segment_even | " + " | ".join(seg_cells) + " |")
     lines += ["", f"Grid paths with no free route (labelled on the straight segment instead): sensed {sensed_missing}, "
               f"exact {exact_missing} of {len(grid_idx)}."]  # fmt: skip
-    (a.out / "label_predictors.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "label_predictors.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -38,6 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
+
 from label_predictors import medoid_predictions, medoid_rows  # noqa: E402
 from label_shortcut import _label_all  # noqa: E402
 
@@ -82,16 +86,17 @@ def main(argv: list[str] | None = None) -> int:
     from brrt.learning.metrics import even_fractions, segment_baseline
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
-    ap.add_argument("--seed", type=int, default=1000, help="seed of the new runs (not the stage's; default 1000)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2, help="processes (default 2)")
+    ap.add_argument("--seed", type=_portable.at_least(0), default=1000,
+                    help="seed of the new runs (not the stage's; default 1000)")
     ap.add_argument("--worlds", default=",".join(WORLDS), help=f"comma-separated, of {', '.join(WORLDS)} (default all)")
     a = ap.parse_args(argv)
     worlds = [w.strip() for w in a.worlds.split(",") if w.strip()]
-    if a.workers < 1 or not worlds or any(w not in WORLDS for w in worlds):
-        ap.error(f"--workers must be >= 1, --worlds a list of {', '.join(WORLDS)}")
+    if not worlds or any(w not in WORLDS for w in worlds):
+        ap.error(f"--worlds: a comma-separated list of {', '.join(WORLDS)}, got {a.worlds!r}")
     if "geometry" not in worlds:
         worlds.append("geometry")  # the like-for-like rows need it
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -124,9 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         out["rows"][same(w)] = medoid_rows(recs["geometry"], ids, both, R, k, min_sep, labels, seg, families)
     out["wall_s"] = time.perf_counter() - t0
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "label_sensed.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / "label_sensed.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = render(out)
-    (a.out / "label_sensed.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "label_sensed.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

@@ -36,6 +36,11 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
+
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 
 KINDS = ("raw", "shortcut")
 _CACHE: dict[str, Any] = {}  # per worker process: the reach map and the last scenes
@@ -195,16 +200,15 @@ def main(argv: list[str] | None = None) -> int:
     from brrt.learning.finetune import _baselines, _train_one, scene_split
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--data", type=Path, default=ROOT / "data")
+    ap.add_argument("--data", type=Path, default=ROOT / "data", help="the pipeline's data folder (default data/)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for the report (default reports/, where the committed one is replaced)")
-    ap.add_argument("--workers", type=int, default=2, help="labelling processes (default 2)")
-    ap.add_argument("--seeds", type=int, default=1, help="fits per label set (initialization seeds; default 1)")
+    ap.add_argument("--workers", type=_portable.at_least(1), default=2, help="labelling processes (default 2)")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=1,
+                    help="fits per label set (initialization seeds; default 1)")
     ap.add_argument("--head", choices=("dense", "heatmap", "geodesic"), default="dense",
                     help="the fine-tune: the stage's default (dense) or the conf group finetune=heatmap / geodesic")
     a = ap.parse_args(argv)
-    if a.workers < 1 or a.seeds < 1:
-        ap.error("--workers and --seeds must be >= 1")
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     ds = load_label_dataset(a.data / "labels" / "train")
     ids = [str(x) for x in ds.problem_ids]
@@ -254,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
            "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     stem = "label_shortcut" if a.head == "dense" else f"label_shortcut_{a.head}"
-    (a.out / f"{stem}.json").write_text(json.dumps(out, indent=2, sort_keys=True) + "\n")
+    atomic_write_text(a.out / f"{stem}.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     lines = [
         f"# Labels from shortcut expert paths ({len(ids)} training problems, {R} expert runs each)", "",
         f"Written by `benchmarks/label_shortcut.py --seeds {a.seeds}"
@@ -276,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
                      f"{r['half_to_half_m'] / 2 / r['segment_even_m']:.2f} | {r['test_error_m']:.4f} "
                      f"[{min(r['test_errors_m']):.4f}, {max(r['test_errors_m']):.4f}] | "
                      f"{r['ratio']:.3f} |")  # fmt: skip
-    (a.out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / f"{stem}.md", "\n".join(lines) + "\n")
     return 0
 
 

@@ -39,7 +39,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
+import _portable  # noqa: E402
+
+from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
 from brrt.evaluation.benchmark import load_eval_problems  # noqa: E402
 from brrt.geometry.octree import fcl_octree  # noqa: E402
@@ -67,27 +71,27 @@ VARIANTS: dict[str, dict[str, Any]] = {
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
-    ap.add_argument("--problems", type=int, default=20, help="eval problems per family")
-    ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--time-limit", type=float, default=2.0)
-    ap.add_argument("--resolution", type=float, default=None, help="octree leaf, m (default: the stage's)")
-    ap.add_argument("--synth", type=Path, default=ROOT / "data/synth_scenes")
-    ap.add_argument("--reach-map", type=Path, default=ROOT / "data/reachability/reach_map.npz")
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS),
+                    help="the sensing variants to compare (default all)")
+    ap.add_argument("--problems", type=_portable.at_least(1), default=20, help="eval problems per family")
+    ap.add_argument("--seeds", type=_portable.at_least(1), default=1, help="planner seeds per problem (default 1)")
+    ap.add_argument("--time-limit", type=_portable.positive, default=2.0,
+                    help="planning time limit per run in s (default 2.0)")
+    ap.add_argument("--resolution", type=_portable.positive, default=None, help="octree leaf, m (default: the stage's)")
+    ap.add_argument("--synth", type=Path, default=ROOT / "data/synth_scenes",
+                    help="synth_scenes' output folder (default data/synth_scenes)")
+    ap.add_argument("--reach-map", type=Path, default=ROOT / "data/reachability/reach_map.npz",
+                    help="the reach map (default data/reachability/reach_map.npz)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports",
                     help="folder for unknown_world.{json,md} (default reports/, the committed ones replaced)")
     a = ap.parse_args(argv)
-    if a.problems < 1 or a.seeds < 1:
-        ap.error(f"--problems and --seeds must be at least 1, got {a.problems} and {a.seeds}")
-    if not a.time_limit > 0 or (a.resolution is not None and not a.resolution > 0):
-        ap.error("--time-limit and --resolution must be positive")
     for flag, path in (("--synth", a.synth / "manifest.json"), ("--reach-map", a.reach_map)):
         if not path.is_file():
             ap.error(f"{flag}: {path} not found (run the pipeline's synth_scenes and reachability stages first)")
     man = json.loads((a.synth / "manifest.json").read_text())
     robot = load_robot(man["robot"]["name"])
     if robot.name != "ur5" and any(VARIANTS[v]["folded"] for v in a.variants):
-        raise SystemExit("the folded sensing pose is the UR5's")
+        ap.error(f"--variants: the folded sensing pose is the UR5's, and these scenes are of {robot.name}")
     sensor_d = {k: v for k, v in man["sensor"].items() if k != "extra_views"}
     base_sensor = from_mapping(SensorSettings, {**sensor_d, "extra_views": []}, "sensor")
     pre = from_mapping(PreprocessSettings, man.get("preprocess", {}), "preprocess")
@@ -153,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
             "problems_per_family": a.problems, "ceiling_camera": CEILING_VIEW.__dict__,
             "folded_q": list(UR5_FOLDED)}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "unknown_world.json").write_text(json.dumps({"meta": meta, "variants": table}, indent=1) + "\n")
+    atomic_write_text(a.out / "unknown_world.json", json.dumps({"meta": meta, "variants": table}, indent=1) + "\n")
     lines = ["# RRT* in conservative sensed maps", "",
              f"Command: `{meta['command']}` ({meta['seconds']:.0f} s). Each eval scene re-sensed per variant, "
              "octree at "
@@ -169,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
             cov = "–" if st["coverage"] is None else f"{st['coverage']:.3f}"
             lines.append(f"| {name} | {fam} | {st['problems']} | {st['invalid']} | {st['solved']} / {st['runs']} | "
                          f"{st['dense_ok']} / {st['solved']} | {tree} | {st['unknown_leaves_per_scene']:.0f} | {cov} |")
-    (a.out / "unknown_world.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(a.out / "unknown_world.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

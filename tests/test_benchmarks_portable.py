@@ -90,3 +90,53 @@ def test_a_study_without_its_data_says_so_in_one_line(tmp_path):
     res = subprocess.run([sys.executable, str(BENCH / "label_noise.py"), "--data", str(tmp_path / "none")],
                          capture_output=True, text=True, timeout=120)  # fmt: skip
     assert res.returncode == 2 and "not found" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+def _calls(path: Path) -> list[ast.Call]:
+    return [n for n in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(n, ast.Call)]
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
+def test_a_study_writes_its_reports_and_figures_atomically(path):
+    """A study killed mid-write would truncate the committed report or figure it replaces."""
+    plain = [ast.unparse(c)[:80] for c in _calls(path) if isinstance(c.func, ast.Attribute)
+             and c.func.attr in ("write_text", "write_bytes") or ast.unparse(c.func) == "fig.savefig"
+             and not any(isinstance(a, ast.Name) and a.id == "buf" for a in c.args)]  # fmt: skip
+    assert not plain, f"{path.name}: write through brrt.atomic / _portable.save_figure: {plain}"
+
+
+@pytest.mark.parametrize("path", [*STUDIES, *TIMINGS], ids=lambda p: p.stem)
+def test_every_benchmark_option_has_help(path):
+    bare = [ast.unparse(c.args[0]) for c in _calls(path) if isinstance(c.func, ast.Attribute)
+            and c.func.attr == "add_argument" and "help" not in {k.arg for k in c.keywords}]  # fmt: skip
+    assert not bare, f"{path.name}: options without help: {bare}"
+
+
+def test_option_types_name_what_was_wrong(benchmark_module):
+    import argparse
+
+    portable = benchmark_module("_portable")
+    one = portable.at_least(1)
+    assert one("3") == 3 and portable.at_least(0)("0") == 0 and portable.positive("0.5") == 0.5
+    for parse, text, says in ((one, "0", "must be >= 1, got 0"), (one, "two", "an integer >= 1, got 'two'"),
+                              (portable.positive, "0", "must be a finite number > 0, got '0'"),
+                              (portable.positive, "nan", "must be a finite number > 0, got 'nan'"),
+                              (portable.positive, "x", "a number > 0, got 'x'")):  # fmt: skip
+        with pytest.raises(argparse.ArgumentTypeError, match=says):
+            parse(text)
+
+
+@pytest.mark.parametrize("script, args, says", [
+    ("label_shortcut", ["--seeds", "0"], "argument --seeds: must be >= 1, got 0"),
+    ("finetune_views", ["--workers", "0"], "argument --workers: must be >= 1, got 0"),
+    ("finetune_views", ["--grids", "primary,nope"],
+     "--grids: a comma-separated list of primary, all, both, got 'primary,nope'"),
+    ("unknown_world", ["--time-limit", "-1"], "argument --time-limit: must be a finite number > 0, got '-1'"),
+    ("finetune_modes", ["--lambdas", ""], "--lambdas: at least one value"),
+])  # fmt: skip
+def test_a_bad_option_is_named_in_one_line_with_exit_2(tmp_path, script, args, says):
+    res = subprocess.run([sys.executable, str(BENCH / f"{script}.py"), *args, "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 2, res.stderr
+    assert says in res.stderr and "Traceback" not in res.stderr, res.stderr
+    assert not (tmp_path / "out").exists()
