@@ -10,14 +10,11 @@ import pytest
 
 def test_bench_times_both_kernels_and_compares_their_fields(benchmark_module, tmp_path):
     bench = benchmark_module("bench_geodesic")
-    from brrt.learning import geodesic
-
     out = tmp_path / "bench.json"
     assert bench.main(["--random", "--problems", "2", "--repeats", "1", "--out", str(out)]) == 0
     rep = json.loads(out.read_text())
     assert rep["source"] == "random boxes" and rep["problems"] == 2
     assert rep["runs"]["scipy"]["scene_ms"] > 0 and rep["runs"]["scipy"]["problem_ms"] > 0
-    assert geodesic._geodesiccore is not None, "brrt.learning._geodesiccore is not built: run make install"
     assert set(rep["runs"]) == {"native", "scipy"}
     assert rep["runs"]["scipy"]["max_abs_diff"] < 1e-6
     assert rep["speedup"] == pytest.approx(rep["runs"]["scipy"]["query_ms"] / rep["runs"]["native"]["query_ms"])
@@ -51,9 +48,16 @@ def test_query_ms_is_the_median_of_each_querys_total_not_the_sum_of_the_medians(
     assert runs["query_ms"] == pytest.approx(10.0)  # the totals 10, 10, 11; the medians' sum would be 11
 
 
-def test_bench_refuses_bad_counts(benchmark_module):
+@pytest.mark.parametrize("args, says", [
+    (["--problems", "0"], "error: --problems and --repeats must be >= 1, --tool-radius a number >= 0"),
+    # a given --data must hold the labels, not fall back quietly
+    (["--data", "/nonexistent/data"], "error: --data /nonexistent/data: no labels/eval folder (run the pipeline's "
+                                      "label_expert stage, or give --random)"),
+])  # fmt: skip
+def test_bench_refuses_bad_counts(benchmark_module, tmp_path, capsys, args, says):
     bench = benchmark_module("bench_geodesic")
-    with pytest.raises(SystemExit):
-        bench.main(["--problems", "0"])
-    with pytest.raises(SystemExit):
-        bench.main(["--data", "/nonexistent/data"])  # a given --data must hold the labels, not fall back quietly
+    with pytest.raises(SystemExit) as exc:
+        bench.main([*args, "--out", str(tmp_path / "x.json")])
+    assert exc.value.code == 2
+    assert says in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 
 def test_bench_times_new_queries_and_records_the_head(benchmark_module, tmp_path, monkeypatch):
     bench = benchmark_module("bench_inference")
@@ -25,16 +27,19 @@ def test_bench_times_new_queries_and_records_the_head(benchmark_module, tmp_path
     assert dense["head"] == "dense" and dense["geodesic"] is False
 
 
-def test_bench_refuses_a_missing_checkpoint_and_a_head_beside_one(benchmark_module, tmp_path):
-    import pytest
-
+@pytest.mark.parametrize("args, says", [
+    (["--model", "{tmp}/none.pt"], "error: --model {tmp}/none.pt: no such checkpoint"),
+    (["--random", "--model", "{tmp}/none.pt"], "error: --random and --model: give one of them"),
+    # an existing checkpoint: --head beside it is refused before it is read
+    (["--model", "{tmp}/model.pt", "--head", "geodesic"],
+     "error: --head picks the random network's head; {tmp}/model.pt has its own (add --random to time a random one)"),
+    (["--random", "--threads", "1,0"], "error: --threads: a comma-separated list of positive integers, got '1,0'"),
+])  # fmt: skip
+def test_bench_refuses_a_missing_checkpoint_and_a_head_beside_one(benchmark_module, tmp_path, capsys, args, says):
     bench = benchmark_module("bench_inference")
-    with pytest.raises(SystemExit):
-        bench.main(["--model", str(tmp_path / "none.pt"), "--out", str(tmp_path / "x.json")])
-    with pytest.raises(SystemExit):
-        bench.main(["--random", "--model", str(tmp_path / "none.pt")])
-    ckpt = tmp_path / "model.pt"
-    ckpt.write_bytes(b"")  # exists: --head beside it is refused before it is read
-    with pytest.raises(SystemExit):
-        bench.main(["--model", str(ckpt), "--head", "geodesic"])
-    assert not (tmp_path / "x.json").exists()
+    (tmp_path / "model.pt").write_bytes(b"")
+    with pytest.raises(SystemExit) as exc:
+        bench.main([a.format(tmp=tmp_path) for a in args] + ["--out", str(tmp_path / "x.json")])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith(says.format(tmp=tmp_path))  # after the usage
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.pt"]

@@ -6,6 +6,7 @@ import json
 import pickle
 import subprocess
 import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -22,11 +23,46 @@ def test_the_warm_up_solves_are_listed_in_meta_and_not_among_the_runs(benchmark_
     assert wu["time_limit_s"] == bench.WARM_UP_S and wu["case"] == first == "wall_with_hole"
     assert [w["planner"] for w in wu["runs"]] == list(bench.OMPL_CONFIGS) == wu["planners"]
     assert all(w["case"] == first and w["seed"] == 0 for w in wu["runs"])
-    assert all(w["time_s"] < bench.WARM_UP_S + 0.5 for w in wu["runs"])  # its own limit, not --time-limit's
     assert wu["solved"] == sum(w["solved"] for w in wu["runs"])
     for name, per in rep["results"].items():  # one seed: one run per problem and planner, the first's too
         assert {p: s["n"] for p, s in per.items()} == {p: 1 for p in rep["meta"]["planners"]}, name
     assert "untimed and discarded" in (tmp_path / "bench_planners.md").read_text()
+
+
+class _Exited(Exception):
+    pass
+
+
+def test_each_warm_up_solve_gets_the_warm_up_limit_and_each_run_the_time_limit(benchmark_module, tmp_path,
+                                                                             monkeypatch, capsys):
+    """Which limit each OMPL solve is given, captured (not timed): the warm-up's own, then --time-limit's."""
+    bench = benchmark_module("bench_planners")
+    from brrt.evaluation import ompl_baseline
+
+    cases = dict(list(bench.build_cases(1, 1).items())[:2])
+    cases_file = tmp_path / "cases.pkl"
+    cases_file.write_bytes(pickle.dumps(cases))
+    limits, seeds = [], []
+
+    def solve(problem, checker, st):
+        limits.append(st.time_limit_s)
+        return types.SimpleNamespace(solved=True, planning_time_s=0.0, tree_size=1, path_length=1.0,
+                                     collision_checks=0)  # fmt: skip
+
+    def _exit(code):
+        raise _Exited(code)
+
+    monkeypatch.setattr(ompl_baseline, "ompl_solve", solve)
+    monkeypatch.setattr(ompl_baseline, "set_seed_once", seeds.append)  # OMPL's RNG is process-global
+    monkeypatch.setattr(bench, "os", types.SimpleNamespace(_exit=_exit))
+    with pytest.raises(_Exited, match="^0$"):
+        bench.worker(3, 7.0, str(cases_file), 0.25)
+    n = len(bench.OMPL_CONFIGS)
+    assert seeds == [4] and limits == [0.25] * n + [7.0] * n * len(cases)
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    first = next(iter(cases))
+    assert [r["warm_up"]["case"] for r in rows[:n]] == [first] * n and not any("warm_up" in r for r in rows[n:])
+    assert len(rows) == n + n * len(cases)
 
 
 def _worker_runs(cases_file: Path, warm_up: float) -> tuple[list[dict], list[tuple]]:

@@ -92,7 +92,8 @@ def test_solved_plan_in_a_fresh_process_writes_every_key_without_torch_or_open3d
     W = np.array(r["waypoints"])
     assert np.allclose(W[0], [0.3, 0.25, 0.3]) and np.allclose(W[-1], [0.6, 0.25, 0.5])
     assert r["path_length"] == pytest.approx(np.linalg.norm(np.diff(W, axis=0), axis=1).sum())
-    assert 0 < r["planning_time_s"] < 10 and r["tree_size"] >= len(W) and r["collision_checks"] > 0
+    assert r["planning_time_s"] > 0 and r["time_limit_s"] == 10.0  # the default --time-limit
+    assert r["tree_size"] >= len(W) and r["collision_checks"] > 0
     assert r["iterations"] > 0 and r["min_clearance"] >= -1e-9
     scene = wall_with_hole()
     assert dense_path_check(W, scene, 0.05).free
@@ -177,17 +178,26 @@ def test_plan_scene_moves_bottlenecks_out_of_obstacles_when_asked():
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
 
 
-def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys):
+def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys, monkeypatch):
+    from brrt.planning import rrt_star
+
+    given = []  # the settings the search is given: --time-limit's 0.3 s, not the default 10 s
+    solve = rrt_star.solve
+    monkeypatch.setattr(rrt_star, "solve", lambda p, c, smp, st, rng: given.append(st) or solve(p, c, smp, st, rng))
     out = tmp_path / "none.json"
     rc, _, err = run(capsys, str(files["closed"]), "--start", "0.35,0.1,0.4", "--goal", "0.6,-0.2,0.3",
                      "--time-limit", "0.3", "--out", str(out))  # fmt: skip
     assert rc == 3, err
     assert "no path" in err
+    assert [s.time_limit_s for s in given] == [0.3]
     r = json.loads(out.read_text())
     assert r["solved"] is False and r["waypoints"] == [] and r["smoothed"] == [] and r["joint_path"] == []
-    assert r["path_length"] is None and r["iterations"] > 0 and r["planning_time_s"] < 1.0
-    # it ends at whichever budget binds first: the 0.3 s limit, or on a fast machine the iteration cap
-    assert r["planning_time_s"] > 0.25 or r["iterations"] == RRTStarSettings().max_iterations, r
+    assert r["path_length"] is None and r["iterations"] > 0 and r["time_limit_s"] == 0.3
+    # it ends at whichever budget binds first: the 0.3 s limit (honoured: not before it), or the iteration cap
+    if r["message"] == "time limit reached":
+        assert r["planning_time_s"] >= 0.3 - 1e-9, r
+    else:
+        assert r["message"] == "iteration budget exhausted" and r["iterations"] == given[0].max_iterations, r
     assert set(RESULT_KEYS) <= set(r)
 
 

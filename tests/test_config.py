@@ -183,12 +183,13 @@ def _stage(*args: str, script: str = "synth_scenes") -> subprocess.CompletedProc
     )
 
 
-def test_stage_rejects_unknown_override_with_one_line_and_exit_2():
-    res = _stage("scene.n_trian=10")
+def test_stage_rejects_unknown_override_with_one_line_and_exit_2(tmp_path):
+    res = _stage("scene.n_trian=10", f"paths.data={tmp_path}/d", f"paths.reports={tmp_path}/r")
     assert res.returncode == 2
     assert "scene.n_trian" in res.stderr
     assert "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_stage_rejects_mistyped_value_with_exit_2(tmp_path):

@@ -14,7 +14,7 @@ def geo(benchmark_module):
 
 
 def test_standardize_and_channels(geo):
-    x = torch.randn(6, 2, 3, 3, 3) * 5 + 2
+    x = torch.randn(6, 2, 3, 3, 3, generator=torch.Generator().manual_seed(0)) * 5 + 2
     z, stats = geo.standardize(x, np.arange(4))
     assert torch.allclose(z[:4].mean((0, 2, 3, 4)), torch.zeros(2), atol=1e-5)
     z2, _ = geo.standardize(x, stats=stats)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
 import textwrap
 import time
+import types
 from pathlib import Path
 
 import pytest
@@ -94,7 +96,61 @@ def _pid(_: int) -> int:
     return os.getpid()
 
 
-@pytest.mark.parametrize("workers, poll_s", [(0, 0.5), (-1, 0.5), (1, 0.0), (1, float("nan"))])
-def test_bad_settings_are_refused(workers, poll_s):
-    with pytest.raises(ValueError):
+class _Exited(Exception):
+    pass
+
+
+def test_the_watch_exits_once_its_parent_is_gone_and_not_before(monkeypatch):
+    """The watch loop itself, on a fake clock and a fake ppid: timing-free (the tests above are end to end)."""
+    from brrt import parallel
+
+    ppids = iter([4242, 4242, 4242, 1])  # the parent for three polls, then re-parented to init
+    sleeps, exits = [], []
+
+    def _exit(code):
+        exits.append(code)
+        raise _Exited
+
+    monkeypatch.setattr(parallel, "time", types.SimpleNamespace(sleep=sleeps.append))
+    monkeypatch.setattr(parallel, "os", types.SimpleNamespace(getppid=lambda: next(ppids), _exit=_exit))
+    with pytest.raises(_Exited):
+        parallel._exit_with_parent(4242, 0.25)
+    assert sleeps == [0.25] * 4 and exits == [1]
+
+
+def test_each_worker_starts_its_watch_before_the_initializer(monkeypatch):
+    from brrt import parallel
+
+    events = []
+
+    class Thread:
+        def __init__(self, target, args, name, daemon):
+            events.append(("thread", target, args, daemon))
+
+        def start(self):
+            events.append(("start",))
+
+    monkeypatch.setattr(parallel, "threading", types.SimpleNamespace(Thread=Thread))
+    parallel._worker_start(4242, 0.25, lambda *a: events.append(("init", a)), (1, 2))
+    assert events == [("thread", parallel._exit_with_parent, (4242, 0.25), True), ("start",), ("init", (1, 2))]
+
+
+def test_the_pool_hands_each_worker_this_pid_and_the_poll(monkeypatch):
+    from brrt import parallel
+
+    made = {}
+    monkeypatch.setattr(parallel, "ProcessPoolExecutor", lambda **kw: made.update(kw) or "pool")
+    assert parallel.process_pool(3, print, ("x",), poll_s=1) == "pool"
+    assert made["max_workers"] == 3 and made["mp_context"].get_start_method() == "spawn"
+    assert made["initializer"] is parallel._worker_start and made["initargs"] == (os.getpid(), 1.0, print, ("x",))
+
+
+@pytest.mark.parametrize("workers, poll_s, says", [
+    (0, 0.5, "workers must be >= 1, got 0"),
+    (-1, 0.5, "workers must be >= 1, got -1"),
+    (1, 0.0, "poll_s must be > 0, got 0.0"),
+    (1, float("nan"), "poll_s must be > 0, got nan"),
+])  # fmt: skip
+def test_bad_settings_are_refused(workers, poll_s, says):
+    with pytest.raises(ValueError, match=f"^{re.escape(says)}$"):
         process_pool(workers, poll_s=poll_s)

@@ -55,7 +55,9 @@ def mbm_dir(tmp_path_factory) -> Path:
     """The MotionBenchMaker UR5 problems, extracted once per session."""
     tarball = next((p for p in MBM_CANDIDATES if p is not None and p.is_file()), None)
     if tarball is None:
-        pytest.skip("MBM UR5 problems.tar.bz2 not found (set BRRT_MBM_UR5)")
+        tried = ", ".join(str(p) for p in MBM_CANDIDATES if p is not None)
+        env = "BRRT_MBM_UR5 is the first" if os.environ.get("BRRT_MBM_UR5") else "BRRT_MBM_UR5 is not set"
+        pytest.skip(f"MBM UR5 problems missing: no file at {tried} ({env}; set it to the problems.tar.bz2)")
     out = tmp_path_factory.mktemp("mbm")
     with tarfile.open(tarball, "r:bz2") as tar:
         tar.extractall(out, filter="data")

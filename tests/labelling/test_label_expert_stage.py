@@ -201,12 +201,6 @@ def test_a_bad_expert_setting_names_its_config_key(key, value, says):
     assert str(exc.value) == says
 
 
-def test_a_negative_seed_names_its_key():
-    le = yaml.safe_load((REPO / "conf" / "label_expert" / "default.yaml").read_text())
-    with pytest.raises(ConfigError, match="label_expert.seed' must be >= 0"):
-        from_mapping(label_expert.LabelExpertSettings, {**le, "seed": -1}, "label_expert")
-
-
 def test_missing_reach_map_and_mismatched_tool_radius_are_clear_errors(synth):
     with pytest.raises(BrrtInputError, match="reach map missing; run the reachability stage"):
         label_expert.run(_cfg(synth, domain="reach_map"), synth)

@@ -175,9 +175,8 @@ def test_settings_reject_bad_values_and_unknown_keys_and_the_conf_file_is_comple
             FinetuneSettings(**bad)
 
 
-def test_cuda_requested_without_cuda_is_an_error(ds):
-    if torch.cuda.is_available():
-        pytest.skip("CUDA is available here")
+def test_cuda_requested_without_cuda_is_an_error(ds, monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # asserted on a machine with CUDA too
     sp = scene_split(ds)
     model = build_model("frozen", tiny_voxnet(), tiny_settings())
     with pytest.raises(BrrtInputError, match="CUDA"):
@@ -343,6 +342,7 @@ def test_reverse_augmentation_swaps_start_and_goal_and_reverses_the_labels(ds):
 def test_segment_offset_and_feature_norm_are_part_of_the_network():
     from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig
 
+    torch.manual_seed(0)  # the weights, features and head weights below: the same whatever ran before
     cfg = BottleneckNetConfig(backbone=SMALL_BACKBONE, fc_hidden=8, output_offset="segment", feature_norm=True)
     net = BottleneckNet(cfg).eval()
     with torch.no_grad():

@@ -12,7 +12,7 @@ import torch
 import yaml
 
 from brrt.config import from_mapping
-from brrt.errors import ConfigError
+from brrt.errors import BrrtInputError, ConfigError
 from brrt.learning.checkpoint import load_checkpoint, save_checkpoint
 from brrt.learning.finetune import (
     FinetuneSettings,
@@ -215,7 +215,7 @@ def test_the_geodesic_lattice_is_the_fields_in_metres_warped_and_pooled_and_is_m
 
 def test_geodesic_fine_tune_finds_the_hole_better_keeps_the_convolutions_frozen_and_round_trips(ds, tmp_path):
     s = heatmap_settings(geodesic=True, epochs=25)
-    with pytest.raises(Exception, match="tool radius"):
+    with pytest.raises(BrrtInputError, match=r"the fields need the robot's tool radius \(robot\.tool_radius\)$"):
         finetune(ds, tiny_voxnet(), s)
     vox = tiny_voxnet()
     model, res = finetune(ds, vox, s, tool_radius=0.05)

@@ -111,15 +111,15 @@ def test_confusion_matrix_counts():
         confusion_matrix([0, 3], [0, 0], 3)
 
 
-def test_device_setting():
+def test_device_setting(monkeypatch):
     assert resolve_device("cpu").type == "cpu"
     with pytest.raises(BrrtInputError, match="only 'cpu'"):
         resolve_device("mps")
     with pytest.raises(BrrtInputError, match=r"^config key 'pretrain\.device': device 'mps': only 'cpu'"):
         resolve_device("mps", "pretrain.device")
-    if not torch.cuda.is_available():
-        with pytest.raises(BrrtInputError, match="CUDA is not available"):
-            resolve_device("cuda")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # asserted on a machine with CUDA too
+    with pytest.raises(BrrtInputError, match="CUDA is not available"):
+        resolve_device("cuda")
 
 
 def test_pretrain_defaults_file_instantiates_and_unknown_keys_fail():

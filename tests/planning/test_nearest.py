@@ -20,7 +20,9 @@ def test_nearest_and_k_nearest_match_brute_force_and_reuse_scores():
             assert idx.k_nearest(q, k) == order[:k].tolist()
         idx.nearest(q)
         assert idx.k_nearest_last(3) == order[:3].tolist()
-    assert idx.k_nearest(pts[0], 1000) == list(range(400))
+    assert idx.k_nearest(pts[0], 1000) == list(range(400))  # k >= n: every index, in index order
+    idx.nearest(pts[0])
+    assert idx.k_nearest_last(1000) == idx.k_nearest_last(400) == list(range(400))
 
 
 def test_index_grows_past_its_first_block_and_stops_at_capacity():

@@ -117,7 +117,7 @@ def test_unsolvable_start_and_budgets(hole_scene):
     assert not r.solved and r.iterations == 300 and r.final_tree_size > 50
     s = RRTStarSettings(max_iterations=10**7, time_limit_s=0.2)
     r = solve(p, sealed, GoalBiasedSampler(DOMAIN, p.goal), s, np.random.default_rng(0))
-    assert not r.solved and "time" in r.message and 0.2 <= r.planning_time_s < 1.0
+    assert not r.solved and r.message == "time limit reached" and r.planning_time_s >= 0.2
 
 
 def test_straight_line_when_in_reach():
@@ -131,11 +131,19 @@ def test_straight_line_when_in_reach():
 
 
 def test_extra_time_keeps_optimising(hole_scene, hole_problem):
-    s = RRTStarSettings(extra_time_s=0.3, max_iterations=10**6)  # the clock, not the budget, ends it
-    r, _ = _rrt(hole_problem, hole_scene, seed=2, settings=s)
     first, _ = _rrt(hole_problem, hole_scene, seed=2)
-    assert r.solved and r.final_tree_size > first.final_tree_size
-    assert r.planning_time_s >= r.time_to_first_s + 0.3 - 1e-3
+    assert first.solved and first.iterations < 12000
+    # the extra time outlasts the iteration budget: the search goes on past its first path to the last iteration
+    s = RRTStarSettings(extra_time_s=1e6, time_limit_s=1e6, max_iterations=12000)
+    r, _ = _rrt(hole_problem, hole_scene, seed=2, settings=s)
+    assert r.solved and r.message == "solved" and r.iterations == 12000
+    assert r.iterations_to_first == first.iterations and r.tree_size == first.tree_size  # the same first path
+    assert r.final_tree_size > first.final_tree_size and r.final_cost <= first.final_cost
+    _assert_tree_consistent(r)
+    # the clock, not the budget, ends it: not before the extra time after the first path
+    s = RRTStarSettings(extra_time_s=0.3, max_iterations=10**6)
+    r, _ = _rrt(hole_problem, hole_scene, seed=2, settings=s)
+    assert r.solved and r.iterations < 10**6 and r.planning_time_s >= r.time_to_first_s + 0.3 - 1e-3
     assert r.final_cost <= first.final_cost
     _assert_tree_consistent(r)
 

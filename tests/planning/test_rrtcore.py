@@ -138,9 +138,30 @@ def test_errors_in_callbacks_propagate(hole_problem, hole_scene):
         solve(hole_problem, SceneChecker(hole_scene, TOOL_R), BadSampler(), s, np.random.default_rng(0))
 
 
+CLOSED = Scene((Obstacle("wall", Box((0.02, 1.2, 1.2)), Pose((0.0, 0.0, 0.0))),))  # no way through
+
+
 def test_time_limit_stops_the_compiled_loop(hole_problem):
-    closed = Scene((Obstacle("wall", Box((0.02, 1.2, 1.2)), Pose((0.0, 0.0, 0.0))),))  # no way through
     s = RRTStarSettings(step=0.05, max_iterations=10_000_000, time_limit_s=0.2)
-    r = solve(hole_problem, SceneChecker(closed, TOOL_R), GOAL_BIASED(hole_problem), s, np.random.default_rng(0))
+    r = solve(hole_problem, SceneChecker(CLOSED, TOOL_R), GOAL_BIASED(hole_problem), s, np.random.default_rng(0))
     assert not r.solved and r.message == "time limit reached"
-    assert 0.2 <= r.planning_time_s < 5.0 and r.iterations > 100
+    assert r.planning_time_s >= 0.2
+
+
+@pytest.mark.parametrize("shift_s, iterations, message", [
+    (-1e6, 0, "time limit reached"),  # the deadline long past when the loop starts: not one iteration
+    (1e6, 300, "iteration budget exhausted"),  # the deadline far ahead: the iteration budget ends it
+])  # fmt: skip
+def test_the_compiled_loop_reads_the_deadline_on_perf_counters_clock(hole_problem, monkeypatch, shift_s,
+                                                                     iterations, message):
+    """The C loop's clock is perf_counter's: a deadline set from a shifted perf_counter moves where it stops."""
+    import time
+    import types
+
+    from brrt.planning import rrt_star
+
+    clock = types.SimpleNamespace(perf_counter=lambda: time.perf_counter() + shift_s)
+    monkeypatch.setattr(rrt_star, "time", clock)  # t0 and the deadline: 0.2 s after a shifted start
+    s = RRTStarSettings(step=0.05, max_iterations=300, time_limit_s=0.2)
+    r = solve(hole_problem, SceneChecker(CLOSED, TOOL_R), GOAL_BIASED(hole_problem), s, np.random.default_rng(0))
+    assert not r.solved and r.message == message and r.iterations == iterations
