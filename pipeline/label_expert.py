@@ -35,7 +35,7 @@ from typing import Any, Iterator, Literal
 import numpy as np
 
 from brrt.atomic import atomic_directory, atomic_write_json, dumps_json
-from brrt.config import from_mapping
+from brrt.config import check_seed, from_mapping
 from brrt.errors import BrrtInputError, ConfigError, SettingsError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
@@ -74,6 +74,7 @@ class LabelExpertSettings:
     consensus_radius: float = 0.05
 
     def __post_init__(self) -> None:
+        check_seed(self.seed, "label_expert.seed")
         if self.consensus not in ("medoid", "cluster"):
             raise ConfigError("config key 'label_expert.consensus' must be 'medoid' or 'cluster', "
                               f"got {self.consensus!r}")

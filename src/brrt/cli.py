@@ -305,9 +305,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
-        from brrt.learning.predict import load_predictor
+        from brrt.learning.predict import check_inside, load_predictor
 
         predictor = load_predictor(model_path)
+        if predictor.spec is not None:  # the network knows the scene inside its grid only; before sensing
+            check_inside(predictor.spec, start, goal, ("--start", "--goal"))
     robot = load_robot(args.robot)
     if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
         raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
@@ -455,13 +457,10 @@ def cmd_predict(args: argparse.Namespace) -> int:
         raise BrrtInputError(f"{model_path}: checkpoint file not found (--model)")
 
     from brrt.geometry.scene_io import load_scene
-    from brrt.learning.predict import load_predictor, sense_grid
+    from brrt.learning.predict import check_inside, load_predictor, sense_grid
 
     def inside_grid(spec) -> None:  # the network knows the scene inside its grid only
-        for what, p in (("--start", start), ("--goal", goal)):
-            if not spec.contains([p])[0]:
-                box = " - ".join("[" + ", ".join(f"{v:.2f}" for v in c) + "]" for c in (spec.lo, spec.hi))
-                raise BrrtInputError(f"{what} {list(p)} is outside the network's grid {box} m")
+        check_inside(spec, start, goal, ("--start", "--goal"))
 
     predictor = load_predictor(model_path)
     if predictor.spec is not None:  # before sensing, which takes seconds

@@ -85,6 +85,13 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     return value
 
 
+def check_seed(value: Any, key: str) -> None:
+    """ConfigError unless ``value`` is an integer >= 0 (``key`` the dotted config key): a settings class calls it
+    from ``__post_init__``, so a seed built in Python is checked as one read through :func:`from_mapping` is."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ConfigError(f"config key '{key}' must be >= 0, got {value!r}")
+
+
 def _is_seed(name: str, tp: Any) -> bool:
     return tp is int and (name == "seed" or name.endswith("_seed"))
 

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal, Optional
 
+from brrt.config import check_seed
 from brrt.errors import ConfigError
 
 FAMILY_NAMES = ("elongated_human", "narrow_circular", "short_cluttered", "random_clutter")
@@ -157,6 +158,8 @@ class SceneSettings:
     eval_seed: int = 2
 
     def __post_init__(self) -> None:
+        check_seed(self.train_seed, "scene.train_seed")
+        check_seed(self.eval_seed, "scene.eval_seed")
         for key in ("families", "train_families"):
             for fam in getattr(self, key):
                 if fam not in FAMILY_NAMES:

@@ -56,6 +56,7 @@ from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
 import numpy as np
 
+from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
@@ -121,6 +122,7 @@ class EvaluateSettings:
     output_suffix: str = ""
 
     def __post_init__(self) -> None:
+        check_seed(self.seed, "evaluate.seed")
         def bad(key: str, msg: str) -> ConfigError:
             return ConfigError(f"config key 'evaluate.{key}': {msg}")
 

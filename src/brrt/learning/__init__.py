@@ -31,6 +31,11 @@ _EXPORTS = {
     "confusion_matrix": "train",
     "save_checkpoint": "checkpoint",
     "load_checkpoint": "checkpoint",
+    "Predictor": "predict",
+    "check_inside": "predict",
+    "load_predictor": "predict",
+    "predict_scene": "predict",
+    "sense_grid": "predict",
 }
 
 __all__ = sorted(_EXPORTS)

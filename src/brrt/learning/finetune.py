@@ -51,6 +51,7 @@ import torch
 from torch import nn
 from torch.utils.data import TensorDataset
 
+from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.labelling.dataset import LabelDataset, LabelFrame
 from brrt.learning.metrics import baseline_errors, matched_error
@@ -127,6 +128,7 @@ class FinetuneSettings:
     geodesic_tau: float = 0.12
 
     def __post_init__(self) -> None:
+        check_seed(self.seed, "finetune.seed")
         if self.frame not in ("world", "problem"):
             raise ConfigError(f"config key 'finetune.frame': 'world' or 'problem', got {self.frame!r}")
         if self.head not in HEADS:

@@ -30,7 +30,7 @@ from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import load_checkpoint
 from brrt.learning.heatmap import BOTTLENECK_MODELS, BottleneckModel
 
-__all__ = ["Predictor", "load_predictor", "predictor_extra", "sense_grid", "predict_scene"]
+__all__ = ["Predictor", "check_inside", "load_predictor", "predictor_extra", "sense_grid", "predict_scene"]
 
 
 def _finite_point(p: Any, what: str) -> np.ndarray:
@@ -99,15 +99,30 @@ class Predictor:
         return self.frame.denormalize(out).reshape(len(g), self.n_labels, 3)
 
     def predict(self, grid: Any, start: Any, goal: Any) -> np.ndarray:
-        """One query: a ``(X, Y, Z)`` grid, start and goal (m) -> ``(k, 3)`` bottleneck points (m)."""
+        """One query: a ``(X, Y, Z)`` grid, start and goal (m, base frame) -> ``(k, 3)`` bottleneck points (m).
+        A start or goal outside the grid the network was trained on is refused (:func:`check_inside`)."""
         s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
+        if self.spec is not None:
+            check_inside(self.spec, s, e)
         return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
 
     def predict_on(self, grid: Any, spec: GridSpec, start: Any, goal: Any) -> np.ndarray:
-        """:meth:`predict` of a grid of ``spec``, checked first (:meth:`check_spec`): the ``(grid, spec, start,
-        goal) -> (k, 3)`` signature of the planners' bottleneck predictors (``evaluate``'s ``model_predictor``)."""
+        """:meth:`predict` of a grid of ``spec``, checked first (:meth:`check_spec`, and the start and goal inside
+        it): the ``(grid, spec, start, goal) -> (k, 3)`` signature of the planners' bottleneck predictors
+        (``evaluate``'s ``model_predictor``)."""
         self.check_spec(spec)
+        check_inside(spec, _finite_point(start, "start"), _finite_point(goal, "goal"))
         return self.predict(grid, start, goal)
+
+
+def check_inside(spec: GridSpec, start: Any, goal: Any, names: tuple[str, str] = ("start", "goal")) -> None:
+    """BrrtInputError when ``start`` or ``goal`` (m, base frame) lies outside the grid of ``spec``: the network
+    sees the scene inside its grid only, and its predictions for a query outside are extrapolation."""
+    for what, p in zip(names, (start, goal)):
+        p = np.asarray(p, dtype=np.float64).reshape(3)
+        if not spec.contains(p[None])[0]:
+            box = " - ".join("[" + ", ".join(f"{v:.2f}" for v in c) + "]" for c in (spec.lo, spec.hi))
+            raise BrrtInputError(f"{what} {p.tolist()} is outside the network's grid {box} m")
 
 
 def load_predictor(path: str | os.PathLike) -> Predictor:
@@ -138,10 +153,11 @@ def load_predictor(path: str | os.PathLike) -> Predictor:
     return Predictor(model=model, frame=frame, spec=spec, n_labels=k, source=str(path))
 
 
-def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Optional[float] = None
+def sense_grid(scene: Any, robot: Any = "ur5", seed: int = 0, camera_yaw: Optional[float] = None
                ) -> tuple[np.ndarray, GridSpec]:  # fmt: skip
     """Sense ``scene`` as ``brrt sense`` does (the robot in its sensing configuration, the robot's default camera,
-    kinematic self-filter) and return its 32³ grid and spec. ``camera_yaw`` in degrees; None faces the obstacles."""
+    kinematic self-filter) and return its 32³ grid and spec. ``robot`` is a catalog name, a URDF path or a
+    :class:`~brrt.robots.model.RobotModel`; ``camera_yaw`` in degrees, None faces the obstacles."""
     import dataclasses
 
     from brrt.config import from_mapping
@@ -149,8 +165,11 @@ def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Option
     from brrt.sensing.sense import facing_yaw_deg, grid_spec, sense_scene
     from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings, robot_defaults
 
-    model = load_robot(robot)
-    sections = robot_defaults(robot, reach=model.reach_radius())
+    from brrt.robots.model import RobotModel
+
+    model = robot if isinstance(robot, RobotModel) else load_robot(robot)
+    name = model.name if isinstance(robot, RobotModel) else str(robot)
+    sections = robot_defaults(name, reach=model.reach_radius())
     sensor = from_mapping(SensorSettings, sections["sensor"], "sensor")
     grid = from_mapping(GridSettings, sections["grid"], "grid")
     # only the grid is returned: the octree's unknown leaves would be work thrown away
@@ -169,9 +188,12 @@ def sense_grid(scene: Any, robot: str = "ur5", seed: int = 0, camera_yaw: Option
 
 
 def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str | os.PathLike, *,
-                  robot: str = "ur5", seed: int = 0, camera_yaw: Optional[float] = None) -> np.ndarray:  # fmt: skip
-    """Sense ``scene`` (see :func:`sense_grid`) and predict its ``(k, 3)`` bottleneck points (m)."""
+                  robot: Any = "ur5", seed: int = 0, camera_yaw: Optional[float] = None) -> np.ndarray:  # fmt: skip
+    """Sense ``scene`` (see :func:`sense_grid`; ``robot`` a name, URDF path or RobotModel) and predict its ``(k, 3)``
+    bottleneck points (m, base frame) for the start and goal (m, base frame)."""
     s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
     p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
+    if p.spec is not None:  # before sensing, which takes seconds
+        check_inside(p.spec, s, e)
     grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
     return p.predict_on(grid, spec, s, e)

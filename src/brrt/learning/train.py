@@ -28,6 +28,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, Subset, TensorDataset
 
+from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.progress import progress_bar
 
@@ -66,6 +67,7 @@ class PretrainSettings:
     save_dataset: bool = True
 
     def __post_init__(self) -> None:
+        check_seed(self.seed, "pretrain.seed")
         for name in ("n_per_class_train", "n_per_class_test", "views", "epochs", "batch_size", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"config key 'pretrain.{name}' must be at least 1, got {getattr(self, name)}")

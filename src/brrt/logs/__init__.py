@@ -17,6 +17,8 @@ _EXPORTS = {
     "EPOCH_NS": "mcap_writer",
     "write_rrd": "rerun_writer",
     "recording_id": "rerun_writer",
+    "export_run": "export",
+    "write_logs": "export",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -185,7 +185,7 @@ class ArmCollisionChecker:
 
     def config_collision(self, q: Any) -> Optional[tuple[str, str]]:
         """``None`` if configuration ``q`` is free, else ``(link, obstacle)`` of one colliding pair."""
-        q = np.asarray(q, dtype=np.float64).reshape(self.robot.nq)
+        q = self.robot._check_q(q, "configuration")
         hit = self._world_hit(q)
         if hit is None and self.check_self:
             hit = self._self_hit(q)

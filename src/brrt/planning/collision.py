@@ -222,14 +222,29 @@ def _prim_decides(pr: tuple[Any, ...], r: float, ax: float, ay: float, az: float
 
 
 def _as_points(points: Any, what: str) -> np.ndarray:
+    """``points`` as a finite float64 (N, 3) array (one point may be given as a 3-vector); else BrrtInputError.
+    A non-finite coordinate would reach fcl, whose distance query aborts the process on one."""
     if type(points) is np.ndarray and points.dtype == np.float64 and points.ndim == 2 and points.shape[1] == 3:
-        return points
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim == 1:
-        p = p.reshape(1, -1)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise BrrtInputError(f"{what}: expected an (N, 3) array, got shape {np.shape(points)}")
+        p = points
+    else:
+        try:
+            p = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise BrrtInputError(f"{what}: expected an (N, 3) array of numbers ({exc})") from None
+        if p.ndim == 1:
+            p = p.reshape(1, -1)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise BrrtInputError(f"{what}: expected an (N, 3) array, got shape {np.shape(points)}")
+    if not np.isfinite(p).all():
+        bad = int(np.flatnonzero(~np.isfinite(p).all(axis=1))[0])
+        raise BrrtInputError(f"{what}: non-finite coordinate in row {bad}: {p[bad].tolist()}")
     return p
+
+
+def _bad_xyz(p: Any, what: str) -> BrrtInputError:
+    """The error of a scalar fast path's point that has fewer than 3 coordinates or is not numbers (the fast paths
+    read ``p[0], p[1], p[2]`` under a ``try``, which costs nothing until it fails)."""
+    return BrrtInputError(f"{what}: expected 3 coordinates, got {p!r}")
 
 
 class _BroadPhaseChecker:
@@ -394,11 +409,18 @@ class _BroadPhaseChecker:
 
     # -- public interface ---------------------------------------------------------------------------------------
     def point_free(self, p: Any) -> bool:
-        """The tool sphere centred at ``p`` touches no obstacle (a scalar fast path: a validity callback)."""
+        """The tool sphere centred at ``p`` touches no obstacle (a scalar fast path: a validity callback). A point
+        with a non-finite coordinate is never free."""
+        try:
+            x, y, z = float(p[0]), float(p[1]), float(p[2])
+        except (IndexError, TypeError, ValueError):
+            raise _bad_xyz(p, "point") from None
+        if not x - x + y - y + z - z == 0.0:  # NaN or inf (x - x is NaN): every comparison below would be False
+            self.n_checks += 1
+            return False
         if not self._any:
             self.n_checks += 1
             return True
-        x, y, z = float(p[0]), float(p[1]), float(p[2])
         lx, ly, lz, hx, hy, hz = self._gbox
         self.n_checks += 1
         if x < lx or x > hx or y < ly or y > hy or z < lz or z > hz:
@@ -431,10 +453,15 @@ class _BroadPhaseChecker:
     def segment_free(self, a: Any, b: Any) -> bool:
         """The sphere swept from ``a`` to ``b`` (a capsule) touches no obstacle (scalar fast path)."""
         self.n_checks += 1
+        try:
+            ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+            bx, by, bz = float(b[0]), float(b[1]), float(b[2])
+        except (IndexError, TypeError, ValueError):
+            raise _bad_xyz((a, b), "segment") from None
+        if not ax - ax + ay - ay + az - az + bx - bx + by - by + bz - bz == 0.0:  # NaN or inf: never free
+            return False
         if not self._any:
             return True
-        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-        bx, by, bz = float(b[0]), float(b[1]), float(b[2])
         lx, ly, lz = min(ax, bx), min(ay, by), min(az, bz)
         hx, hy, hz = max(ax, bx), max(ay, by), max(az, bz)
         glx, gly, glz, ghx, ghy, ghz = self._gbox
@@ -636,8 +663,13 @@ class SceneChecker(_BroadPhaseChecker):
         """The sphere swept from ``a`` to ``b`` touches no obstacle: the compiled broad and narrow phase
         (``_rrtcore.prims_segment``), and fcl for whatever that leaves undecided (see :meth:`native_narrow_phase`)."""
         self.n_checks += 1
-        ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-        bx, by, bz = float(b[0]), float(b[1]), float(b[2])
+        try:
+            ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+            bx, by, bz = float(b[0]), float(b[1]), float(b[2])
+        except (IndexError, TypeError, ValueError):
+            raise _bad_xyz((a, b), "segment") from None
+        if not ax - ax + ay - ay + az - az + bx - bx + by - by + bz - bz == 0.0:  # NaN or inf: never free
+            return False
         code, narrow, undecided = _rrtcore.prims_segment(self._native, ax, ay, az, bx, by, bz)
         if narrow:
             self.n_narrow += 1

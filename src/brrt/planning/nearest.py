@@ -84,7 +84,9 @@ class NearestIndex:
         return self.nearest_h(self.homogeneous(q))
 
     def k_nearest(self, q: np.ndarray, k: int) -> list[int]:
-        """Indices of the ``min(k, n)`` nearest points to ``q``, nearest first (ties: lowest index)."""
+        """Indices of the ``k`` nearest points to ``q``, nearest first (ties: lowest index); when ``k >= n``, every
+        index in index order (the planner's rewiring visits all of them, and the order it visits them in is the
+        tree's insertion order: no sort is paid for)."""
         return self.k_nearest_h(self.homogeneous(q), k)
 
     def k_nearest_last(self, k: int) -> list[int]:

@@ -41,6 +41,7 @@ independent stream derived from the seed, so smoothing never changes the search.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, replace
 from typing import Any, Mapping, Optional
@@ -240,7 +241,7 @@ def plan_scene(
     seed: int = 0,
     time_limit: float = 10.0,
     step: float = 0.05,
-    tool_radius: float = 0.05,
+    tool_radius: Optional[float] = None,
     robot: Any = None,
     domain: Any = None,
     rotation: Any = None,
@@ -259,8 +260,12 @@ def plan_scene(
     ``keep_tree`` adds ``result["tree"] = {"positions": (N, 3) array, "parents": (N,) array}``, the search tree
     (for logs and figures); it is not JSON: take it out before writing the result.
 
-    ``robot`` defaults to the UR5; ``domain`` to :func:`workspace_domain` (pass a reach map to sample it
-    instead); ``rotation`` to the robot's planning orientation. ``settings`` overrides
+    Points are in metres in the robot's base frame: ``start`` and ``goal`` (the tool sphere's centre),
+    ``bottlenecks`` ((k, 3)); ``step`` (the tree's edge length) and ``path_spacing`` in m, ``time_limit`` in s.
+    ``robot`` is a :class:`~brrt.robots.model.RobotModel`, a catalog name (``"ur5"``, ``"abb_irb1410"``) or a URDF
+    path, and defaults to the UR5; ``tool_radius`` (m) to that robot's tool sphere (the UR5's 0.05 m);
+    ``domain`` to :func:`workspace_domain` (pass a reach map to sample it instead); ``rotation`` to the robot's
+    planning orientation. ``settings`` overrides
     :class:`RRTStarSettings` keys (``step`` and ``time_limit_s`` come from the arguments), ``sampler_settings``
     the sampler's (:class:`GoalBiasedSettings` or :class:`BottleneckSettings`); unknown keys are errors.
     ``smoothed`` is the smoothed path resampled every ``path_spacing`` m, and ``joint_path[i]`` puts the tool at
@@ -284,7 +289,6 @@ def plan_scene(
         raise BrrtInputError("bottlenecks: b_rrt_star needs at least one bottleneck point")
     p_start = as_point(start, "start")
     p_goal = as_point(goal, "goal")
-    r = _positive(tool_radius, "tool radius")
     d = _positive(step, "step")
     tl = _positive(time_limit, "time limit")
     spacing = _positive(path_spacing, "path spacing")
@@ -296,10 +300,15 @@ def plan_scene(
             raise BrrtInputError(f"settings.{key}: pass it as the {key.removesuffix('_s')} argument")
     rrt_settings = RRTStarSettings.from_dict({**overrides, "step": d, "time_limit_s": tl})
 
-    if robot is None:
+    if robot is None or isinstance(robot, (str, os.PathLike)):
         from brrt.robots.catalog import load_robot
 
-        robot = load_robot("ur5")
+        robot = load_robot("ur5" if robot is None else robot)
+    if tool_radius is None:
+        from brrt.settings import robot_defaults
+
+        tool_radius = robot_defaults(robot.name, reach=robot.reach_radius())["robot"]["tool_radius"]
+    r = _positive(tool_radius, "tool radius")
     R = robot.default_tool_rotation() if rotation is None else np.asarray(rotation, dtype=np.float64)
 
     checker = planning_checker(world, r)

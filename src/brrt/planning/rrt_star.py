@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from brrt.errors import BrrtInputError
 from brrt.planning.collision import CollisionChecker, _rrtcore
 from brrt.planning.nearest import NearestIndex
 from brrt.planning.problem import PlanningProblem
@@ -127,13 +128,21 @@ def solve(
     """Plan a tool-sphere path from ``problem.start`` to ``problem.goal`` with RRT* (deterministic given ``rng``).
 
     ``clearance_spacing`` (default ``min(step / 4, 0.01)``) is the sampling of the returned path for
-    ``min_clearance``.
+    ``min_clearance``. A start or goal in collision is not an error here: the result is unsolved, with the
+    message ``"start in collision"`` or ``"goal in collision"`` (:func:`brrt.planning.pipeline.plan_scene`, the
+    usual entry point, raises :class:`BrrtInputError` for them instead).
 
     Python's cyclic garbage collector is paused for the search (the loop makes no reference cycles; reference
     counting still frees everything at once) and restored after: otherwise its collections, triggered by the
     loop's small allocations, scan every object of the calling process (a benchmark's or a pipeline stage's
     whole heap) and cost a large share of a short search.
     """
+    if not isinstance(settings, RRTStarSettings):
+        raise BrrtInputError(f"solve settings: expected RRTStarSettings (RRTStarSettings.from_dict(...) for a "
+                             f"mapping), got {type(settings).__name__}")  # fmt: skip
+    if not isinstance(rng, np.random.Generator):
+        raise BrrtInputError(f"solve rng: expected a numpy Generator (np.random.default_rng(seed)), got "
+                             f"{type(rng).__name__}")  # fmt: skip
     return _gc_paused(problem, checker, sampler, settings, rng, clearance_spacing, compiled=True)
 
 

@@ -99,6 +99,9 @@ class BottleneckSampler:
     def from_settings(
         cls, domain: Domain, goal: Any, bottlenecks: Any, settings: BottleneckSettings
     ) -> "BottleneckSampler":
+        """The sampler of ``settings``' probabilities and spread. ``settings.project_radius`` is not applied here:
+        :func:`brrt.planning.pipeline.plan_scene` moves blocked bottlenecks into free space (:func:`project_to_free`)
+        before it builds the sampler; a caller of this constructor projects them itself."""
         return cls(domain, goal, bottlenecks, settings.p_goal, settings.p_bottleneck, settings.sigma)
 
     def sample(self, rng: np.random.Generator) -> np.ndarray:

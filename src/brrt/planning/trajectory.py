@@ -100,9 +100,7 @@ def joint_path(
         return Q, False, info
 
     # --- the first point: the configurations to track the path from (IK branches of points[0])
-    q0 = robot.q_home.copy() if q_start is None else np.asarray(q_start, dtype=np.float64).reshape(nq)
-    if not np.all(np.isfinite(q0)):
-        raise BrrtInputError("joint_path q_start: non-finite joint value")
+    q0 = robot.q_home.copy() if q_start is None else robot._check_q(q_start, "joint_path q_start")
     ep, er = fk_error(np.clip(q0, robot.q_lower, robot.q_upper), P[0])
     if q_start is not None and ep < tol and er < rot_tol and robot.within_limits(q0):
         first = q0

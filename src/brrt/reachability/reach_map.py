@@ -42,6 +42,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
@@ -79,6 +80,7 @@ class ReachSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        check_seed(self.seed, "reachability.seed")
         if not self.resolution > 0:
             raise ConfigError(f"config key 'reachability.resolution': must be > 0, got {self.resolution}")
         if self.padding < 0:

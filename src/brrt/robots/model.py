@@ -512,7 +512,8 @@ class RobotModel:
         return np.asarray(res, dtype=bool).reshape(len(Q))
 
     def within_limits(self, q, tol: float = 1e-9) -> bool:
-        q = np.asarray(q, dtype=np.float64)
+        """``q`` (rad; m for a prismatic joint) lies within the joint limits, ``tol`` included."""
+        q = self._check_q(q)
         return bool(np.all(q >= self.q_lower - tol) and np.all(q <= self.q_upper + tol))
 
     # ------------------------------------------------------------------ inverse kinematics

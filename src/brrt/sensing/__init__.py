@@ -24,6 +24,8 @@ _EXPORTS = {
     "colour_self_filter": "self_filter",
     "kinematic_self_filter": "self_filter",
     "removal_metrics": "self_filter",
+    "sense_scene": "sense",
+    "SensedScene": "sense",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -1,0 +1,209 @@
+"""The library's entry points as a Python user calls them: bad input is a BrrtInputError naming the argument, not
+a crash, a deep traceback or a wrong answer; the names the README's Python section uses are where it says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from brrt.errors import BrrtInputError
+import coal
+from brrt.geometry.scene import Box, Cylinder, Obstacle, Pose, Scene
+from brrt.planning.collision import OctreeChecker, SceneChecker
+
+NAN = float("nan")
+POST = Scene((Obstacle("post", Cylinder(0.05, 0.6), Pose((0.5, 0.0, 0.3))),
+              Obstacle("crate", Box((0.2, 0.2, 0.2)), Pose((0.3, 0.4, 0.1)))), name="post")  # fmt: skip
+
+
+def _checkers() -> list:
+    pts = np.stack(np.meshgrid(np.linspace(0.45, 0.55, 6), np.linspace(-0.05, 0.05, 6), np.linspace(0, 0.6, 13)),
+                   axis=-1).reshape(-1, 3)  # fmt: skip
+    return [SceneChecker(POST, 0.05), SceneChecker(Scene((), name="empty"), 0.05),
+            OctreeChecker(coal.makeOctree(pts, 0.02), 0.05)]  # fmt: skip
+
+
+@pytest.mark.parametrize("checker", _checkers(), ids=["scene", "empty", "octree"])
+def test_a_non_finite_point_is_refused_by_the_batch_queries_and_never_free_in_the_scalar_ones(checker):
+    bad = [[0.2, 0.0, 0.3], [NAN, 5.0, 5.0]]
+    for call in (checker.points_free, checker.clearances):
+        with pytest.raises(BrrtInputError, match=r"non-finite coordinate in row 1: \[nan, 5.0, 5.0\]"):
+            call(bad)
+    with pytest.raises(BrrtInputError, match="non-finite"):
+        checker.clearance([NAN, NAN, NAN])  # reached fcl before, which aborted the process
+    with pytest.raises(BrrtInputError, match="non-finite"):
+        checker.segments_free([[0.2, 0, 0.3]], [[0.2, float("inf"), 0.3]])
+    assert checker.point_free([0.2, 0.0, 0.3])  # far from both obstacles
+    assert not checker.point_free([NAN, 0.0, 0.3]) and not checker.point_free([0.2, float("inf"), 0.3])
+    assert checker.segment_free([0.2, 0.0, 0.3], [0.2, 0.1, 0.3])
+    assert not checker.segment_free([0.2, 0.0, 0.3], [NAN, 0.1, 0.3])
+
+
+@pytest.mark.parametrize("checker", _checkers(), ids=["scene", "empty", "octree"])
+def test_a_point_of_the_wrong_length_is_named(checker):
+    with pytest.raises(BrrtInputError, match=r"point: expected 3 coordinates, got \[0.5, 0\]"):
+        checker.point_free([0.5, 0])
+    with pytest.raises(BrrtInputError, match="segment: expected 3 coordinates"):
+        checker.segment_free([0.5, 0, 0.3], [0.5, 0.1])
+    with pytest.raises(BrrtInputError, match=r"points: expected an \(N, 3\) array, got shape \(2, 2\)"):
+        checker.points_free([[0, 0], [1, 1]])
+    with pytest.raises(BrrtInputError, match="points: expected an \\(N, 3\\) array of numbers"):
+        checker.points_free([["a", "b", "c"]])
+
+
+def test_plan_scene_takes_a_robot_name_and_that_robots_tool_radius(ur5):
+    from brrt.planning import plan_scene  # re-exported from brrt.planning.pipeline
+
+    start, goal = (0.4, -0.2, 0.4), (0.4, 0.2, 0.4)
+    by_name = plan_scene(Scene(()), start, goal, robot="ur5", arm_check=False, joint_path_enabled=False)
+    by_model = plan_scene(Scene(()), start, goal, robot=ur5, arm_check=False, joint_path_enabled=False)
+    assert by_name["solved"] and by_name["tool_radius"] == by_model["tool_radius"] == 0.05
+    assert by_name["waypoints"] == by_model["waypoints"]  # the same plan: the seed, not the robot, draws it
+    with pytest.raises(BrrtInputError, match="unknown robot 'ur6'"):
+        plan_scene(Scene(()), start, goal, robot="ur6")
+    with pytest.raises(BrrtInputError, match="tool radius"):
+        plan_scene(Scene(()), start, goal, robot=ur5, tool_radius=-1.0)
+
+
+def test_joint_vectors_of_the_wrong_length_are_named(ur5):
+    from brrt.planning.arm_check import ArmCollisionChecker
+    from brrt.planning.trajectory import joint_path
+
+    with pytest.raises(BrrtInputError, match=r"q: expected shape \(6,\), got \(1,\)"):
+        ur5.within_limits([0.0])  # was broadcast against all six limits: True
+    assert ur5.within_limits(ur5.q_home) and not ur5.within_limits(ur5.q_upper + 1.0)
+    arm = ArmCollisionChecker(ur5, Scene((), name="empty"))
+    with pytest.raises(BrrtInputError, match=r"configuration: expected shape \(6,\), got \(5,\)"):
+        arm.config_free(np.zeros(5))
+    with pytest.raises(BrrtInputError, match="configuration: non-finite joint value"):
+        arm.config_free([NAN] * 6)
+    assert arm.config_free(ur5.q_home)
+    with pytest.raises(BrrtInputError, match=r"joint_path q_start: expected shape \(6,\), got \(3,\)"):
+        joint_path(ur5, [[0.4, 0.0, 0.4]], q_start=[0.0, 0.0, 0.0])
+
+
+def test_solve_names_a_mapping_or_a_seed_where_it_wants_settings_and_a_generator():
+    from brrt.planning import BoxDomain, GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve
+
+    domain = BoxDomain(np.array([-1.0, -1, 0]), np.array([1.0, 1, 1]))
+    problem = PlanningProblem(np.array([0.2, 0.0, 0.3]), np.array([0.2, 0.3, 0.3]), domain)
+    checker = SceneChecker(Scene((), name="empty"), 0.05)
+    sampler = GoalBiasedSampler(domain, problem.goal, 0.1)
+    with pytest.raises(BrrtInputError, match="solve settings: expected RRTStarSettings .* got dict"):
+        solve(problem, checker, sampler, {"step": 0.05}, np.random.default_rng(0))
+    with pytest.raises(BrrtInputError, match="solve rng: expected a numpy Generator .* got int"):
+        solve(problem, checker, sampler, RRTStarSettings(), 0)
+    assert solve(problem, checker, sampler, RRTStarSettings(time_limit_s=2.0), np.random.default_rng(0)).solved
+
+
+@pytest.fixture(scope="module")
+def predictor():
+    from brrt.labelling.dataset import LabelFrame
+    from brrt.learning import Predictor
+    from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNetConfig
+    from tests.learning.test_finetune import SPEC
+
+    torch.manual_seed(0)
+    cfg = BottleneckNetConfig(backbone=VoxNetConfig(n_classes=3, conv1_filters=4, conv2_filters=4), fc_hidden=16)
+    return Predictor(model=BottleneckNet(cfg).eval(), frame=LabelFrame.from_grid_spec(SPEC), spec=SPEC, n_labels=3)
+
+
+def test_a_query_outside_the_networks_grid_is_refused_in_the_library(predictor):
+    from brrt.learning.predict import predict_scene
+    from tests.learning.test_finetune import SPEC
+
+    grid = np.zeros(SPEC.shape, dtype=np.float32)
+    inside, outside = [0.3, 0.25, 0.3], [5.0, 5.0, 5.0]
+    assert predictor.predict_on(grid, SPEC, inside, [0.6, 0.25, 0.5]).shape == (3, 3)
+    for call in (predictor.predict, lambda g, s, e: predictor.predict_on(g, SPEC, s, e)):
+        with pytest.raises(BrrtInputError, match=r"goal \[5.0, 5.0, 5.0\] is outside the network's grid"):
+            call(grid, inside, outside)
+        with pytest.raises(BrrtInputError, match=r"start \[5.0, 5.0, 5.0\] is outside the network's grid"):
+            call(grid, outside, inside)
+    with pytest.raises(BrrtInputError, match="outside the network's grid"):  # before sensing the scene
+        predict_scene(Scene(()), outside, inside, predictor)
+
+
+def test_the_python_entry_points_are_exported_where_the_readme_says(ur5):
+    import brrt.learning
+    import brrt.logs
+    import brrt.planning
+    import brrt.sensing
+    from brrt.learning.predict import load_predictor, predict_scene, sense_grid
+    from brrt.logs.export import export_run
+    from brrt.planning.pipeline import plan_scene
+    from brrt.sensing.sense import sense_scene
+
+    assert brrt.planning.plan_scene is plan_scene and "plan_scene" in brrt.planning.__all__
+    assert brrt.learning.load_predictor is load_predictor and brrt.learning.predict_scene is predict_scene
+    assert brrt.learning.sense_grid is sense_grid
+    assert brrt.sensing.sense_scene is sense_scene and brrt.logs.export_run is export_run
+    with pytest.raises(AttributeError):
+        brrt.planning.no_such_name  # noqa: B018
+
+
+def test_the_readmes_python_example_runs_against_a_pipeline_shaped_data_folder(tmp_path, monkeypatch, ur5):
+    """The README's one example, run as written, in a folder laid out as the pipeline's data/ (a small scene, a
+    small network and a reach map made here): every name it imports exists and every call takes its arguments."""
+    import json
+    import re
+    from pathlib import Path
+
+    from brrt.geometry.scene_io import save_scene
+    from brrt.labelling.dataset import LabelFrame
+    from brrt.learning.checkpoint import save_checkpoint
+    from brrt.learning.predict import predictor_extra
+    from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig, VoxNetConfig
+    from brrt.reachability import ReachSettings, compute_reach_map
+    from tests.learning.test_finetune import SPEC
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## The library from Python", 1)[1].split("\n## ", 1)[0]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+    data = tmp_path / "data"
+    scene_dir = data / "synth_scenes" / "scenes" / "eval-narrow_circular-0000"
+    scene_dir.mkdir(parents=True)
+    save_scene(Scene((Obstacle("crate", Box((0.1, 0.1, 0.1)), Pose((0.45, 0.3, 0.1))),), name="s"),
+               scene_dir / "scene.json")  # fmt: skip
+    problem = {"id": "eval-narrow_circular-0000-000", "scene": "eval-narrow_circular-0000",
+               "start": [0.4, -0.2, 0.4], "goal": [0.4, 0.2, 0.4]}  # fmt: skip
+    (data / "synth_scenes" / "problems.json").write_text(json.dumps({"eval": [problem], "train": []}))
+    torch.manual_seed(0)
+    cfg = BottleneckNetConfig(backbone=VoxNetConfig(n_classes=3, conv1_filters=4, conv2_filters=4), fc_hidden=16)
+    (data / "finetune").mkdir()
+    save_checkpoint(data / "finetune" / "model.pt", BottleneckNet(cfg), cfg,
+                    predictor_extra(LabelFrame.from_grid_spec(SPEC), SPEC))  # fmt: skip
+    (data / "reachability").mkdir()
+    compute_reach_map(ur5, ReachSettings(resolution=0.2, seed=3), progress=False).save(
+        data / "reachability" / "reach_map.npz")
+    monkeypatch.chdir(tmp_path)
+    names: dict = {}
+    exec(compile(code, "README.md", "exec"), names)  # noqa: S102
+    assert names["bottlenecks"].shape == (3, 3) and names["result"]["planner"] == "b_rrt_star"
+    assert names["result"]["solved"]
+
+
+def test_a_negative_seed_is_refused_when_settings_are_built_in_python_too():
+    """Not only through from_mapping (tests/test_config.py): a seed given in code fails at once, naming its key,
+    and not later inside NumPy's seeding."""
+    from label_expert import LabelExpertSettings  # pipeline/label_expert.py
+
+    from brrt.errors import ConfigError
+    from brrt.evaluation.benchmark import EvaluateSettings
+    from brrt.learning.finetune import FinetuneSettings
+    from brrt.learning.train import PretrainSettings
+    from brrt.logs.export import ExportSettings
+    from brrt.reachability import ReachSettings
+    from brrt.settings import SceneSettings
+
+    for cls, field, key in ((SceneSettings, "train_seed", "scene.train_seed"),
+                            (SceneSettings, "eval_seed", "scene.eval_seed"),
+                            (ReachSettings, "seed", "reachability.seed"), (EvaluateSettings, "seed", "evaluate.seed"),
+                            (FinetuneSettings, "seed", "finetune.seed"), (PretrainSettings, "seed", "pretrain.seed"),
+                            (LabelExpertSettings, "seed", "label_expert.seed"),
+                            (ExportSettings, "seed", "export_logs.seed")):  # fmt: skip
+        with pytest.raises(ConfigError, match=rf"config key '{key}' must be >= 0, got -1"):
+            cls(**{field: -1})
+        assert getattr(cls(**{field: 7}), field) == 7
