@@ -45,12 +45,22 @@ def validate(cfg: dict) -> None:
     from brrt.reachability import ReachSettings
     from brrt.synthesis import SynthSettings
 
+    from brrt.learning.train import resolve_device
+    from brrt.robots.catalog import load_robot
+
     check_top_level(cfg)
     SynthSettings.from_config(cfg)  # scene, robot, grid, octree, sensor, preprocess and the top-level seed
+    try:
+        load_robot(cfg["robot"]["name"])  # every stage loads it: an unknown name or a missing URDF fails here
+    except BrrtInputError as exc:
+        raise BrrtInputError(f"config key 'robot.name': {exc}") from None
     for key, cls in (("reachability", ReachSettings), ("label_expert", LabelExpertSettings),
-                     ("pretrain", PretrainSettings), ("finetune", FinetuneSettings), ("evaluate", EvaluateSettings),
-                     ("export_logs", ExportSettings)):  # fmt: skip
-        from_mapping(cls, cfg.get(key), key)
+                     ("pretrain", PretrainSettings), ("finetune", FinetuneSettings),
+                     ("evaluate", EvaluateSettings)):  # fmt: skip
+        s = from_mapping(cls, cfg[key], key)  # the stage refuses a missing section too (KeyError: main says so)
+        if key in ("pretrain", "finetune"):
+            resolve_device(s.device, f"{key}.device")  # cuda asked for on a machine without it
+    from_mapping(ExportSettings, cfg.get("export_logs"), "export_logs")  # the one section a stage may miss
 
 
 def main(argv: list[str] | None = None) -> int:

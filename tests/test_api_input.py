@@ -60,6 +60,9 @@ def test_plan_scene_takes_a_robot_name_and_that_robots_tool_radius(ur5):
     by_model = plan_scene(Scene(()), start, goal, robot=ur5, arm_check=False, joint_path_enabled=False)
     assert by_name["solved"] and by_name["tool_radius"] == by_model["tool_radius"] == 0.05
     assert by_name["waypoints"] == by_model["waypoints"]  # the same plan: the seed, not the robot, draws it
+    abb = plan_scene(Scene(()), (0.8, -0.2, 0.8), (0.8, 0.2, 0.8), robot="abb_irb1410", arm_check=False,
+                     joint_path_enabled=False)  # fmt: skip
+    assert abb["solved"] and abb["tool_radius"] == 0.06  # the ABB's own tool sphere, not the UR5's 0.05
     with pytest.raises(BrrtInputError, match="unknown robot 'ur6'"):
         plan_scene(Scene(()), start, goal, robot="ur6")
     with pytest.raises(BrrtInputError, match="tool radius"):

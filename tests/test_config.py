@@ -322,3 +322,26 @@ def test_compose_writes_what_dvc_composes_with_the_usual_permissions(tmp_path):
     os.umask(mask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask  # not a temporary file's 0600
     assert _compose_script("profile=tiny", "--check", "--output", str(out)).returncode == 0
+
+
+@pytest.mark.parametrize("change, says", [
+    (lambda c: c["robot"].update(name="ur6"), "config key 'robot.name': unknown robot 'ur6'"),
+    (lambda c: c["finetune"].update(device="cuda"), "config key 'finetune.device': device 'cuda' requested but CUDA"),
+    (lambda c: c["pretrain"].update(device="cuda:0"), "config key 'pretrain.device': device 'cuda:0' requested"),
+    (lambda c: c.pop("evaluate"), "'evaluate'"),
+])  # fmt: skip
+def test_check_params_refuses_what_a_stage_would_refuse_after_its_outputs_are_gone(tmp_path, monkeypatch, change,
+                                                                                     says):
+    """Not only the settings classes: the robot every stage loads, a device without CUDA, a missing section."""
+    import torch
+    from check_params import validate  # pipeline/check_params.py
+
+    from brrt.errors import BrrtInputError
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    cfg = compose("profile=tiny", tmp_path=tmp_path)
+    validate(cfg)
+    change(cfg)
+    with pytest.raises((BrrtInputError, KeyError)) as exc:
+        validate(cfg)
+    assert says in str(exc.value)
