@@ -40,13 +40,11 @@ def validate(cfg: dict) -> None:
 
     from brrt.evaluation.benchmark import EvaluateSettings
     from brrt.learning.finetune import FinetuneSettings
-    from brrt.learning.train import PretrainSettings
+    from brrt.learning.train import PretrainSettings, resolve_device
     from brrt.logs.export import ExportSettings
     from brrt.reachability import ReachSettings
-    from brrt.synthesis import SynthSettings
-
-    from brrt.learning.train import resolve_device
     from brrt.robots.catalog import load_robot
+    from brrt.synthesis import SynthSettings
 
     check_top_level(cfg)
     SynthSettings.from_config(cfg)  # scene, robot, grid, octree, sensor, preprocess and the top-level seed

@@ -24,15 +24,6 @@ def compose(overrides: list[str], output: Path) -> None:
     compose_and_dump(output, str(REPO / "conf"), None, "config", str(REPO), overrides)
 
 
-def validate(cfg: dict) -> None:
-    """Build every stage's settings from ``cfg`` as the stage does (``check_params.validate``, the pipeline's first
-    stage), so that a bad value fails here, in one line naming its key, and not under ``dvc repro``."""
-    sys.path.insert(0, str(REPO / "pipeline"))
-    from check_params import validate as check
-
-    check(cfg)
-
-
 def _compose_checked(overrides: list[str], output: Path) -> None:
     """Compose into ``output`` (written atomically), after the composition and every stage's settings check."""
     import os
@@ -41,6 +32,9 @@ def _compose_checked(overrides: list[str], output: Path) -> None:
     from hydra.errors import HydraException, MissingConfigException
 
     sys.path.insert(0, str(REPO / "src"))
+    sys.path.insert(0, str(REPO / "pipeline"))
+    from check_params import validate  # the pipeline's first stage: every stage's settings built as the stage does
+
     from brrt.atomic import atomic_write_text
     from brrt.errors import BrrtInputError
 

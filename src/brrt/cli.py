@@ -459,17 +459,15 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from brrt.geometry.scene_io import load_scene
     from brrt.learning.predict import check_inside, load_predictor, sense_grid
 
-    def inside_grid(spec) -> None:  # the network knows the scene inside its grid only
-        check_inside(spec, start, goal, ("--start", "--goal"))
-
+    names = ("--start", "--goal")  # the network knows the scene inside its grid only
     predictor = load_predictor(model_path)
     if predictor.spec is not None:  # before sensing, which takes seconds
-        inside_grid(predictor.spec)
+        check_inside(predictor.spec, start, goal, names)
     scene = load_scene(scene_path)
     grid, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
     predictor.check_spec(spec)
     if predictor.spec is None:  # a checkpoint that does not record its grid: the sensed one's
-        inside_grid(spec)
+        check_inside(spec, start, goal, names)
     t0 = time.perf_counter()
     points = predictor.predict(grid, start, goal)
     dt = time.perf_counter() - t0
