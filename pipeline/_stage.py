@@ -77,11 +77,15 @@ def check_overrides(argv: list[str], params: dict, conf: Path | None = None) -> 
         if arg.startswith("-") or "=" not in arg:
             continue
         key, value = arg.split("=", 1)
+        plus = len(key) - len(key.lstrip("+"))
         key = key.lstrip("+")  # `+key=v` adds a key and `++key=v` adds or sets one: only known keys are read
         if key.startswith(("hydra.", "hydra/")):
             continue
         if conf is not None and key and "." not in key and "/" not in key and (conf / key).is_dir():
             _group_switch(key, value, conf, params)
+        if plus == 1 and _known(params, key):  # Hydra would fail with "Could not append to config"
+            raise BrrtInputError(f"'{arg}' adds the config key '{key}', which is already set: set it instead "
+                                 f"(`{key}={value}`)")  # fmt: skip
         if not _known(params, key):
             top = key.split(".")[0]
             where = sorted(params[top]) if isinstance(params.get(top), dict) and "." in key else sorted(params)

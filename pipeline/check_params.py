@@ -7,8 +7,9 @@ DVC removes a stage's outputs before it runs the stage, so a bad value that reac
 -S`` or a hand edit of ``params.yaml`` would leave that stage's data and reports deleted when the stage refuses it.
 This stage depends on the whole of ``params.yaml`` and every other stage depends on its output, so ``dvc repro``
 runs it first whenever a parameter changes: a bad value fails here, in one line naming its key, before DVC touches
-any stage's outputs. Its output, ``data/params_check.json``, lists the sections it checked; it does not change with
-the values, so a parameter change still re-runs only the stages that declare the key.
+any stage's outputs. Its output, ``data/params_check.json``, is a fixed constant (:data:`OUTPUT`): it changes with
+neither the values nor the sections checked, so a parameter change (or a new check here) still re-runs only the
+stages that declare the key.
 """
 
 from __future__ import annotations
@@ -21,8 +22,9 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "params.yaml"
 OUT = REPO / "data" / "params_check.json"
-SECTIONS = ("workers", "seed", "robot", "grid", "octree", "scene", "sensor", "preprocess", "reachability",
-            "label_expert", "pretrain", "finetune", "evaluate", "export_logs")
+# What the stage writes when params.yaml passes: a constant, so that no change of a value or of this script's checks
+# changes the file every other stage depends on (DVC would re-run them all)
+OUTPUT = {"params.yaml": "checked"}
 
 sys.path.insert(0, str(REPO / "src"))
 sys.path.insert(0, str(REPO / "pipeline"))
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: config section {exc} is missing from {args.params.name}; compose it with `make params`",
               file=sys.stderr)
         return 2
-    atomic_write_json(args.out, {"checked": list(SECTIONS)})
+    atomic_write_json(args.out, OUTPUT)
     return 0
 
 

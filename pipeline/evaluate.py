@@ -128,10 +128,14 @@ def evaluate(
     problems = load_eval_problems(synth_dir, s.families, s.n_problems_per_family)
     oracle = oracle_bottlenecks(problems, labels_dir, synth_dir) if "b_rrt_star_oracle" in s.planners else None
     learned = None
+    refused: dict[str, str] = {}
     if "b_rrt_star_learned" in s.planners:
         if predict is None:
             raise BrrtInputError("b_rrt_star_learned needs a predictor (data/finetune/model.pt)")
-        learned = learned_bottlenecks(problems, synth_dir, predict)
+        learned = learned_bottlenecks(problems, synth_dir, predict, refused)
+        for pid, why in refused.items():
+            log.warning("evaluate: b_rrt_star_learned: problem %s refused by the predictor (%s): its runs are "
+                        "recorded invalid", pid, why)  # fmt: skip
     rows = run_benchmark(
         problems, s, synth_dir=synth_dir, robot=robot, tool_radius=tool_radius, octree_resolution=resolution,
         reach_map_path=reach_map_path, oracle=oracle, learned=learned, progress=progress,
@@ -151,6 +155,7 @@ def evaluate(
         "octree_resolution": resolution,
         "oracle_sources": sources,
         "oracle_fallback_problems": sorted(pid for pid, (_, src) in (oracle or {}).items() if src != "labels"),
+        "learned_refused_problems": dict(sorted(refused.items())),
         "total_time_s": time.perf_counter() - t0,
         "host": socket.gethostname(),
         "cpus": os.cpu_count(),

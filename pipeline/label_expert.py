@@ -74,7 +74,7 @@ class LabelExpertSettings:
     consensus_radius: float = 0.05
 
     def __post_init__(self) -> None:
-        check_seed(self.seed, "label_expert.seed")
+        object.__setattr__(self, "seed", check_seed(self.seed, "label_expert.seed"))
         if self.consensus not in ("medoid", "cluster"):
             raise ConfigError("config key 'label_expert.consensus' must be 'medoid' or 'cluster', "
                               f"got {self.consensus!r}")

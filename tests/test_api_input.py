@@ -10,6 +10,7 @@ import torch
 from brrt.errors import BrrtInputError
 import coal
 from brrt.geometry.scene import Box, Cylinder, Obstacle, Pose, Scene
+from brrt.geometry.voxel_grid import GridSpec
 from brrt.planning.collision import OctreeChecker, SceneChecker
 
 NAN = float("nan")
@@ -67,6 +68,25 @@ def test_plan_scene_takes_a_robot_name_and_that_robots_tool_radius(ur5):
         plan_scene(Scene(()), start, goal, robot="ur6")
     with pytest.raises(BrrtInputError, match="tool radius"):
         plan_scene(Scene(()), start, goal, robot=ur5, tool_radius=-1.0)
+
+
+def test_one_rule_gives_a_robots_default_tool_radius_to_the_library_and_the_cli(ur5):
+    """A URDF file gets the radius scaled from its reach even when its robot is named like a catalog robot (the
+    ABB's URDF names it abb_irb1410): plan_scene, ``brrt plan`` and sense_grid all take model_defaults."""
+    from pathlib import Path
+
+    from brrt.planning import plan_scene
+    from brrt.robots.catalog import load_robot
+    from brrt.settings import default_tool_radius, model_defaults
+
+    urdf = load_robot(str(Path(__file__).resolve().parents[1] / "src/brrt/robots/urdf/abb_irb1410.urdf"))
+    assert urdf.name == "abb_irb1410" and urdf.source != "abb_irb1410"
+    assert default_tool_radius(ur5) == 0.05 and default_tool_radius(load_robot("abb_irb1410")) == 0.06
+    assert default_tool_radius(urdf) == round(0.05 * urdf.reach_radius() / 0.85, 3) == 0.083
+    assert model_defaults(urdf)["grid"]["voxel_size"] == round(2.25 * urdf.reach_radius() / 32, 3)
+    res = plan_scene(Scene(()), (0.8, -0.2, 0.8), (0.8, 0.2, 0.8), robot=urdf, arm_check=False,
+                     joint_path_enabled=False)  # fmt: skip
+    assert res["tool_radius"] == 0.083  # was the catalog's 0.06, by the URDF's robot name
 
 
 def test_joint_vectors_of_the_wrong_length_are_named(ur5):
@@ -128,6 +148,30 @@ def test_a_query_outside_the_networks_grid_is_refused_in_the_library(predictor):
         predict_scene(Scene(()), outside, inside, predictor)
 
 
+def test_a_query_is_checked_against_the_grid_once(predictor, monkeypatch):
+    import brrt.learning.predict as pr
+    from tests.learning.test_finetune import SPEC
+
+    calls = []
+    real = pr.check_inside
+    monkeypatch.setattr(pr, "check_inside", lambda *a, **k: (calls.append(a[0]), real(*a, **k))[1])
+    grid = np.zeros(SPEC.shape, dtype=np.float32)
+    start, goal = [0.3, 0.25, 0.3], [0.6, 0.25, 0.5]
+    out = predictor.predict_on(grid, SPEC, start, goal)
+    assert len(calls) == 1  # was three: predict_on's, then predict's again against the same spec
+    calls.clear()
+    np.testing.assert_array_equal(predictor.predict(grid, start, goal), out)
+    assert len(calls) == 1
+    calls.clear()
+    monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, SPEC))  # no camera: the checks are the subject
+    np.testing.assert_array_equal(pr.predict_scene(Scene(()), start, goal, predictor), out)
+    assert len(calls) == 1  # before sensing only; the sensed grid is the network's (check_spec)
+    other = GridSpec.centered((0.0, 0.0, 0.5), 0.06, SPEC.shape)
+    monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, other))
+    with pytest.raises(BrrtInputError, match="but the sensed grid is"):
+        pr.predict_scene(Scene(()), start, goal, predictor)
+
+
 def test_the_python_entry_points_are_exported_where_the_readme_says(ur5):
     import brrt.learning
     import brrt.logs
@@ -186,6 +230,28 @@ def test_the_readmes_python_example_runs_against_a_pipeline_shaped_data_folder(t
     exec(compile(code, "README.md", "exec"), names)  # noqa: S102
     assert names["bottlenecks"].shape == (3, 3) and names["result"]["planner"] == "b_rrt_star"
     assert names["result"]["solved"]
+
+
+def test_numpy_numbers_are_taken_as_plain_ones_by_the_settings():
+    """A seed drawn with NumPy (np.int64) and an angle computed with it (np.float32) are numbers: the settings take
+    them and store plain ints and floats (settings are written to JSON and hashed into settings keys)."""
+    import json
+
+    from brrt.errors import ConfigError
+    from brrt.evaluation.benchmark import EvaluateSettings
+    from brrt.settings import SensorSettings
+
+    s = EvaluateSettings(seed=np.int64(7))
+    assert s.seed == 7 and type(s.seed) is int and json.loads(json.dumps(s.to_dict()))["seed"] == 7
+    c = SensorSettings(hfov_deg=np.float32(70.0), tilt_deg=np.float64(30.0), yaw_deg=np.int32(90))
+    assert (c.hfov_deg, c.tilt_deg, c.yaw_deg) == (70.0, 30.0, 90.0)
+    assert {type(c.hfov_deg), type(c.tilt_deg), type(c.yaw_deg)} == {float}
+    with pytest.raises(ConfigError, match=r"config key 'evaluate.seed' must be an integer >= 0, got 1.5"):
+        EvaluateSettings(seed=1.5)
+    with pytest.raises(ConfigError, match=r"config key 'evaluate.seed' must be an integer >= 0, got True"):
+        EvaluateSettings(seed=True)
+    with pytest.raises(ConfigError, match=r"config key 'sensor.hfov_deg' must be in \(0, 180\) degrees, got '70'"):
+        SensorSettings(hfov_deg="70")
 
 
 def test_a_negative_seed_is_refused_when_settings_are_built_in_python_too():

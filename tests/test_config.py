@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import sys
 
@@ -219,6 +220,8 @@ def test_a_group_switch_keeps_the_composed_profile_in_its_advice():
     ("~finetune", "'~finetune' deletes the config key 'finetune'"),
     ("+finetune.epocs=3", "unknown config key 'finetune.epocs'"),
     ("++finetune.epocs=3", "unknown config key 'finetune.epocs'"),
+    ("+finetune.epochs=3", "'+finetune.epochs=3' adds the config key 'finetune.epochs', which is already set: set it "
+                           "instead (`finetune.epochs=3`)"),
     ("+finetune=heatmap", "switches the config group 'finetune'"),
 ])
 def test_overrides_may_not_delete_or_add_keys(arg, says):
@@ -264,7 +267,7 @@ def test_check_params_output_does_not_change_with_the_values(tmp_path):
         res = _check_params("--params", str(tmp_path / f"p{i}.yaml"), "--out", str(tmp_path / f"o{i}.json"))
         assert res.returncode == 0, res.stderr
         outs.append((tmp_path / f"o{i}.json").read_bytes())
-    assert outs[0] == outs[1] and b'"evaluate"' in outs[0]
+    assert outs[0] == outs[1] and json.loads(outs[0]) == {"params.yaml": "checked"}
 
 
 def test_every_stage_waits_for_check_params():

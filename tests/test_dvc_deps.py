@@ -76,3 +76,19 @@ def test_stage_depends_on_its_code(stage):
     # the robot models are data files beside the code: a stage that loads robots depends on the whole package
     if any(f.is_relative_to(SRC / "brrt" / "robots") for f in closure):
         assert SRC / "brrt" / "robots" in deps, f"stage {stage}: depend on src/brrt/robots (its URDFs)"
+
+
+def test_bytecode_caches_are_not_part_of_any_dependency():
+    """A directory dependency (src/brrt/planning, ...) must hash the sources only: a .pyc written by another Python
+    version, or by a test run, would otherwise mark every stage that depends on the folder as changed."""
+    from dvc.repo import Repo
+
+    repo = Repo(str(ROOT))
+    try:
+        ignored = repo.dvcignore
+        for d in ("planning", "learning"):
+            folder = SRC / "brrt" / d
+            assert not ignored.is_ignored(repo.fs, str(folder / "__init__.py"))
+            assert ignored.is_ignored(repo.fs, str(folder / "__pycache__" / "__init__.cpython-311.pyc"))
+    finally:
+        repo.close()

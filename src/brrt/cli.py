@@ -135,11 +135,11 @@ def _robot_sections(robot_name: str):
         PreprocessSettings,
         RobotSettings,
         SensorSettings,
-        robot_defaults,
+        model_defaults,
     )
 
     robot = load_robot(robot_name)
-    sections = robot_defaults(robot_name, reach=robot.reach_radius())
+    sections = model_defaults(robot)
     return (
         robot,
         from_mapping(RobotSettings, sections["robot"], "robot"),
@@ -194,12 +194,6 @@ def cmd_sense(args: argparse.Namespace) -> int:
         f"colour P={m['colour']['precision']:.3f} R={m['colour']['recall']:.3f}"
     )
     return EXIT_OK
-
-
-def _default_tool_radius(robot_name: str, robot) -> float:
-    from brrt.settings import robot_defaults
-
-    return float(robot_defaults(robot_name, reach=robot.reach_radius())["robot"]["tool_radius"])
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -301,7 +295,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         domain = load_reach_map(args.reach_map)
 
     from brrt.robots.catalog import load_robot
-    from brrt.settings import robot_defaults
+    from brrt.settings import default_tool_radius, model_defaults
 
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
@@ -315,13 +309,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
                              f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
     if radius is None:
-        radius = _default_tool_radius(args.robot, robot)
+        radius = default_tool_radius(robot)
     sensed = None
     if cloud:
         from brrt.geometry.scene_io import read_point_cloud
 
         points, _ = read_point_cloud(scene_path)
-        res = float(robot_defaults(args.robot, reach=robot.reach_radius())["octree"]["resolution"])
+        res = float(model_defaults(robot)["octree"]["resolution"])
         world = sensed_world(points, res, source=str(scene_path),
                              margin=default_sensed_margin(res) if margin is None else margin)  # fmt: skip
     else:

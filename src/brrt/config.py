@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import types
 import typing
 from typing import Any, Mapping, TypeVar
@@ -85,11 +86,15 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     return value
 
 
-def check_seed(value: Any, key: str) -> None:
-    """ConfigError unless ``value`` is an integer >= 0 (``key`` the dotted config key): a settings class calls it
-    from ``__post_init__``, so a seed built in Python is checked as one read through :func:`from_mapping` is."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+def check_seed(value: Any, key: str) -> int:
+    """``value`` as an ``int`` if it is an integer >= 0 (a numpy integer too), else ConfigError (``key`` the dotted
+    config key): a settings class sets its seed to it in ``__post_init__``, so a seed built in Python is checked as
+    one read through :func:`from_mapping` is, and a numpy integer is stored as a plain one (JSON, settings keys)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise ConfigError(f"config key '{key}' must be an integer >= 0, got {value!r}")
+    if value < 0:
         raise ConfigError(f"config key '{key}' must be >= 0, got {value!r}")
+    return int(value)
 
 
 def _is_seed(name: str, tp: Any) -> bool:

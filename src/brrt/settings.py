@@ -7,8 +7,9 @@ Defaults live here, in one place; ``conf/`` sets the values a profile uses. Buil
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Any, Literal, Optional
 
 from brrt.config import check_seed
 from brrt.errors import ConfigError
@@ -117,14 +118,27 @@ class SensorSettings:
         if not 0 < self.min_range < self.max_range:
             raise ConfigError("config keys 'sensor.min_range' < 'sensor.max_range' must both be positive, got "
                               f"{self.min_range} and {self.max_range}")  # fmt: skip
-        for name in ("hfov_deg", "vfov_deg"):
+        from brrt.sensing.camera import FOV_RANGE_DEG, TILT_RANGE_DEG  # the camera's own limits
+
+        def real(name: str) -> Optional[float]:  # a number (numpy's too) as a float, else None
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0.0 < v < 180.0):
-                raise ConfigError(f"config key 'sensor.{name}' must be in (0, 180) degrees, got {v!r}")
-        if self.tilt_deg is not None and not (isinstance(self.tilt_deg, (int, float)) and -90.0 < self.tilt_deg < 90.0):
-            raise ConfigError(f"config key 'sensor.tilt_deg' must be in (-90, 90) or null, got {self.tilt_deg!r}")
-        if not (isinstance(self.yaw_deg, (int, float)) and math.isfinite(self.yaw_deg)):
+            return None if isinstance(v, bool) or not isinstance(v, numbers.Real) else float(v)
+
+        for name in ("hfov_deg", "vfov_deg"):
+            v = real(name)
+            if v is None or not FOV_RANGE_DEG[0] < v < FOV_RANGE_DEG[1]:
+                raise ConfigError(f"config key 'sensor.{name}' must be in (0, 180) degrees, "
+                                  f"got {getattr(self, name)!r}")  # fmt: skip
+            object.__setattr__(self, name, v)
+        if self.tilt_deg is not None:
+            t = real("tilt_deg")
+            if t is None or not TILT_RANGE_DEG[0] < t < TILT_RANGE_DEG[1]:
+                raise ConfigError(f"config key 'sensor.tilt_deg' must be in (-90, 90) or null, got {self.tilt_deg!r}")
+            object.__setattr__(self, "tilt_deg", t)
+        y = real("yaw_deg")
+        if y is None or not math.isfinite(y):
             raise ConfigError(f"config key 'sensor.yaw_deg' must be a finite angle in degrees, got {self.yaw_deg!r}")
+        object.__setattr__(self, "yaw_deg", y)
 
 
 @dataclass(frozen=True)
@@ -158,8 +172,8 @@ class SceneSettings:
     eval_seed: int = 2
 
     def __post_init__(self) -> None:
-        check_seed(self.train_seed, "scene.train_seed")
-        check_seed(self.eval_seed, "scene.eval_seed")
+        object.__setattr__(self, "train_seed", check_seed(self.train_seed, "scene.train_seed"))
+        object.__setattr__(self, "eval_seed", check_seed(self.eval_seed, "scene.eval_seed"))
         for key in ("families", "train_families"):
             for fam in getattr(self, key):
                 if fam not in FAMILY_NAMES:
@@ -211,3 +225,16 @@ def robot_defaults(name: str, reach: float | None = None) -> dict[str, dict]:
         "sensor": {"position": [round(1.9 * k, 2), 0.0, round(1.6 * k, 2)],
                    "look_at": [round(0.4 * k, 2), 0.0, round(0.3 * k, 2)]},
     }
+
+
+def model_defaults(robot: Any) -> dict[str, dict]:
+    """:func:`robot_defaults` of a loaded :class:`~brrt.robots.model.RobotModel`: the catalog's sections for a
+    catalog robot, those scaled from its reach for a URDF file (whatever name the URDF gives its robot). The one rule
+    the CLI, :func:`brrt.planning.plan_scene` and :func:`brrt.learning.sense_grid` share."""
+    return robot_defaults(str(robot.source), reach=robot.reach_radius())
+
+
+def default_tool_radius(robot: Any) -> float:
+    """The tool sphere's radius (m) for a loaded robot when none is given (the UR5 0.05 m, the ABB 0.06 m; a URDF's
+    scaled from its reach): :func:`model_defaults`' ``robot.tool_radius``."""
+    return float(model_defaults(robot)["robot"]["tool_radius"])

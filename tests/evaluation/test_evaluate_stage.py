@@ -272,3 +272,27 @@ def test_problems_invalid_under_the_safety_margin_are_counted_not_dropped(evalua
         not r["valid"] for r in rows)
     md = (tmp / "reports" / "sweeps" / "evaluate_m10.md").read_text()
     assert "Invalid runs by reason" in md and "_in_margin" in md and "safety margin of 0.15 m" in md
+
+
+def test_a_problem_outside_the_networks_grid_is_an_invalid_run_not_the_end_of_the_stage(tmp_path, caplog):
+    """The predictor refuses a goal outside its grid (1.36 m is the grid's top); that problem's learned runs are
+    recorded invalid with the reason, and the other problem still plans."""
+    data = tmp_path / "data"
+    make_eval_set(data)
+    random_checkpoint(data / "finetune" / "model.pt")
+    path = data / "synth_scenes" / "problems.json"
+    doc = json.loads(path.read_text())
+    doc["eval"][1]["goal"] = [0.7, 0.1, 1.45]
+    atomic_write_json(path, doc)
+    with caplog.at_level(logging.WARNING):
+        out = evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_learned"], n_seeds=1,
+                                n_bootstrap=20), Path("/"))  # fmt: skip
+    rows = {r["problem"][-3:]: r for r in read_runs(data / "evaluate" / "runs.jsonl")
+            if r["planner"] == "b_rrt_star_learned"}  # fmt: skip
+    assert rows["000"]["valid"] and rows["000"]["bottleneck_source"] == "predicted"
+    bad = rows["001"]
+    assert (bad["valid"], bad["solved"], bad["invalid_reason"]) == (False, False, "no_bottlenecks")
+    assert bad["error"] == "no bottleneck points (the predictor refused the problem)"
+    [(pid, why)] = out["meta"]["learned_refused_problems"].items()
+    assert pid.endswith("-001") and why.startswith("goal [0.7, 0.1, 1.45] is outside the network's grid")
+    assert f"problem {pid} refused by the predictor (goal [0.7, 0.1, 1.45] is outside" in caplog.text

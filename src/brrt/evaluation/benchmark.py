@@ -122,7 +122,7 @@ class EvaluateSettings:
     output_suffix: str = ""
 
     def __post_init__(self) -> None:
-        check_seed(self.seed, "evaluate.seed")
+        object.__setattr__(self, "seed", check_seed(self.seed, "evaluate.seed"))
         def bad(key: str, msg: str) -> ConfigError:
             return ConfigError(f"config key 'evaluate.{key}': {msg}")
 
@@ -266,9 +266,13 @@ def oracle_bottlenecks(problems: Sequence[Mapping[str, Any]], labels_dir: Option
     return out
 
 
-def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, predict: Predict
-                        ) -> dict[str, np.ndarray]:  # fmt: skip
-    """problem id -> the predictor's (k, 3) points from the scene's sensed grid (``grid.npy``), start and goal."""
+def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, predict: Predict,
+                        refused: Optional[dict[str, str]] = None) -> dict[str, np.ndarray]:  # fmt: skip
+    """problem id -> the predictor's (k, 3) points from the scene's sensed grid (``grid.npy``), start and goal.
+
+    A problem the predictor refuses (a :class:`BrrtInputError`: a start or goal outside the network's grid) gets no
+    points, a ``(0, 3)`` array, so its b-RRT* runs are recorded as invalid (``no_bottlenecks``) and the other
+    problems still run; its message goes into ``refused`` (problem id -> message) when given."""
     from brrt.geometry.voxel_grid import load_grid
 
     grids: dict[str, tuple[np.ndarray, Any]] = {}
@@ -277,7 +281,14 @@ def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, 
         if p["scene"] not in grids:
             grids[p["scene"]] = load_grid(Path(synth_dir) / "scenes" / p["scene"])
         g, spec = grids[p["scene"]]
-        b = np.asarray(predict(g, spec, np.asarray(p["start"], float), np.asarray(p["goal"], float)), dtype=np.float64)
+        try:
+            b = np.asarray(predict(g, spec, np.asarray(p["start"], float), np.asarray(p["goal"], float)),
+                           dtype=np.float64)  # fmt: skip
+        except BrrtInputError as exc:
+            if refused is not None:
+                refused[p["id"]] = str(exc)
+            out[p["id"]] = np.empty((0, 3))
+            continue
         if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
             raise BrrtInputError(f"predictor: expected finite (k, 3) points for {p['id']}, got shape {b.shape}")
         out[p["id"]] = b
@@ -720,9 +731,11 @@ def run_benchmark(
     for j in jobs:
         j["planners"] = [p for p in ours if p not in j["bottlenecks"] or len(j["bottlenecks"][p][0])]
     skipped = [(j, p) for j in jobs for p in ours if p not in j["planners"]]
+    why = {"b_rrt_star_oracle": "no bottleneck points (no label and no passages)",
+           "b_rrt_star_learned": "no bottleneck points (the predictor refused the problem)"}  # fmt: skip
     for j, p in skipped:
         row = _base_row(j, p)
-        row.update(valid=False, solved=False, error="no bottleneck points (no label and no passages)",
+        row.update(valid=False, solved=False, error=why.get(p, "no bottleneck points"),
                    invalid_reason="no_bottlenecks")
         rows.append(row)
         bar.update(1)

@@ -128,7 +128,7 @@ class FinetuneSettings:
     geodesic_tau: float = 0.12
 
     def __post_init__(self) -> None:
-        check_seed(self.seed, "finetune.seed")
+        object.__setattr__(self, "seed", check_seed(self.seed, "finetune.seed"))
         if self.frame not in ("world", "problem"):
             raise ConfigError(f"config key 'finetune.frame': 'world' or 'problem', got {self.frame!r}")
         if self.head not in HEADS:

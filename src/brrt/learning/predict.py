@@ -104,15 +104,20 @@ class Predictor:
         s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
         if self.spec is not None:
             check_inside(self.spec, s, e)
-        return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
+        return self._predict_one(grid, s, e)
 
     def predict_on(self, grid: Any, spec: GridSpec, start: Any, goal: Any) -> np.ndarray:
         """:meth:`predict` of a grid of ``spec``, checked first (:meth:`check_spec`, and the start and goal inside
         it): the ``(grid, spec, start, goal) -> (k, 3)`` signature of the planners' bottleneck predictors
         (``evaluate``'s ``model_predictor``)."""
         self.check_spec(spec)
-        check_inside(spec, _finite_point(start, "start"), _finite_point(goal, "goal"))
-        return self.predict(grid, start, goal)
+        s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
+        check_inside(spec, s, e)  # the spec is the network's (check_spec): once is enough
+        return self._predict_one(grid, s, e)
+
+    def _predict_one(self, grid: Any, s: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """One query whose start and goal (finite 3-vectors) were checked against the grid already."""
+        return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
 
 
 def check_inside(spec: GridSpec, start: Any, goal: Any, names: tuple[str, str] = ("start", "goal")) -> None:
@@ -163,13 +168,12 @@ def sense_grid(scene: Any, robot: Any = "ur5", seed: int = 0, camera_yaw: Option
     from brrt.config import from_mapping
     from brrt.robots.catalog import load_robot
     from brrt.sensing.sense import facing_yaw_deg, grid_spec, sense_scene
-    from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings, robot_defaults
+    from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, SensorSettings, model_defaults
 
     from brrt.robots.model import RobotModel
 
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
-    name = model.name if isinstance(robot, RobotModel) else str(robot)
-    sections = robot_defaults(name, reach=model.reach_radius())
+    sections = model_defaults(model)
     sensor = from_mapping(SensorSettings, sections["sensor"], "sensor")
     grid = from_mapping(GridSettings, sections["grid"], "grid")
     # only the grid is returned: the octree's unknown leaves would be work thrown away
@@ -196,4 +200,7 @@ def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str 
     if p.spec is not None:  # before sensing, which takes seconds
         check_inside(p.spec, s, e)
     grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
-    return p.predict_on(grid, spec, s, e)
+    p.check_spec(spec)  # the sensed grid is the network's: the start and goal were checked against it above
+    if p.spec is None:  # a checkpoint without its grid: check against the one sensed
+        check_inside(spec, s, e)
+    return p._predict_one(grid, s, e)

@@ -67,7 +67,7 @@ class PretrainSettings:
     save_dataset: bool = True
 
     def __post_init__(self) -> None:
-        check_seed(self.seed, "pretrain.seed")
+        object.__setattr__(self, "seed", check_seed(self.seed, "pretrain.seed"))
         for name in ("n_per_class_train", "n_per_class_test", "views", "epochs", "batch_size", "threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"config key 'pretrain.{name}' must be at least 1, got {getattr(self, name)}")

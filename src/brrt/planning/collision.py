@@ -410,7 +410,8 @@ class _BroadPhaseChecker:
     # -- public interface ---------------------------------------------------------------------------------------
     def point_free(self, p: Any) -> bool:
         """The tool sphere centred at ``p`` touches no obstacle (a scalar fast path: a validity callback). A point
-        with a non-finite coordinate is never free."""
+        with a non-finite coordinate is never free. Only ``p[0:3]`` is read, and a longer ``p`` is not refused (a
+        length check would cost every call; :meth:`points_free` refuses any shape but ``(N, 3)``)."""
         try:
             x, y, z = float(p[0]), float(p[1]), float(p[2])
         except (IndexError, TypeError, ValueError):
@@ -451,7 +452,8 @@ class _BroadPhaseChecker:
         return free
 
     def segment_free(self, a: Any, b: Any) -> bool:
-        """The sphere swept from ``a`` to ``b`` (a capsule) touches no obstacle (scalar fast path)."""
+        """The sphere swept from ``a`` to ``b`` (a capsule) touches no obstacle (scalar fast path; like
+        :meth:`point_free`, it reads only the first three coordinates of each)."""
         self.n_checks += 1
         try:
             ax, ay, az = float(a[0]), float(a[1]), float(a[2])

@@ -263,7 +263,8 @@ def plan_scene(
     Points are in metres in the robot's base frame: ``start`` and ``goal`` (the tool sphere's centre),
     ``bottlenecks`` ((k, 3)); ``step`` (the tree's edge length) and ``path_spacing`` in m, ``time_limit`` in s.
     ``robot`` is a :class:`~brrt.robots.model.RobotModel`, a catalog name (``"ur5"``, ``"abb_irb1410"``) or a URDF
-    path, and defaults to the UR5; ``tool_radius`` (m) to that robot's tool sphere (the UR5's 0.05 m);
+    path, and defaults to the UR5; ``tool_radius`` (m) to that robot's tool sphere
+    (:func:`brrt.settings.default_tool_radius`: the UR5's 0.05 m, the ABB's 0.06 m);
     ``domain`` to :func:`workspace_domain` (pass a reach map to sample it instead); ``rotation`` to the robot's
     planning orientation. ``settings`` overrides
     :class:`RRTStarSettings` keys (``step`` and ``time_limit_s`` come from the arguments), ``sampler_settings``
@@ -305,9 +306,9 @@ def plan_scene(
 
         robot = load_robot("ur5" if robot is None else robot)
     if tool_radius is None:
-        from brrt.settings import robot_defaults
+        from brrt.settings import default_tool_radius
 
-        tool_radius = robot_defaults(robot.name, reach=robot.reach_radius())["robot"]["tool_radius"]
+        tool_radius = default_tool_radius(robot)
     r = _positive(tool_radius, "tool radius")
     R = robot.default_tool_rotation() if rotation is None else np.asarray(rotation, dtype=np.float64)
 

@@ -80,7 +80,7 @@ class ReachSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        check_seed(self.seed, "reachability.seed")
+        object.__setattr__(self, "seed", check_seed(self.seed, "reachability.seed"))
         if not self.resolution > 0:
             raise ConfigError(f"config key 'reachability.resolution': must be > 0, got {self.resolution}")
         if self.padding < 0:

@@ -32,6 +32,11 @@ import numpy as np
 
 from brrt.errors import BrrtInputError
 
+# Open intervals (degrees) of a valid field of view and tilt; brrt.settings.SensorSettings checks its keys against
+# the same limits
+FOV_RANGE_DEG = (0.0, 180.0)
+TILT_RANGE_DEG = (-90.0, 90.0)
+
 ROBOT_RGB: tuple[float, float, float] = (1.0, 0.5, 0.0)
 """The robot links' paint: orange."""
 
@@ -79,7 +84,7 @@ class CameraConfig:
             object.__setattr__(self, name, int(v))
         for name in ("hfov_deg", "vfov_deg"):
             v = float(getattr(self, name))
-            if not (0.0 < v < 180.0):
+            if not (FOV_RANGE_DEG[0] < v < FOV_RANGE_DEG[1]):
                 raise BrrtInputError(f"camera {name}: must be in (0, 180), got {v!r}")
             object.__setattr__(self, name, v)
         lo, hi = float(self.min_range), float(self.max_range)
@@ -101,7 +106,7 @@ class CameraConfig:
             object.__setattr__(self, name, v)
         if self.tilt_deg is not None:
             t = float(self.tilt_deg)
-            if not (-90.0 < t < 90.0):
+            if not (TILT_RANGE_DEG[0] < t < TILT_RANGE_DEG[1]):
                 raise BrrtInputError(f"camera tilt_deg: must be in (-90, 90), got {self.tilt_deg!r}")
             object.__setattr__(self, "tilt_deg", t)
         if np.allclose(self.position, self.look_at):
