@@ -158,14 +158,14 @@ def test_a_query_is_checked_against_the_grid_once(predictor, monkeypatch):
     grid = np.zeros(SPEC.shape, dtype=np.float32)
     start, goal = [0.3, 0.25, 0.3], [0.6, 0.25, 0.5]
     out = predictor.predict_on(grid, SPEC, start, goal)
-    assert len(calls) == 1  # was three: predict_on's, then predict's again against the same spec
+    assert len(calls) == 1  # was two: predict_on's, then predict's again against the same spec
     calls.clear()
     np.testing.assert_array_equal(predictor.predict(grid, start, goal), out)
     assert len(calls) == 1
     calls.clear()
     monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, SPEC))  # no camera: the checks are the subject
     np.testing.assert_array_equal(pr.predict_scene(Scene(()), start, goal, predictor), out)
-    assert len(calls) == 1  # before sensing only; the sensed grid is the network's (check_spec)
+    assert len(calls) == 1  # before sensing only (was three); the sensed grid is the network's (check_spec)
     other = GridSpec.centered((0.0, 0.0, 0.5), 0.06, SPEC.shape)
     monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, other))
     with pytest.raises(BrrtInputError, match="but the sensed grid is"):

@@ -291,8 +291,32 @@ def test_a_problem_outside_the_networks_grid_is_an_invalid_run_not_the_end_of_th
             if r["planner"] == "b_rrt_star_learned"}  # fmt: skip
     assert rows["000"]["valid"] and rows["000"]["bottleneck_source"] == "predicted"
     bad = rows["001"]
-    assert (bad["valid"], bad["solved"], bad["invalid_reason"]) == (False, False, "no_bottlenecks")
-    assert bad["error"] == "no bottleneck points (the predictor refused the problem)"
+    assert (bad["valid"], bad["solved"], bad["invalid_reason"]) == (False, False, "outside_grid")
+    assert bad["error"] == "no predicted bottleneck points (the start or goal is outside the network's grid)"
     [(pid, why)] = out["meta"]["learned_refused_problems"].items()
     assert pid.endswith("-001") and why.startswith("goal [0.7, 0.1, 1.45] is outside the network's grid")
     assert f"problem {pid} refused by the predictor (goal [0.7, 0.1, 1.45] is outside" in caplog.text
+    assert out["invalid_reasons"]["outside_grid"] == {"runs": 1, "problems": 1}
+    md = (tmp_path / "reports" / "evaluate.md").read_text()
+    assert f"| {FAMILY} | 1 |" in md  # the learned reduction pairs one problem, not RRT*'s two valid ones
+
+
+def test_a_model_trained_on_another_grid_still_stops_the_stage(tmp_path):
+    """Only a query outside the grid is a per-problem refusal: a checkpoint of another grid is the whole stage's
+    error."""
+    import torch
+
+    from brrt.learning.checkpoint import save_checkpoint
+    from brrt.learning.predict import predictor_extra
+    from brrt.learning.voxnet import BottleneckNet, BottleneckNetConfig
+
+    data = tmp_path / "data"
+    make_eval_set(data)
+    other = GridSpec.centered((0.0, 0.0, 0.5), 0.06, (32, 32, 32))
+    torch.manual_seed(0)
+    m = BottleneckNet(BottleneckNetConfig())
+    save_checkpoint(data / "finetune" / "model.pt", m, m.config,
+                    predictor_extra(LabelFrame.from_grid_spec(other), other))  # fmt: skip
+    with pytest.raises(BrrtInputError, match="but the sensed grid is"):
+        evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_learned"], n_seeds=1, n_bootstrap=20),
+                     Path("/"))  # fmt: skip

@@ -270,10 +270,12 @@ def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, 
                         refused: Optional[dict[str, str]] = None) -> dict[str, np.ndarray]:  # fmt: skip
     """problem id -> the predictor's (k, 3) points from the scene's sensed grid (``grid.npy``), start and goal.
 
-    A problem the predictor refuses (a :class:`BrrtInputError`: a start or goal outside the network's grid) gets no
-    points, a ``(0, 3)`` array, so its b-RRT* runs are recorded as invalid (``no_bottlenecks``) and the other
-    problems still run; its message goes into ``refused`` (problem id -> message) when given."""
+    A problem whose start or goal lies outside the scene's grid (the network's: the predictor refuses any other)
+    gets no points, a ``(0, 3)`` array, so its b-RRT* runs are recorded as invalid (``outside_grid``) and the other
+    problems still run; its message goes into ``refused`` (problem id -> message) when given. Any other error of the
+    predictor (a checkpoint trained on another grid, a corrupt grid) stops the evaluation."""
     from brrt.geometry.voxel_grid import load_grid
+    from brrt.learning.predict import check_inside
 
     grids: dict[str, tuple[np.ndarray, Any]] = {}
     out: dict[str, np.ndarray] = {}
@@ -281,14 +283,15 @@ def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, 
         if p["scene"] not in grids:
             grids[p["scene"]] = load_grid(Path(synth_dir) / "scenes" / p["scene"])
         g, spec = grids[p["scene"]]
+        start, goal = np.asarray(p["start"], float), np.asarray(p["goal"], float)
         try:
-            b = np.asarray(predict(g, spec, np.asarray(p["start"], float), np.asarray(p["goal"], float)),
-                           dtype=np.float64)  # fmt: skip
+            check_inside(spec, start, goal)
         except BrrtInputError as exc:
             if refused is not None:
                 refused[p["id"]] = str(exc)
             out[p["id"]] = np.empty((0, 3))
             continue
+        b = np.asarray(predict(g, spec, start, goal), dtype=np.float64)
         if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
             raise BrrtInputError(f"predictor: expected finite (k, 3) points for {p['id']}, got shape {b.shape}")
         out[p["id"]] = b
@@ -731,12 +734,13 @@ def run_benchmark(
     for j in jobs:
         j["planners"] = [p for p in ours if p not in j["bottlenecks"] or len(j["bottlenecks"][p][0])]
     skipped = [(j, p) for j in jobs for p in ours if p not in j["planners"]]
-    why = {"b_rrt_star_oracle": "no bottleneck points (no label and no passages)",
-           "b_rrt_star_learned": "no bottleneck points (the predictor refused the problem)"}  # fmt: skip
+    why = {"b_rrt_star_oracle": ("no bottleneck points (no label and no passages)", "no_bottlenecks"),
+           "b_rrt_star_learned": ("no predicted bottleneck points (the start or goal is outside the network's grid)",
+                                  "outside_grid")}  # fmt: skip
     for j, p in skipped:
         row = _base_row(j, p)
-        row.update(valid=False, solved=False, error=why.get(p, "no bottleneck points"),
-                   invalid_reason="no_bottlenecks")
+        error, reason = why.get(p, ("no bottleneck points", "no_bottlenecks"))
+        row.update(valid=False, solved=False, error=error, invalid_reason=reason)
         rows.append(row)
         bar.update(1)
 

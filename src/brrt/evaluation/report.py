@@ -236,7 +236,7 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
             L.append(f"| {label} | {g['n_problems']} | not run | {_pct(pt)} | – | not run | {_pct(pm)} | – |")
             continue
         L.append(
-            f"| {label} | {g['n_problems_valid']} | {_red_cell(red['tree_size'])} | {_pct(pt)} | "
+            f"| {label} | {red['tree_size']['n_problems']} | {_red_cell(red['tree_size'])} | {_pct(pt)} | "
             f"{verdict(red['tree_size'], pt)} | {_red_cell(red['time'])} | {_pct(pm)} | {verdict(red['time'], pm)} |"
         )
     L += ["", "## Every b-RRT* variant against RRT*", "",
@@ -306,8 +306,8 @@ def markdown(summary: Mapping[str, Any], meta: Mapping[str, Any]) -> str:
               "by the safety margin (the planner would have to leave it through space it cannot trust)."]  # fmt: skip
     inv = summary.get("invalid") or []
     if inv:
-        L += ["", "## Invalid problems (left out of every statistic)", "", "| family | problem | planner | error |",
-              "|---|---|---|---|"]  # fmt: skip
+        L += ["", "## Invalid runs (left out of their planner's statistics)", "",
+              "| family | problem | planner | error |", "|---|---|---|---|"]  # fmt: skip
         for r in inv[:100]:
             L.append(f"| {r['family']} | {r['problem']} | {r['planner']} | {r['error'][:160]} |")
     src = meta.get("oracle_sources")

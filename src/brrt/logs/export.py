@@ -44,6 +44,7 @@ from typing import Any, Literal, Mapping, Optional, Sequence
 
 import numpy as np
 
+from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.logs.run_log import RunLog
 
@@ -93,6 +94,7 @@ class RunSpec:
                               f"(known: {', '.join(PLANNER_VARIANTS)})")  # fmt: skip
         if not _NAME_OK.match(self.problem):
             raise ConfigError(f"config key 'export_logs.runs': problem id {self.problem!r} is not a file-name-safe id")
+        object.__setattr__(self, "seed", check_seed(self.seed, "export_logs.runs.seed"))
 
     @property
     def name(self) -> str:
@@ -130,8 +132,7 @@ class ExportSettings:
         if not self.runs and not self.planners:
             raise ConfigError("config key 'export_logs.planners' is empty (and export_logs.runs too): nothing to log")
         for key in ("seed", "seed_index"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"config key 'export_logs.{key}' must be >= 0, got {getattr(self, key)}")
+            object.__setattr__(self, key, check_seed(getattr(self, key), f"export_logs.{key}"))
         if not (math.isfinite(self.rate_hz) and self.rate_hz >= MIN_RATE_HZ):
             raise ConfigError(f"config key 'export_logs.rate_hz' must be >= {MIN_RATE_HZ:g}, got {self.rate_hz}")
         if not 0.0 < self.velocity_scale <= 1.0:
