@@ -15,7 +15,7 @@ params: install               ## compose conf/ into params.yaml (PROFILE=tiny|de
 check-params: install
 	$(BIN)/python pipeline/compose_params.py --check
 
-run: install                  ## the whole pipeline on the default profile (DVC)
+run: install                  ## the whole pipeline on params.yaml's profile (the default; `make params PROFILE=...` changes it)
 	$(BIN)/dvc repro
 
 test: install                 ## the fast default test suite
