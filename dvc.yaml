@@ -3,7 +3,7 @@
 stages:
   # First whenever a parameter changes: every stage's settings built from params.yaml, so that a bad value fails
   # here in one line, before DVC removes any stage's outputs to run it. Its output does not change with the values
-  # (it lists the sections checked), so a change still re-runs only the stages that declare the key.
+  # (a fixed constant), so a change still re-runs only the stages that declare the key.
   check_params:
     cmd: python pipeline/check_params.py
     deps:

@@ -88,6 +88,16 @@ def test_one_rule_gives_a_robots_default_tool_radius_to_the_library_and_the_cli(
                      joint_path_enabled=False)  # fmt: skip
     assert res["tool_radius"] == 0.083  # was the catalog's 0.06, by the URDF's robot name
 
+    class Arm:  # any object with reach_radius() and a name: by its name
+        name = "ur5"
+
+        def reach_radius(self) -> float:
+            return 1.7
+
+    assert default_tool_radius(Arm()) == 0.05
+    Arm.name = "my_arm"
+    assert default_tool_radius(Arm()) == 0.1
+
 
 def test_joint_vectors_of_the_wrong_length_are_named(ur5):
     from brrt.planning.arm_check import ArmCollisionChecker
@@ -252,6 +262,15 @@ def test_numpy_numbers_are_taken_as_plain_ones_by_the_settings():
         EvaluateSettings(seed=True)
     with pytest.raises(ConfigError, match=r"config key 'sensor.hfov_deg' must be in \(0, 180\) degrees, got '70'"):
         SensorSettings(hfov_deg="70")
+    from brrt.settings import CameraView
+
+    v = CameraView(tilt_deg=np.float32(60.0), azimuth_deg=np.int64(90))
+    assert (v.tilt_deg, v.azimuth_deg) == (60.0, 90.0) and {type(v.tilt_deg), type(v.azimuth_deg)} == {float}
+    with pytest.raises(ConfigError, match=r"'sensor.extra_views\[\].tilt_deg' must be in \(-90, 90\), got 90.0"):
+        CameraView(tilt_deg=90.0)
+    with pytest.raises(ConfigError, match=r"'sensor.extra_views\[\].azimuth_deg' must be a finite angle in degrees, "
+                                          r"got nan"):  # fmt: skip
+        CameraView(azimuth_deg=float("nan"))
 
 
 def test_a_negative_seed_is_refused_when_settings_are_built_in_python_too():

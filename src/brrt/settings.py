@@ -71,8 +71,24 @@ class CameraView:
     azimuth_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.tilt_deg is not None and not -90.0 < self.tilt_deg < 90.0:
-            raise ConfigError(f"config key 'sensor.extra_views[].tilt_deg' must be in (-90, 90), got {self.tilt_deg}")
+        from brrt.sensing.camera import TILT_RANGE_DEG  # the camera's own limits
+
+        if self.tilt_deg is not None:
+            t = _real(self.tilt_deg)
+            if t is None or not TILT_RANGE_DEG[0] < t < TILT_RANGE_DEG[1]:
+                raise ConfigError(f"config key 'sensor.extra_views[].tilt_deg' must be in (-90, 90), "
+                                  f"got {self.tilt_deg!r}")  # fmt: skip
+            object.__setattr__(self, "tilt_deg", t)
+        a = _real(self.azimuth_deg)
+        if a is None or not math.isfinite(a):
+            raise ConfigError(f"config key 'sensor.extra_views[].azimuth_deg' must be a finite angle in degrees, "
+                              f"got {self.azimuth_deg!r}")  # fmt: skip
+        object.__setattr__(self, "azimuth_deg", a)
+
+
+def _real(v: Any) -> Optional[float]:
+    """``v`` as a float when it is a real number (numpy's too, not a bool), else None."""
+    return None if isinstance(v, bool) or not isinstance(v, numbers.Real) else float(v)
 
 
 # The default rig: the paper's camera (in front of the robot) plus one on either side and one behind the robot, 90
@@ -120,9 +136,8 @@ class SensorSettings:
                               f"{self.min_range} and {self.max_range}")  # fmt: skip
         from brrt.sensing.camera import FOV_RANGE_DEG, TILT_RANGE_DEG  # the camera's own limits
 
-        def real(name: str) -> Optional[float]:  # a number (numpy's too) as a float, else None
-            v = getattr(self, name)
-            return None if isinstance(v, bool) or not isinstance(v, numbers.Real) else float(v)
+        def real(name: str) -> Optional[float]:
+            return _real(getattr(self, name))
 
         for name in ("hfov_deg", "vfov_deg"):
             v = real(name)
@@ -230,8 +245,10 @@ def robot_defaults(name: str, reach: float | None = None) -> dict[str, dict]:
 def model_defaults(robot: Any) -> dict[str, dict]:
     """:func:`robot_defaults` of a loaded :class:`~brrt.robots.model.RobotModel`: the catalog's sections for a
     catalog robot, those scaled from its reach for a URDF file (whatever name the URDF gives its robot). The one rule
-    the CLI, :func:`brrt.planning.plan_scene` and :func:`brrt.learning.sense_grid` share."""
-    return robot_defaults(str(robot.source), reach=robot.reach_radius())
+    the CLI, :func:`brrt.planning.plan_scene` and :func:`brrt.learning.sense_grid` share. Any object with
+    ``reach_radius()`` will do: one without a ``source`` goes by its ``name``."""
+    key = getattr(robot, "source", None) or getattr(robot, "name", None) or "robot"
+    return robot_defaults(str(key), reach=robot.reach_radius())
 
 
 def default_tool_radius(robot: Any) -> float:

@@ -272,6 +272,12 @@ def test_for_robot_reads_the_robot():
 
     p = FamilyParams.for_robot(Fake(), tool_radius=0.07, human_count=(3, 4))
     assert (p.reach, p.shoulder_height, p.tool_radius, p.human_count) == (1.2, 0.4, 0.07, (3, 4))
+    # no tool radius: the robot's default, scaled from its reach (this one is no catalog robot), not the UR5's 0.05
+    assert FamilyParams.for_robot(Fake()).tool_radius == round(0.05 * 1.2 / 0.85, 3) == 0.071
+
+
+def test_for_robot_takes_a_catalog_robots_own_tool_radius(ur5):
+    assert FamilyParams.for_robot(ur5).tool_radius == 0.05
 
 
 def test_unknown_family_and_bad_rng():

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 import numpy as np
 from scipy.spatial import Delaunay
@@ -159,8 +159,13 @@ class FamilyParams:
         return cls(**d)
 
     @classmethod
-    def for_robot(cls, robot: Any, tool_radius: float = 0.05, **overrides: Any) -> "FamilyParams":
-        """Params scaled to a robot offering ``reach_radius()`` and ``shoulder_position()``."""
+    def for_robot(cls, robot: Any, tool_radius: Optional[float] = None, **overrides: Any) -> "FamilyParams":
+        """Params scaled to a robot offering ``reach_radius()`` and ``shoulder_position()``; ``tool_radius`` None is
+        the robot's default (:func:`brrt.settings.default_tool_radius`)."""
+        if tool_radius is None:
+            from brrt.settings import default_tool_radius
+
+            tool_radius = default_tool_radius(robot)
         reach = float(robot.reach_radius())
         shoulder_z = float(np.asarray(robot.shoulder_position(), dtype=float)[2])
         return cls.from_dict({"reach": reach, "shoulder_height": shoulder_z, "tool_radius": tool_radius, **overrides})
