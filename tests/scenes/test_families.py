@@ -277,7 +277,10 @@ def test_for_robot_reads_the_robot():
 
 
 def test_for_robot_takes_a_catalog_robots_own_tool_radius(ur5):
+    from brrt.robots.catalog import load_robot
+
     assert FamilyParams.for_robot(ur5).tool_radius == 0.05
+    assert FamilyParams.for_robot(load_robot("abb_irb1410")).tool_radius == 0.06  # was the UR5's 0.05 for any robot
 
 
 def test_unknown_family_and_bad_rng():
