@@ -90,9 +90,15 @@ class SceneCache:
         return self._c[name]
 
 
-def classify(row: dict[str, Any], cache: SceneCache, spacing: float) -> dict[str, Any]:
+def classify(row: dict[str, Any], cache: SceneCache, spacing: float, tool_radius: Any = None) -> dict[str, Any]:
+    """One failing run; the tool radius is the scene's, else the run's, else ``tool_radius`` (synth_scenes'
+    manifest)."""
     scene, kd, S, seen = cache.get(row["scene"])
-    r = float(scene.metadata.get("tool_radius", row.get("tool_radius", 0.05)))
+    r = scene.metadata.get("tool_radius", row.get("tool_radius", tool_radius))
+    if r is None:
+        raise BrrtInputError(f"scene {row['scene']}: no tool radius in its scene.json, its run or the synth "
+                             "manifest (robot.tool_radius)")  # fmt: skip
+    r = float(r)
     X = densify(np.asarray(row["path"], dtype=np.float64).reshape(-1, 3), spacing)
     c = scene_distance(X, scene) - r
     bad = X[c < 0]
@@ -215,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     failures = []
     with progress_bar(len(failing), "failing paths", "path") as bar:
         for r in failing:
-            failures.append(classify(r, cache, a.spacing))
+            failures.append(classify(r, cache, a.spacing, manifest.get("robot", {}).get("tool_radius")))
             bar.update(1)
     summary = summarise(checked, failures)
     args_s = shlex.join(sys.argv[1:] if argv is None else argv)

@@ -76,3 +76,16 @@ def test_a_run_without_failures_replaces_an_older_figure_and_bad_spacings_are_re
             df.main(["--runs", str(runs), "--synth", str(synth), "--out-name", str(tmp_path / "bad"), *bad])
         assert info.value.code == 2 and f"{bad[0]} must be a positive number" in capsys.readouterr().err
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_the_tool_radius_comes_from_the_scene_the_run_or_the_manifest_never_a_guess(df, tmp_path):
+    synth = _synth(tmp_path)
+    d = synth / "scenes" / "cube"
+    bare = Scene((Obstacle("cube", Box((0.2, 0.2, 0.2)), Pose((0.5, 0.0, 0.3))),), name="cube")  # no tool_radius
+    save_scene(bare, d / "scene.json")
+    row = _row("a", 0.67, False)  # 7 cm from the +x face: inside with a 0.1 m tool, clear of a 0.05 m one
+    assert df.classify(row, df.SceneCache(synth, 0.01, 0.02), 0.005, 0.1)["depth_m"] == pytest.approx(0.03, abs=2e-3)
+    assert df.classify({**row, "tool_radius": 0.08}, df.SceneCache(synth, 0.01, 0.02), 0.005, 0.1)["depth_m"] \
+        == pytest.approx(0.01, abs=2e-3)  # the run's own radius first
+    with pytest.raises(df.BrrtInputError, match="scene cube: no tool radius"):
+        df.classify(row, df.SceneCache(synth, 0.01, 0.02), 0.005)
