@@ -132,11 +132,11 @@ def main(argv: list[str] | None = None) -> int:
     params, s, ds, spec, voxnet, split = stage_context(a.data)
     t0 = time.perf_counter()
     # finetune_problems.py's cached new scenes (made here if missing), of which each data set takes the first k
-    big, rows = with_cached_scenes(ds, params, a.data, spec, counts[-1], a.runs, a.workers)
+    big, scene_rows = with_cached_scenes(ds, params, a.data, spec, counts[-1], a.runs, a.workers)
     prep_s = time.perf_counter() - t0
     sets = {"stage": split.train}
     for k in counts:
-        sets[f"+{k} scenes"] = np.concatenate([split.train, rows(k)])
+        sets[f"+{k} scenes"] = np.concatenate([split.train, scene_rows(k)])
     n_scenes = {k: len({int(big.grid_index[i]) for i in v}) for k, v in sets.items()}
     labels_te = ds.labels_m()[split.test]
     seg = matched_error(segment_baseline(ds.starts_goals_m()[split.test], even_fractions(ds.n_labels)), labels_te)
@@ -215,8 +215,8 @@ def main(argv: list[str] | None = None) -> int:
              for d in sets for h in HEADS}  # fmt: skip
     out = {"scenes": counts, "runs": a.runs, "seeds": a.seeds, "n_train": {k: int(len(v)) for k, v in sets.items()},
            "n_scenes": n_scenes, "n_val": int(len(split.val)), "n_test": int(len(split.test)),
-           "new_problems_labelled": int(len(rows(counts[-1]))), "segment_even_m": float(seg.mean()), "prep_s": prep_s,
-           "fit_s": fit_s, "power_law": laws, "fits": fits, "rows": rows}  # fmt: skip
+           "new_problems_labelled": int(len(scene_rows(counts[-1]))), "segment_even_m": float(seg.mean()),
+           "prep_s": prep_s, "fit_s": fit_s, "power_law": laws, "fits": fits, "rows": rows}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(a.out / "finetune_combined.json", json.dumps(out, indent=2, sort_keys=True) + "\n")
     n_test = {g: int(len(fam) if g == "all" else (fam == g).sum()) for g in groups}
