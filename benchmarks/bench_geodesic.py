@@ -34,8 +34,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 
-def _random_problems(n: int,
-                     seed: int = 0) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray, float]:
+RANDOM_TOOL_RADIUS = 0.05  # the random boxes' tool (m): the UR5's, on a grid of its voxel size
+
+
+def _random_problems(n: int, seed: int = 0
+                     ) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray, float, float]:  # fmt: skip
+    """``n`` random-box grids with a start and goal each, the grid origin, voxel size and tool radius."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
@@ -44,17 +48,21 @@ def _random_problems(n: int,
             c, r = rng.integers(0, 32, 3), rng.integers(1, 4)
             g[tuple(slice(max(0, ci - r), ci + r) for ci in c)] = 1.0
         out.append((g, rng.uniform(0.05, 0.5, 3), rng.uniform(1.4, 1.85, 3)))
-    return out, np.zeros(3), 0.06
+    return out, np.zeros(3), 0.06, RANDOM_TOOL_RADIUS
 
 
-def _eval_problems(data: Path, n: int) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray, float]:
+def _eval_problems(data: Path, n: int) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], np.ndarray, float,
+                                                 float]:  # fmt: skip
+    """The first ``n`` evaluation problems, the grid's origin and voxel size, and the tool radius the labels were
+    made with (None where their metadata lacks it)."""
     from brrt.labelling.dataset import load_label_dataset
 
     ds = load_label_dataset(data / "labels" / "eval")
     sg = ds.starts_goals_m()
     g = ds.meta["grid"]
+    r = ds.meta.get("tool_radius")
     return ([(ds.grid(i), sg[i, 0], sg[i, 1]) for i in range(min(n, len(ds)))], np.asarray(g["origin"]),
-            float(g["voxel_size"]))
+            float(g["voxel_size"]), None if r is None else float(r))
 
 
 def time_kernel(problems: list, origin: np.ndarray, voxel: float, tool_radius: float, native: bool,
@@ -86,11 +94,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="time grids of random boxes instead (also what it times where the stages have not run)")
     ap.add_argument("--problems", type=int, default=60, help="problems to time (default 60, the evaluation set's)")
     ap.add_argument("--repeats", type=int, default=3, help="timed repeats per case (default 3)")
-    ap.add_argument("--tool-radius", type=float, default=0.05, help="m (default 0.05, params' robot.tool_radius)")
+    ap.add_argument("--tool-radius", type=float, default=None,
+                    help=f"m (default: the one the labels were made with; {RANDOM_TOOL_RADIUS} with --random)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench_geodesic.json",
                     help="the JSON report (default reports/bench_geodesic.json, the committed one replaced)")
     a = ap.parse_args(argv)
-    if a.problems < 1 or a.repeats < 1 or not (math.isfinite(a.tool_radius) and a.tool_radius >= 0):
+    if a.problems < 1 or a.repeats < 1 or not (a.tool_radius is None
+                                               or (math.isfinite(a.tool_radius) and a.tool_radius >= 0)):
         ap.error("--problems and --repeats must be >= 1, --tool-radius a number >= 0")
     if a.out.is_dir():
         ap.error(f"--out {a.out}: is a folder; give the report's file name")
@@ -105,17 +115,21 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     data = a.data or ROOT / "data"
     if not a.random and (data / "labels" / "eval").is_dir():
-        problems, origin, voxel = _eval_problems(data, a.problems)
+        problems, origin, voxel, radius = _eval_problems(data, a.problems)
         source = "data/labels/eval"
     else:
-        problems, origin, voxel = _random_problems(a.problems)
+        problems, origin, voxel, radius = _random_problems(a.problems)
         source = "random boxes"
+    tool_radius = radius if a.tool_radius is None else a.tool_radius
+    if tool_radius is None:
+        ap.error(f"{data / 'labels' / 'eval'}: no tool_radius in its metadata (an older label_expert): give "
+                 "--tool-radius, or run `dvc repro label_expert`")  # fmt: skip
     print(f"timing {len(problems)} problems from {source}", flush=True)
     runs = {}
     ref = None
     kernels = (["native"] if geodesic._geodesiccore is not None else []) + ["scipy"]
     for name in kernels:
-        runs[name], fields = time_kernel(problems, origin, voxel, a.tool_radius, name == "native", a.repeats)
+        runs[name], fields = time_kernel(problems, origin, voxel, tool_radius, name == "native", a.repeats)
         if ref is None:
             ref = fields
         else:
@@ -126,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     argv_s = shlex.join(sys.argv[1:] if argv is None else argv)  # quoted as a shell would need it
     out = {"command": f".venv/bin/python benchmarks/bench_geodesic.py {argv_s}".strip(),
            "query_ms_is": "the median over the queries of scene + problem ms (each query's own two parts)",
-           "problems": len(problems), "source": source, "repeats": a.repeats, "tool_radius": a.tool_radius,
+           "problems": len(problems), "source": source, "repeats": a.repeats, "tool_radius": tool_radius,
            "threads": 1, "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
            "date": time.strftime("%Y-%m-%d"), "runs": runs}  # fmt: skip
     if "native" in runs:

@@ -53,10 +53,11 @@ def _predictor(model: Path | None, head: str = "dense"):
     if model is not None:  # main() has checked that it exists
         return load_predictor(model), str(model)
     torch.manual_seed(0)
-    spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    g = params["grid"]  # the profile's grid, so the geodesic option's tool radius is in its own robot's frame
+    spec = GridSpec.centered(tuple(g["center"]), float(g["voxel_size"]), tuple(g["shape"]))
     frame = LabelFrame.from_grid_spec(spec)
     if head == "geodesic":  # the stage's tool radius and tau (m) in the normalized frame
-        params = yaml.safe_load((ROOT / "params.yaml").read_text())
         r, tau = geodesic_units(frame, float(params["robot"]["tool_radius"]), float(params["finetune"]["geodesic_tau"]))
         net = HeatmapNet(HeatmapNetConfig(geodesic=True, geodesic_tool_radius=r, geodesic_tau=tau)).eval()
     else:

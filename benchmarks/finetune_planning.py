@@ -48,6 +48,7 @@ import _portable  # noqa: E402
 
 from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.evaluation.benchmark import (  # noqa: E402
     EvaluateSettings, learned_bottlenecks, load_eval_problems, oracle_bottlenecks, run_benchmark)
 from brrt.evaluation.metrics import summarize  # noqa: E402
@@ -172,10 +173,17 @@ def main(argv: list[str] | None = None) -> int:
     val, test = tensor_dataset(ds, split.val), tensor_dataset(ds, split.test)
     synth = a.data / "synth_scenes"
     problems = load_eval_problems(synth, families, ev.n_problems_per_family)
-    common = dict(synth_dir=synth, robot=str(params["robot"]["name"]),
-                  tool_radius=float(params["robot"]["tool_radius"]),
-                  octree_resolution=float(json.loads((synth / "manifest.json").read_text())
-                                          .get("octree_resolution", 0.02)),
+    manifest = json.loads((synth / "manifest.json").read_text())
+    tool_radius = float(params["robot"]["tool_radius"])
+    synth_r = manifest.get("robot", {}).get("tool_radius")
+    if "octree_resolution" not in manifest or synth_r is None:
+        raise BrrtInputError(f"{synth / 'manifest.json'}: no octree_resolution or robot.tool_radius (an older "
+                             "synth_scenes: run `dvc repro synth_scenes`)")  # fmt: skip
+    if abs(float(synth_r) - tool_radius) > 1e-12:  # as the evaluate stage refuses it
+        raise BrrtInputError(f"params.yaml's robot.tool_radius is {tool_radius} but {synth / 'manifest.json'} was "
+                             f"made with {synth_r}; re-run synth_scenes")  # fmt: skip
+    common = dict(synth_dir=synth, robot=str(params["robot"]["name"]), tool_radius=tool_radius,
+                  octree_resolution=float(manifest["octree_resolution"]),
                   reach_map_path=a.data / "reachability" / "reach_map.npz", progress=False)  # fmt: skip
     t0 = time.perf_counter()
     ref_planners = ("rrt_star", "b_rrt_star_oracle", "b_rrt_star_random")

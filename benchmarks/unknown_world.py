@@ -1,7 +1,7 @@
 """Unknown space as occupied: does it make sensed-world paths safe, and what does it cost? RRT* in conservative maps.
 
     .venv/bin/python benchmarks/unknown_world.py                     # every variant, 20 problems per family
-    .venv/bin/python benchmarks/unknown_world.py --variants paper rig_unknown --problems 5
+    .venv/bin/python benchmarks/unknown_world.py --variants paper walls_unknown --problems 5
 
 The ``evaluate`` stage plans in the paper's map: the octree of the sensed cloud, everything else free. Most of its
 paths cut surfaces no camera saw (``benchmarks/dense_failures.py``). This script re-senses each eval scene
@@ -15,8 +15,9 @@ the tool sphere in that map, then checks each solved raw path against the true g
   free;
 * ``walls_unknown``: the same, unknown space occupied (``octree.unknown: occupied``, :mod:`brrt.sensing.freespace`);
 * ``walls_ceiling_unknown``: plus the ceiling camera above the robot base (``brrt.settings.CEILING_VIEW``);
-* ``pipeline``: as above with the arm folded upright while sensing (``brrt.settings.UR5_FOLDED``): the default
-  profile's set-up (``sensor.extra_views``, ``robot.home``, ``octree.unknown``).
+* ``pipeline``: the set-up ``synth_scenes`` sensed these scenes with: its cameras (the manifest's
+  ``sensor.extra_views``) and sensing configuration (the manifest's ``q_home``: ``robot.home``, the UR5 folded
+  upright on the default profile), unknown space as ``params.yaml``'s ``octree.unknown`` (occupied by default).
 
 Per variant and family it reports problems whose start or goal is not free in that map (``invalid``; the stage
 draws problems valid in its own map, so they count only for the other variants), solved runs, solved runs that
@@ -55,18 +56,39 @@ from brrt.reachability.reach_map import load_reach_map  # noqa: E402
 from brrt.robots.catalog import load_robot  # noqa: E402
 from brrt.sensing.sense import sense_scene  # noqa: E402
 from dense_failures import surface_samples  # noqa: E402  (benchmarks/, the script's own directory)
-from brrt.settings import (CEILING_VIEW, UR5_FOLDED, CameraView, GridSettings, OctreeSettings,  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
+from brrt.settings import (CEILING_VIEW, CameraView, GridSettings, OctreeSettings,  # noqa: E402
                            PreprocessSettings, SensorSettings)  # fmt: skip
 
 FAMILIES = ("elongated_human", "narrow_circular", "short_cluttered")
 WALLS = (CameraView(azimuth_deg=90.0), CameraView(azimuth_deg=-90.0), CameraView(azimuth_deg=180.0))
+# q None: the catalog's home configuration; the pipeline variant's fields come from the data (pipeline_variant)
 VARIANTS: dict[str, dict[str, Any]] = {
-    "paper": {"views": (), "unknown": "free", "folded": False},
-    "walls": {"views": WALLS, "unknown": "free", "folded": False},
-    "walls_unknown": {"views": WALLS, "unknown": "occupied", "folded": False},
-    "walls_ceiling_unknown": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "folded": False},
-    "pipeline": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "folded": True},
+    "paper": {"views": (), "unknown": "free", "q": None},
+    "walls": {"views": WALLS, "unknown": "free", "q": None},
+    "walls_unknown": {"views": WALLS, "unknown": "occupied", "q": None},
+    "walls_ceiling_unknown": {"views": WALLS + (CEILING_VIEW,), "unknown": "occupied", "q": None},
+    "pipeline": {},
 }
+
+
+def pipeline_variant(man: dict[str, Any], params_path: Path) -> dict[str, Any]:
+    """The ``pipeline`` variant: synth_scenes' cameras and sensing configuration from its manifest, and the octree's
+    unknown space from params.yaml (the manifest does not record it)."""
+    try:
+        views = tuple(from_mapping(CameraView, v, f"manifest sensor.extra_views[{i}]")
+                      for i, v in enumerate(man["sensor"]["extra_views"]))  # fmt: skip
+        q = np.asarray(man["q_home"], dtype=float)
+    except KeyError as exc:
+        raise BrrtInputError(f"synth_scenes' manifest.json has no {exc}: written by an older synth_scenes "
+                             "(run `dvc repro synth_scenes`)") from None  # fmt: skip
+    import yaml
+
+    try:
+        unknown = yaml.safe_load(params_path.read_text(encoding="utf-8"))["octree"]["unknown"]
+    except (OSError, KeyError, TypeError) as exc:
+        raise BrrtInputError(f"{params_path}: no octree.unknown for the pipeline variant ({exc})") from None
+    return {"views": views, "unknown": unknown, "q": q}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,8 +112,8 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{flag}: {path} not found (run the pipeline's synth_scenes and reachability stages first)")
     man = json.loads((a.synth / "manifest.json").read_text())
     robot = load_robot(man["robot"]["name"])
-    if robot.name != "ur5" and any(VARIANTS[v]["folded"] for v in a.variants):
-        ap.error(f"--variants: the folded sensing pose is the UR5's, and these scenes are of {robot.name}")
+    variants = {**VARIANTS, "pipeline": pipeline_variant(man, ROOT / "params.yaml")} if "pipeline" in a.variants \
+        else VARIANTS  # fmt: skip
     sensor_d = {k: v for k, v in man["sensor"].items() if k != "extra_views"}
     base_sensor = from_mapping(SensorSettings, {**sensor_d, "extra_views": []}, "sensor")
     pre = from_mapping(PreprocessSettings, man.get("preprocess", {}), "preprocess")
@@ -105,10 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     table: dict[str, dict[str, Any]] = {}
     for name in a.variants:
-        var = VARIANTS[name]
+        var = variants[name]
         sensor = SensorSettings(**{**base_sensor.__dict__, "extra_views": tuple(var["views"])})
         octree = OctreeSettings(resolution=res, unknown=var["unknown"])
-        q = np.asarray(UR5_FOLDED) if var["folded"] else robot.q_home
+        q = robot.q_home if var["q"] is None else var["q"]
         maps: dict[str, Any] = {}  # the scene sensed last (the problems come scene by scene)
         n_sensed = 0  # scenes sensed so far: each its own noise stream
         for fam in FAMILIES:
@@ -155,7 +177,9 @@ def main(argv: list[str] | None = None) -> int:
                                  *(sys.argv[1:] if argv is None else argv)]),
             "seconds": time.time() - t0, "seeds": a.seeds, "time_limit_s": a.time_limit, "octree_resolution": res,
             "problems_per_family": a.problems, "ceiling_camera": CEILING_VIEW.__dict__,
-            "folded_q": list(UR5_FOLDED)}  # fmt: skip
+            **({"pipeline_q": variants["pipeline"]["q"].tolist(),
+                "pipeline_views": [v.__dict__ for v in variants["pipeline"]["views"]],
+                "pipeline_unknown": variants["pipeline"]["unknown"]} if "pipeline" in a.variants else {})}  # fmt: skip
     a.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(a.out / "unknown_world.json", json.dumps({"meta": meta, "variants": table}, indent=1) + "\n")
     lines = ["# RRT* in conservative sensed maps", "",

@@ -61,3 +61,37 @@ def test_bench_refuses_bad_counts(benchmark_module, tmp_path, capsys, args, says
     assert exc.value.code == 2
     assert says in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_tool_radius_is_the_labels_own_unless_given(benchmark_module, tmp_path, monkeypatch):
+    import brrt.labelling.dataset as dataset
+
+    bench = benchmark_module("bench_geodesic")
+    grid = -np.ones((32, 32, 32), np.float32)
+
+    class Labels:  # the ABB's labels: a 0.06 m tool on a 0.10 m grid
+        meta = {"grid": {"origin": [-1.6, -1.6, -0.9], "voxel_size": 0.1, "shape": [32, 32, 32]}, "tool_radius": 0.06}
+
+        def __len__(self):
+            return 1
+
+        def grid(self, i):
+            return grid
+
+        def starts_goals_m(self):
+            return np.array([[[0.5, 0.2, 0.6], [0.7, -0.2, 0.9]]])
+
+    monkeypatch.setattr(dataset, "load_label_dataset", lambda path: Labels())
+    (tmp_path / "data" / "labels" / "eval").mkdir(parents=True)
+    radii = []
+    for extra in ([], ["--tool-radius", "0.07"]):
+        out = tmp_path / "bench.json"
+        assert bench.main(["--data", str(tmp_path / "data"), "--problems", "1", "--repeats", "1", "--out", str(out),
+                           *extra]) == 0  # fmt: skip
+        rep = json.loads(out.read_text())
+        assert rep["source"] == "data/labels/eval"
+        radii.append(rep["tool_radius"])
+    assert radii == [0.06, 0.07]  # was 0.05 whatever the labels were made with
+    del Labels.meta["tool_radius"]
+    with pytest.raises(SystemExit):
+        bench.main(["--data", str(tmp_path / "data"), "--problems", "1", "--out", str(tmp_path / "x.json")])
