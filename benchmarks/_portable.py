@@ -71,6 +71,22 @@ def positive(text: str) -> float:
     return value
 
 
+def in_range(lo: float, hi: float = math.inf) -> Callable[[str], float]:
+    """An argparse ``type``: a finite number in ``[lo, hi]``, else argparse's one line naming the option."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"a number, got {text!r}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            where = f">= {lo:g}" if hi == math.inf else f"in [{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"must be a finite number {where}, got {text!r}")
+        return value
+
+    return parse
+
+
 def number_list(ap: argparse.ArgumentParser, text: str, option: str, kind: Callable[[str], float] = int) -> list:
     """A comma-separated option (``--scenes 0,162,486``) as numbers of ``kind``; a bad one is ``ap.error``, before
     any work."""

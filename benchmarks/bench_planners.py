@@ -23,7 +23,8 @@ Writes ``reports/bench_planners.json`` (per problem and planner: median time to 
 success rate, every run; per family and overall: the median-time ratios against both OMPL RRTstar variants and
 the b-RRT* / RRT* tree-size ratio with a bootstrap interval), ``reports/bench_planners.md`` (tables) and
 ``reports/bench_planners.log`` (OMPL's benchmark log format, one experiment whose planners are
-``<problem>/<planner>``, readable by ``ompl_benchmark_statistics.py``).
+``<problem>/<planner>``, readable by ``ompl_benchmark_statistics.py``); with ``--quick`` the three go to
+``data/benchmarks/bench_planners_quick/`` instead, and ``--out`` names another folder.
 
 OMPL's random generator is process-global and seeded once, so each seed's OMPL runs happen in a fresh
 subprocess (this script with ``--worker``); our planner runs in this process. The two alternate seed by seed
@@ -72,6 +73,7 @@ from typing import Any
 
 import numpy as np
 
+from brrt.atomic import atomic_write_text
 from brrt.geometry.scene import Box, Cylinder, Obstacle, Pose, Scene
 from brrt.planning import (
     BottleneckSampler,
@@ -393,7 +395,7 @@ def write_markdown(path: Path, results: dict[str, Any], groups: dict[str, Any], 
             pl = "-" if s["median_path_length"] is None else f"{s['median_path_length']:.3f}"
             lines.append(f"| {name} | {fam} | {len(c['bottlenecks'])} | {p} | {s['median_time_s']:.4f} | "
                          f"{s['median_tree_size']:.0f} | {s['success']:.0%} | {pl} |")
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -428,6 +430,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--warm-up must be 0 or a positive number of seconds, got {args.warm_up}")
     if args.out is None:
         args.out = ROOT / ("data/benchmarks/bench_planners_quick" if q else "reports")
+    if args.out.exists() and not args.out.is_dir():  # before the runs, not after them
+        ap.error(f"--out {args.out}: is a file; give the folder for bench_planners.{{json,md,log}}")
     if args.worker:
         worker(args.seed, time_limit, args.cases_file, args.warm_up)
         return 0
@@ -502,8 +506,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.out.mkdir(parents=True, exist_ok=True)
     case_info = {n: {k: (v if k != "scene" else v.name) for k, v in c.items()} for n, c in cases.items()}
-    (args.out / "bench_planners.json").write_text(
-        json.dumps({"meta": meta, "groups": groups, "cases": case_info, "results": results}, indent=1))
+    atomic_write_text(args.out / "bench_planners.json",
+                      json.dumps({"meta": meta, "groups": groups, "cases": case_info, "results": results}, indent=1))
     write_markdown(args.out / "bench_planners.md", results, groups, cases, meta)
     write_benchmark_log(
         args.out / "bench_planners.log",
@@ -520,4 +524,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    import _portable  # its one-line errors only: a timing benchmark keeps each library's own kernels
+
+    with _portable.one_line_errors():
+        raise SystemExit(main())

@@ -206,6 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     if not a.runs.is_file():
         raise BrrtInputError(f"{a.runs}: not found; run `dvc repro evaluate` first")
     manifest = json.loads((a.synth / "manifest.json").read_text())
+    if a.seen_radius is None and "octree_resolution" not in manifest:
+        raise BrrtInputError(f"{a.synth / 'manifest.json'}: no octree_resolution (an older synth_scenes): give "
+                             "--seen-radius, or run `dvc repro synth_scenes`")  # fmt: skip
     seen_radius = float(a.seen_radius if a.seen_radius is not None else manifest["octree_resolution"])
     rows = [json.loads(line) for line in a.runs.read_text().splitlines() if line.strip()]
     checked = [r for r in rows if r.get("valid") and r.get("solved") and r.get("dense_free") is not None]

@@ -206,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
     voxnet.eval()
+    stage_model = load_predictor(a.data / "finetune" / "model.pt").model  # before the fits, which take minutes
     k = ds.n_labels
     lat = Lattice(ds, voxnet, split.train, a.mirror)
     te_idx = torch.from_numpy(split.test)
@@ -223,7 +224,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"seed {seed}: test {fit['test_error_m']:.4f} m, ratio {fit['ratios']['all']:.3f}, "
               f"best epoch {fit['best_epoch']} of {fit['epochs_run']}, {fit['fit_time_s']:.0f} s",
               flush=True)  # fmt: skip
-    stage_model = load_predictor(a.data / "finetune" / "model.pt").model
     stage_pred = ds.denormalize(predict_normalized(stage_model, ds, split.test)).reshape(-1, k, 3)
     stage_err = matched_error(stage_pred, labels_te)
     # averages of ordered predictions (both heads predict the labels in their start-to-goal order)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import math
 import json
 import sys
 import time
@@ -156,9 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lambdas", default="0.01,0.1", help="classifier loss weights (comma-separated; K = 1 has none)")
     ap.add_argument("--seeds", type=_portable.at_least(1), default=2,
                     help="fits per row (seeds of the new layers and batch order)")
-    ap.add_argument("--spread", type=float, default=0.0,
+    ap.add_argument("--spread", type=_portable.in_range(0.0), default=0.0,
                     help="start hypothesis j this far to the side of the segment (normalized units; 0: 2 cm noise)")
-    ap.add_argument("--eps", type=float, default=EPS,
+    ap.add_argument("--eps", type=_portable.in_range(0.0, 1.0), default=EPS,
                     help=f"relaxed winner-takes-all weight of the losers (default {EPS})")
     a = ap.parse_args(argv)
     ks = _portable.number_list(ap, a.k, "--k")
@@ -167,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--k: positive integers, got {a.k!r}")
     if not lams:
         ap.error("--lambdas: at least one value")
+    if not all(math.isfinite(v) and v >= 0 for v in lams):
+        ap.error(f"--lambdas: finite weights >= 0, got {a.lambdas!r}")
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
     if not (s.frame == "problem" and s.output_offset == "segment"):

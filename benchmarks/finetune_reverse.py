@@ -7,7 +7,7 @@ expert's bottlenecks of the second are those of the first in the reverse order (
 RRT\\* grows its tree from the start). In the problem frame (origin the midpoint, x toward the goal, z up) the
 reversed problem is the same scene turned half a turn about z, so reversal is to the network what the mirror image
 (``mirror_augment``) is: a second view of every problem, for free. This study fits the stage's head (its
-``conf/finetune`` settings, no ablations, frozen convolutions) on the stage's split three ways per seed:
+``conf/finetune`` settings, no ablations, frozen convolutions) on the stage's split two ways per seed:
 
 * ``forward only``: the stage's training set without the reversed problems (with the mirror images where the
   settings say so; ``stage`` in the reports of 2026-12-21, when reversal was not yet a stage option);

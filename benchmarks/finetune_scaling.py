@@ -190,6 +190,17 @@ def main(argv: list[str] | None = None) -> int:
     voxnet, _, _ = load_checkpoint(a.data / "pretrain" / "voxnet.pt")
     split = scene_split(ds, s.test_fraction, s.val_fraction, s.seed)
     seg = _baselines(ds, split.train, split.test)["segment_even"]
+    R = int(le["runs_per_problem"])
+    if run_counts:  # the label rows' run caches, checked before the fits of the scene rows, not after them
+        if max(run_counts) > 2 * R:
+            raise BrrtInputError(f"--runs: at most {2 * R} runs are cached per problem, got {max(run_counts)}")
+        stage_runs = read_runs(a.data / "benchmarks" / "label_shortcut" / "train.jsonl")
+        extra_runs = read_runs(a.data / "benchmarks" / "label_predictors" / "rerun_seed1000.jsonl")
+        ids = [str(x) for x in ds.problem_ids]
+        missing = [i for i in ids if i not in stage_runs or i not in extra_runs]
+        if missing:
+            raise BrrtInputError(f"run caches lack {len(missing)} problems (e.g. {missing[0]}): run "
+                                 "label_shortcut.py and label_predictors.py first")  # fmt: skip
     floor_path = next((d / "label_predictors.json" for d in (a.out, ROOT / "reports")
                        if (d / "label_predictors.json").is_file()), a.out / "label_predictors.json")  # fmt: skip
     floor = float(json.loads(floor_path.read_text())["floor_pool"]) if floor_path.is_file() else None
@@ -225,14 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     runs_rows: list[dict] = []
     n_differ_16 = None
     if run_counts:
-        stage_runs = read_runs(a.data / "benchmarks" / "label_shortcut" / "train.jsonl")
-        extra_runs = read_runs(a.data / "benchmarks" / "label_predictors" / "rerun_seed1000.jsonl")
-        R, k = int(le["runs_per_problem"]), ds.n_labels
-        ids = [str(x) for x in ds.problem_ids]
-        missing = [i for i in ids if i not in stage_runs or i not in extra_runs]
-        if missing:
-            raise BrrtInputError(f"run caches lack {len(missing)} problems (e.g. {missing[0]}): run "
-                                 "label_shortcut.py and label_predictors.py first")  # fmt: skip
+        k = ds.n_labels
         pools = [pooled_runs(stage_runs[i], extra_runs[i], R) for i in ids]
 
         def targets(n: int) -> np.ndarray:
@@ -246,8 +250,6 @@ def main(argv: list[str] | None = None) -> int:
         targets_R = targets(R)
         n_differ_16 = int(np.sum(np.any(targets_R != ds.targets, axis=1)))
         for n in run_counts:
-            if n > 2 * R:
-                raise BrrtInputError(f"--runs: at most {2 * R} runs are cached per problem, got {n}")
             ds_n = dataclasses.replace(ds, targets=targets_R if n == R else targets(n))
             seg_n = _baselines(ds_n, split.train, split.test)["segment_even"]
             t0 = time.perf_counter()

@@ -64,6 +64,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import _portable  # noqa: E402
 
 from brrt.atomic import atomic_write_text  # noqa: E402
+from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.finetune import predict_normalized, tensor_dataset  # noqa: E402
 from finetune_geodesic import NEW_SCENES, field_lattices, scorer, with_channels, with_new_scenes  # noqa: E402
@@ -81,9 +82,22 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _stale(path: Path, what: str, cache: Path) -> BrrtInputError:
+    return BrrtInputError(f"{path} differs from {what}: {cache} is a cache of older data (the pipeline ran again "
+                          "since); delete it and run the study again")  # fmt: skip
+
+
+def _stage(script: str, args: list[str], env: dict[str, str]) -> None:
+    """A pipeline stage script run for the study's copy; its failure one line (its own output is above it)."""
+    res = subprocess.run([sys.executable, str(ROOT / "pipeline" / script), *args], env=env)
+    if res.returncode:
+        raise BrrtInputError(f"pipeline/{script} {' '.join(args)} failed with exit code {res.returncode} "
+                             "(its output above)")  # fmt: skip
+
+
 def views_data(data: Path, root: Path, workers: int) -> Path:
     """``root``: the stage's scenes synthesized again with ``sensor.grid_views=all`` and labelled, made once.
-    Raises if its scenes, problems or labels are not the stage's."""
+    Raises (BrrtInputError) if its scenes, problems or labels are not the stage's (a cache of older data)."""
     root.mkdir(parents=True, exist_ok=True)
     for name in LINKED:
         if not (root / name).exists():
@@ -92,23 +106,22 @@ def views_data(data: Path, root: Path, workers: int) -> Path:
     common = [f"paths.data={root}", f"paths.reports={root / 'reports'}", f"workers={workers}"]
     if not (root / "synth_scenes" / "manifest.json").is_file():
         print("synthesizing the scenes with sensor.grid_views=all ...", flush=True)
-        subprocess.run([sys.executable, str(ROOT / "pipeline" / "synth_scenes.py"), *common,
-                        "sensor.grid_views=all"], check=True, env=env)  # fmt: skip
+        _stage("synth_scenes.py", [*common, "sensor.grid_views=all"], env)
     mine, theirs = root / "synth_scenes", data / "synth_scenes"
     if _sha(mine / "problems.json") != _sha(theirs / "problems.json"):
-        raise RuntimeError(f"{mine / 'problems.json'} differs from the stage's: not the same problems")
+        raise _stale(mine / "problems.json", "the stage's (not the same problems)", root)
     scenes = sorted(p.name for p in (theirs / "scenes").iterdir())
     for s in scenes:
         for f in ("scene.json", "octree.bt"):
             if _sha(mine / "scenes" / s / f) != _sha(theirs / "scenes" / s / f):
-                raise RuntimeError(f"{mine / 'scenes' / s / f} differs from the stage's")
+                raise _stale(mine / "scenes" / s / f, "the stage's", root)
     if not (root / "labels" / "train" / "labels.npz").is_file():
-        subprocess.run([sys.executable, str(ROOT / "pipeline" / "label_expert.py"), *common], check=True, env=env)
+        _stage("label_expert.py", common, env)
     for split in ("train", "eval"):
         a, b = load_label_dataset(root / "labels" / split), load_label_dataset(data / "labels" / split)
         if not (np.array_equal(a.targets, b.targets) and np.array_equal(a.inputs, b.inputs)
                 and list(a.problem_ids) == list(b.problem_ids)):  # fmt: skip
-            raise RuntimeError(f"{root / 'labels' / split}: not the stage's problems and labels")
+            raise _stale(root / "labels" / split, "the stage's problems and labels", root)
     return root
 
 
@@ -116,8 +129,8 @@ def views_new_scenes(big: Any, ds_all: Any, data: Path, views: Path, workers: in
     """``big`` (the stage's training label dataset with ``finetune_problems.py``'s new scenes' problems appended,
     :func:`finetune_geodesic.with_new_scenes`) with every grid traced from all five cameras: the stage's scenes'
     from ``ds_all`` (:func:`views_data`'s), the new scenes' synthesized again with ``sensor.grid_views=all`` under
-    ``views/new_scenes`` (made once, ``finetune_problems.new_scenes`` with the one setting changed). Raises if those
-    scenes, problems or OctoMaps are not ``finetune_problems.py``'s."""
+    ``views/new_scenes`` (made once, ``finetune_problems.new_scenes`` with the one setting changed). Raises
+    (BrrtInputError) if those scenes, problems or OctoMaps are not ``finetune_problems.py``'s."""
     import dataclasses
 
     from brrt.geometry.voxel_grid import load_grid
@@ -129,15 +142,16 @@ def views_new_scenes(big: Any, ds_all: Any, data: Path, views: Path, workers: in
                             views / "new_scenes", workers)  # fmt: skip
     mine, theirs = root / "synth_scenes", data / "benchmarks" / "finetune_problems" / "root" / "synth_scenes"
     if _sha(mine / "problems.json") != _sha(theirs / "problems.json"):
-        raise RuntimeError(f"{mine / 'problems.json'} differs from finetune_problems.py's: not the same problems")
+        raise _stale(mine / "problems.json", "finetune_problems.py's (not the same problems)", views / "new_scenes")
     if list(ds_all.scene_ids) != list(big.scene_ids[: len(ds_all.scene_ids)]):
-        raise RuntimeError("the five-camera training scenes are not the stage's, in its order")
+        raise BrrtInputError("the five-camera training scenes are not the stage's, in its order: delete "
+                             f"{views} and run the study again")  # fmt: skip
     tag, grids = f"s{NEW_SCENES_SEED}:", [ds_all.grids]
     for sc in big.scene_ids[len(ds_all.scene_ids) :]:
         name = str(sc).removeprefix(tag)
         for f in ("scene.json", "octree.bt"):
             if _sha(mine / "scenes" / name / f) != _sha(theirs / "scenes" / name / f):
-                raise RuntimeError(f"{mine / 'scenes' / name / f} differs from finetune_problems.py's")
+                raise _stale(mine / "scenes" / name / f, "finetune_problems.py's", views / "new_scenes")
         grids.append(load_grid(mine / "scenes" / name)[0][None].astype(big.grids.dtype))
     return dataclasses.replace(big, grids=np.concatenate(grids))
 

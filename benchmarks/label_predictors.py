@@ -270,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--seed {a.seed} is label_expert's own seed: those are the stage's runs, not new ones")
     ds = load_label_dataset(a.data / "labels" / "train")
     ids = [str(x) for x in ds.problem_ids]
+    model = load_predictor(a.data / "finetune" / "model.pt").model  # before the rerun, which takes minutes
     problems = {p["id"]: p for p in json.loads((a.data / "synth_scenes" / "problems.json").read_text())["train"]}
     t0 = time.perf_counter()
     rec = _label_all([problems[i] for i in ids], params, a.data,
@@ -296,7 +297,6 @@ def main(argv: list[str] | None = None) -> int:
     exact, exact_missing = exact_paths(ds, grid_idx, {i: problems[i]["scene"] for i in ids}, a.data, params,
                                        a.exact_res, a.workers)  # fmt: skip
     t_exact = time.perf_counter() - t1
-    model = load_predictor(a.data / "finetune" / "model.pt").model
     net = dict(zip(test.tolist(), ds.denormalize(predict_normalized(model, ds, test)).reshape(len(test), k, 3)))
     rows = [
         {"name": "fine-tuned network", "pred": net},

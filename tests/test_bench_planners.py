@@ -100,3 +100,12 @@ def test_refuses_a_bad_warm_up(benchmark_module, value, tmp_path, capsys):
     assert exc.value.code == 2
     assert f"--warm-up must be 0 or a positive number of seconds, got {float(value)}" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_out_that_is_a_file_is_refused_before_any_run(benchmark_module, tmp_path, capsys):
+    f = tmp_path / "report.json"
+    f.write_text("kept")
+    with pytest.raises(SystemExit) as exc:
+        benchmark_module("bench_planners").main(["--quick", "--out", str(f)])
+    assert exc.value.code == 2 and f"--out {f}: is a file" in capsys.readouterr().err
+    assert f.read_text() == "kept"

@@ -118,7 +118,13 @@ def test_option_types_name_what_was_wrong(benchmark_module):
     portable = benchmark_module("_portable")
     one = portable.at_least(1)
     assert one("3") == 3 and portable.at_least(0)("0") == 0 and portable.positive("0.5") == 0.5
+    unit, nonneg = portable.in_range(0.0, 1.0), portable.in_range(0.0)
+    assert unit("0") == 0.0 and unit("1") == 1.0 and nonneg("0") == 0.0 and nonneg("1e3") == 1000.0
     for parse, text, says in ((one, "0", "must be >= 1, got 0"), (one, "two", "an integer >= 1, got 'two'"),
+                              (unit, "1.5", r"must be a finite number in \[0, 1\], got '1.5'"),
+                              (unit, "nan", r"in \[0, 1\], got 'nan'"), (unit, "x", "a number, got 'x'"),
+                              (nonneg, "-0.1", "must be a finite number >= 0, got '-0.1'"),
+                              (nonneg, "inf", "must be a finite number >= 0, got 'inf'"),
                               (portable.positive, "0", "must be a finite number > 0, got '0'"),
                               (portable.positive, "nan", "must be a finite number > 0, got 'nan'"),
                               (portable.positive, "x", "a number > 0, got 'x'")):  # fmt: skip
@@ -133,6 +139,7 @@ def test_option_types_name_what_was_wrong(benchmark_module):
      "--grids: a comma-separated list of primary, all, both, got 'primary,nope'"),
     ("unknown_world", ["--time-limit", "-1"], "argument --time-limit: must be a finite number > 0, got '-1'"),
     ("finetune_modes", ["--lambdas", ""], "--lambdas: at least one value"),
+    ("finetune_modes", ["--lambdas", "0.1,nan"], "--lambdas: finite weights >= 0, got '0.1,nan'"),
 ])  # fmt: skip
 def test_a_bad_option_is_named_in_one_line_with_exit_2(tmp_path, script, args, says):
     res = subprocess.run([sys.executable, str(BENCH / f"{script}.py"), *args, "--out", str(tmp_path / "out")],

@@ -26,7 +26,10 @@ def test_views_data_refuses_other_scenes_or_problems(benchmark_module, tmp_path,
     _synth(data, {"train": [{"id": "p0"}]})
     _synth(views, {"train": [{"id": "p1" if what == "problems" else "p0"}]},
            b"other" if what == "octree" else b"tree")  # fmt: skip
-    with pytest.raises(RuntimeError, match="problems.json" if what == "problems" else "octree.bt"):
+    from brrt.errors import BrrtInputError
+
+    with pytest.raises(BrrtInputError, match=("problems.json" if what == "problems" else "octree.bt")
+                       + f".* {views} is a cache of older data .* delete it"):  # one line, what to do
         mod.views_data(data, views, workers=1)
     assert all((views / name).is_symlink() for name in mod.LINKED)  # the stage's reach map, convolutions, cache
 
@@ -83,15 +86,17 @@ def test_views_new_scenes_swaps_in_the_five_camera_grids(benchmark_module, tmp_p
     big = DS(np.stack([np.zeros(spec.shape), np.full(spec.shape, 0.5)]).astype(np.float32),
              np.array(["stage0", tag + "s0"]))  # fmt: skip
     ds_all = DS(np.ones((1, *spec.shape), dtype=np.float32), np.array(["stage0"]))
+    from brrt.errors import BrrtInputError
+
     if octree != b"tree":
-        with pytest.raises(RuntimeError, match="octree.bt"):
+        with pytest.raises(BrrtInputError, match=f"octree.bt differs .* {views / 'new_scenes'} is a cache"):
             mod.views_new_scenes(big, ds_all, data, views, workers=1)
         return
     out = mod.views_new_scenes(big, ds_all, data, views, workers=1)
     assert calls == [(mod.NEW_SCENES, "all", views / "new_scenes")]
     assert out.grids.shape == big.grids.shape and out.grids.dtype == big.grids.dtype
     assert np.all(out.grids[0] == 1.0) and np.all(out.grids[1] == -0.5)  # stage's from ds_all, new re-synthesized
-    with pytest.raises(RuntimeError, match="not the stage's"):
+    with pytest.raises(BrrtInputError, match=f"not the stage's, in its order: delete {views}"):
         mod.views_new_scenes(big, DS(ds_all.grids, np.array(["other"])), data, views, workers=1)
 
 
