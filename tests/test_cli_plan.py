@@ -261,7 +261,7 @@ def test_plan_help_is_fast_and_lists_the_options():
     assert res.returncode == 0
     for opt in ("--start", "--goal", "--planner", "--bottlenecks", "--seed", "--time-limit", "--max-iterations",
                 "--step", "--tool-radius", "--world", "--sensed-margin", "--single-camera", "--robot", "--reach-map",
-                "--out"):  # fmt: skip
+                "--camera-yaw", "--out"):  # fmt: skip
         assert opt in res.stdout
     assert f"default {RRTStarSettings().max_iterations}, the planner's" in " ".join(res.stdout.split())
     imported = {line.split("|")[-1].strip() for line in res.stderr.splitlines() if "|" in line}
@@ -356,6 +356,9 @@ def test_plan_samples_a_reach_map_and_refuses_another_robots(files, tmp_path, ca
     (["--unknown", "occupied"], "--unknown occupied: only a sensed world has unseen space"),
     (["--planner", "b_rrt_star", "--bottlenecks", "0.45,0,0.4;nan,0,0.4"],
      "--bottlenecks: point 2 [nan, 0.0, 0.4] has a non-finite value"),
+    (["--sensed-margin", "0"], "--sensed-margin: the safety margin applies to a sensed world only"),  # 0 is given too
+    (["--camera-yaw", "30"], "--camera-yaw: only a scene file that is sensed has cameras"),
+    (["--camera-yaw", "1e300", "--world", "sensed"], "--camera-yaw: a heading in degrees from -360 to 360"),
 ])
 def test_options_that_would_do_nothing_or_crash_are_bad_input(files, tmp_path, capsys, extra, needle):
     out = tmp_path / "r.json"
@@ -459,3 +462,42 @@ def test_a_log_that_fails_leaves_no_log_and_no_result(files, tmp_path, capsys, m
     assert rc == 2 and f"{kept}: No space left on device" in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists() and not mcap.exists()  # the .mcap written before the failure goes too
     assert kept.read_text() == "an earlier log, not written by this run"  # but not a file this run did not write
+
+
+def test_an_output_that_names_an_input_is_refused_and_the_input_kept(files, tmp_path, capsys, monkeypatch):
+    _plan_must_not_run(monkeypatch)
+    scene = tmp_path / "scene.json"
+    scene.write_bytes(files["hole"].read_bytes())
+    ckpt = tmp_path / "model.pt"
+    ckpt.write_bytes(b"a checkpoint")
+    (tmp_path / "link.json").symlink_to(scene)  # the same file by another name
+    for extra, needle in (
+        (["--out", str(scene)], f"--out {scene}: the same file as the scene, an input"),
+        (["--out", str(tmp_path / "link.json")], "the same file as the scene"),
+        (["--planner", "b_rrt_star", "--model", str(ckpt), "--out", str(ckpt)], "the same file as --model"),
+    ):
+        rc, _, err = run(capsys, str(scene), "--start", START, "--goal", GOAL, *extra)
+        assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert scene.read_bytes() == files["hole"].read_bytes() and ckpt.read_bytes() == b"a checkpoint"
+
+
+def test_argparse_errors_are_one_line_and_integers_may_be_written_as_floats(files, tmp_path, capsys):
+    for extra, needle in ((["--seed", "1.5"], "argument --seed: expected an integer, got '1.5'"),
+                          (["--max-iterations", "1e5x"], "argument --max-iterations: expected an integer"),
+                          (["--star", "0.3,0.25,0.3"], "brrt plan: error:")):  # whole option names only
+        with pytest.raises(SystemExit) as exc:
+            main(["plan", str(files["hole"]), "--goal", GOAL, *(["--start", START] if "--star" not in extra else []),
+                  *extra, "--out", str(tmp_path / "r.json")])  # fmt: skip
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+        assert "(see brrt plan --help)" in err
+    from brrt.planning import rrt_star
+
+    given = []  # the settings the search is given
+    solve = rrt_star.solve
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rrt_star, "solve", lambda p, c, smp, st, rng: given.append(st) or solve(p, c, smp, st, rng))
+        rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--max-iterations", "3e3",
+                         "--out", str(tmp_path / "r.json"))  # fmt: skip
+    assert rc in (0, 3), err
+    assert [s.max_iterations for s in given] == [3000] and type(given[0].max_iterations) is int

@@ -121,3 +121,38 @@ def test_a_negative_seed_or_a_folder_for_out_is_exit_2(capsys, files, tmp_path):
                    "--out", str(tmp_path), *extra])  # fmt: skip
         err = capsys.readouterr().err
         assert rc == 2 and needle in err and "Traceback" not in err, err
+
+
+def test_predict_refuses_an_out_that_names_an_input_or_a_scene_it_cannot_sense_before_loading_torch(
+        capsys, files, tmp_path, monkeypatch):
+    import brrt.learning.predict as pr
+
+    monkeypatch.setattr(pr, "load_predictor", lambda *a, **k: pytest.fail("loaded the checkpoint before the checks"))
+    scene = tmp_path / "scene.json"
+    scene.write_bytes(files["scene"].read_bytes())
+    (tmp_path / "cloud.ply").write_text("ply\n")
+    (tmp_path / "folder.json").mkdir()
+    for scene_arg, out, needle in ((scene, scene, "--out " + str(scene) + ": the same file as the scene, an input"),
+                                   (scene, files["model"], "the same file as --model"),
+                                   (tmp_path / "cloud.ply", tmp_path / "b.json", "unknown file type '.ply'"),
+                                   (tmp_path / "folder.json", tmp_path / "b.json", "is a folder, not a scene file")):
+        rc = main(["predict", str(scene_arg), "--start", START, "--goal", GOAL, "--model", str(files["model"]),
+                   "--out", str(out)])  # fmt: skip
+        err = capsys.readouterr().err
+        assert rc == 2 and needle in err and err.count("\n") == 1, err
+    assert scene.read_bytes() == files["scene"].read_bytes() and not (tmp_path / "b.json").exists()
+
+
+def test_plan_with_model_takes_the_camera_yaw_predict_takes(capsys, files, tmp_path):
+    got = {}
+    for yaw in ("30", "auto"):
+        rc = main(["predict", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files["random"]),
+                   "--camera-yaw", yaw, "--out", str(tmp_path / f"b{yaw}.json")])  # fmt: skip
+        assert rc == 0, capsys.readouterr().err
+        got[yaw] = np.array(json.loads((tmp_path / f"b{yaw}.json").read_text())["bottlenecks"])
+    assert not np.allclose(got["30"], got["auto"], atol=1e-4)  # the grid, so the points, depend on the yaw
+    rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+               "--model", str(files["random"]), "--camera-yaw", "30", "--out", str(tmp_path / "plan.json")])
+    capsys.readouterr()
+    assert rc in (0, 3)
+    assert np.allclose(json.loads((tmp_path / "plan.json").read_text())["bottlenecks_given"], got["30"], atol=1e-5)

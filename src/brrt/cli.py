@@ -5,7 +5,8 @@
     brrt plan SCENE --start X,Y,Z --goal X,Y,Z [--planner rrt_star|b_rrt_star] [--bottlenecks "X,Y,Z;..."]
               [--project-radius R] [--seed N] [--time-limit S] [--max-iterations N] [--step D] [--tool-radius R]
               [--world geometry|sensed] [--sensed-margin M|auto] [--single-camera] [--unknown free|occupied]
-              [--robot NAME] [--reach-map PATH] [--mcap FILE] [--rrd FILE] [--model CKPT] --out result.json
+              [--camera-yaw DEG|auto] [--robot NAME] [--reach-map PATH] [--mcap FILE] [--rrd FILE] [--model CKPT]
+              --out result.json
     brrt predict SCENE --start X,Y,Z --goal X,Y,Z --model CKPT [--seed N] [--robot NAME] [--camera-yaw DEG|auto]
               --out bottlenecks.json
 
@@ -76,6 +77,44 @@ def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
         out.append(a)
         i += 1
     return out
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (exit 2), as the subcommands' own: the usage is one ``--help`` away.
+    Options are spelled whole (no ``--star`` for ``--start``): the negative-coordinate join knows whole names only."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _integer(text: str) -> int:
+    """An argparse ``type``: an integer, written as one (``20000``) or as a float of integral value (``2e4``)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not (math.isfinite(value) and value == int(value)):
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
+    return int(value)
+
+
+def parse_yaw(text: str) -> float | None:
+    """``--camera-yaw``: ``auto`` (None: face the scene's obstacles) or a heading in degrees within one turn either
+    way (a larger number is a typo more likely than a heading)."""
+    if text == "auto":
+        return None
+    yaw = parse_number(text, "--camera-yaw")
+    if not -360.0 <= yaw <= 360.0:
+        raise BrrtInputError(f"--camera-yaw: a heading in degrees from -360 to 360, or auto; got {text!r}")
+    return yaw
 
 
 def _check_seed(seed: int) -> None:
@@ -177,7 +216,7 @@ def cmd_sense(args: argparse.Namespace) -> int:
     _check_seed(args.seed)
     out = Path(args.out).absolute()  # absolute: "." has no name to put the temporary folder beside
     _check_sense_out(out)
-    yaw = None if args.camera_yaw == "auto" else parse_number(args.camera_yaw, "--camera-yaw")
+    yaw = parse_yaw(args.camera_yaw)
     scene = load_scene(args.scene)
     robot, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
     if yaw is None:
@@ -248,6 +287,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         radius = parse_number(args.tool_radius, "--tool-radius")
         if radius <= 0:
             raise BrrtInputError(f"--tool-radius: must be positive, got {radius:g}")
+    yaw = parse_yaw(args.camera_yaw)
     margin = None  # None: default_sensed_margin(resolution)
     if args.sensed_margin != "auto":
         margin = parse_number(args.sensed_margin, "--sensed-margin")
@@ -261,7 +301,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     kind = args.world or ("sensed" if cloud else "geometry")
     if cloud and kind == "geometry":
         raise BrrtInputError(f"--world geometry: {scene_path} is a point cloud, which is a sensed world")
-    if kind == "geometry" and margin:
+    if kind == "geometry" and margin is not None:  # 0 too: an explicit margin asks for a sensed world
         raise BrrtInputError("--sensed-margin: the safety margin applies to a sensed world only "
                              "(the geometry is exact)")
     if kind == "geometry" and args.single_camera:
@@ -273,6 +313,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.unknown is not None and cloud:
         raise BrrtInputError(f"--unknown {args.unknown}: a point cloud is planned against its own points; it has no "
                              "depth images to tell seen-empty space from unseen space")  # fmt: skip
+    if yaw is not None and (cloud or (kind == "geometry" and not use_model)):
+        raise BrrtInputError("--camera-yaw: only a scene file that is sensed has cameras to turn (--world sensed, or "
+                             "--model's grid)")  # fmt: skip
     if args.single_camera and cloud:
         raise BrrtInputError("--single-camera: a point cloud is planned as it is, not sensed with cameras")
     if use_model and cloud:
@@ -329,7 +372,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
             _, rs, sensor, pre, grid, octree = _robot_sections(args.robot)
             sensed, octree = _sense(args, scene, robot, rs, sensor, pre, grid, octree,
-                                    facing_yaw_deg(scene, grid_spec(grid)))  # fmt: skip
+                                    facing_yaw_deg(scene, grid_spec(grid)) if yaw is None else yaw)  # fmt: skip
             world = sensed_world(sensed.points, octree.resolution, scene=scene, source=str(scene_path),
                                  octree=sensed.octree,
                                  margin=(default_sensed_margin(octree.resolution) if margin is None
@@ -341,7 +384,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if sensed is not None:
             grid_values, spec = sensed.grid, sensed.spec
         else:
-            grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed)
+            grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
         bottlenecks = predictor.predict_on(grid_values, spec, start, goal)
 
     want_logs = args.mcap is not None or args.rrd is not None
@@ -398,7 +441,21 @@ def _duration(seconds: float) -> str:
     return f"{seconds * 1e3:.2f} ms" if seconds < 1 else f"{seconds:.2f} s"
 
 
+def _check_outputs_not_inputs(outputs: dict[str, Any], inputs: dict[str, Any]) -> None:
+    """No output file (flag -> path) is one of the inputs (name -> path; None: not given): writing it would destroy
+    the scene, checkpoint or reach map it was computed from."""
+    real_in = {name: Path(os.path.realpath(p)) for name, p in inputs.items() if p is not None}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        same = next((name for name, p in real_in.items() if p == Path(os.path.realpath(path))), None)
+        if same is not None:
+            raise BrrtInputError(f"{flag} {path}: the same file as {same}, an input; give another file to write")
+
+
 def _check_log_paths(args: argparse.Namespace) -> None:
+    _check_outputs_not_inputs({"--out": args.out, "--mcap": args.mcap, "--rrd": args.rrd},
+                              {"the scene": args.scene, "--model": args.model, "--reach-map": args.reach_map})
     names = {"--out": Path(os.path.realpath(args.out))}
     for flag, path, suffix in (("--mcap", args.mcap, ".mcap"), ("--rrd", args.rrd, ".rrd")):
         if path is None:
@@ -443,12 +500,20 @@ def cmd_predict(args: argparse.Namespace) -> int:
     goal = parse_point(args.goal, "--goal")
     _check_seed(args.seed)
     _check_out_file(Path(args.out))
-    yaw = None if args.camera_yaw == "auto" else parse_number(args.camera_yaw, "--camera-yaw")
+    yaw = parse_yaw(args.camera_yaw)
     scene_path, model_path = Path(args.scene), Path(args.model)
+    if scene_path.suffix.lower() not in (".json", ".yaml", ".yml"):  # before torch and the checkpoint load
+        raise BrrtInputError(f"{scene_path}: unknown file type {scene_path.suffix!r} (expected a scene .json/.yaml; "
+                             "the network senses the scene itself)")  # fmt: skip
+    if scene_path.is_dir():
+        raise BrrtInputError(f"{scene_path}: is a folder, not a scene file")
     if not scene_path.is_file():
         raise BrrtInputError(f"{scene_path}: file does not exist")
+    if model_path.is_dir():
+        raise BrrtInputError(f"{model_path}: is a folder, not a checkpoint file (--model)")
     if not model_path.is_file():
         raise BrrtInputError(f"{model_path}: checkpoint file not found (--model)")
+    _check_outputs_not_inputs({"--out": args.out}, {"the scene": scene_path, "--model": model_path})
 
     from brrt.geometry.scene_io import load_scene
     from brrt.learning.predict import check_inside, load_predictor, sense_grid
@@ -476,13 +541,13 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="brrt", description="Bottleneck-guided RRT* for manipulators in clutter.")
+    parser = _Parser(prog="brrt", description="Bottleneck-guided RRT* for manipulators in clutter.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("sense", help="simulate the RGB-D camera on a scene: cloud, 32³ grid, OctoMap")
     p.add_argument("scene", help="scene file: brrt .json or MoveIt planning-scene .yaml")
     p.add_argument("--out", required=True, help="output directory (cloud.ply, grid.npy, grid.json, octree.bt)")
-    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument("--seed", type=_integer, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
     p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
                    help="camera rig heading about the base z axis; auto (default) faces the scene's obstacles")
@@ -500,14 +565,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal", required=True, metavar="X,Y,Z", help="tool-sphere centre at the goal (base frame, m)")
     p.add_argument("--planner", default="rrt_star", metavar="rrt_star|b_rrt_star", help="default rrt_star")
     p.add_argument("--bottlenecks", default=None, metavar='"X,Y,Z;X,Y,Z;..."',
-                   help="bottleneck points for b_rrt_star (required there)")
+                   help="bottleneck points for b_rrt_star (required there unless --model predicts them)")
     p.add_argument("--project-radius", default="0", metavar="R",
                    help="b_rrt_star: move bottleneck points inside an obstacle to the nearest free point within R m "
                         "first (default 0: the points as given, the paper's algorithm)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0,
-                   help="planner seed, and sensor-noise seed for --world sensed (default 0)")
+    p.add_argument("--seed", type=_integer, default=0,
+                   help="planner seed, and sensor-noise seed for --world sensed and for --model's grid (default 0)")
     p.add_argument("--time-limit", default="10", metavar="S", help="search budget in seconds (default 10)")
-    p.add_argument("--max-iterations", type=int, default=None, metavar="N",  # None: RRTStarSettings' default
+    p.add_argument("--max-iterations", type=_integer, default=None, metavar="N",  # None: RRTStarSettings' default
                    help="sampling iterations budget (default 20000, the planner's); the search ends at whichever "
                         "budget binds first")  # fmt: skip
     p.add_argument("--step", default="0.05", metavar="D", help="RRT* extension step in m (default 0.05)")
@@ -523,6 +588,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unknown", default=None, choices=("free", "occupied"),
                    help="--world sensed on a scene file: space no camera saw to be empty is occupied (the default: "
                         "the planner keeps to space the cameras have seen) or free (the paper's map)")  # fmt: skip
+    p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
+                   help="--world sensed or --model on a scene file: the camera rig's heading about the base z axis, "
+                        "as brrt sense and brrt predict take it; auto (default) faces the scene's obstacles")
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
     p.add_argument("--reach-map", default=None, metavar="PATH", help="sample the reach map (.npz) instead of "
                                                                       "the workspace box")  # fmt: skip
@@ -541,7 +609,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", required=True, metavar="X,Y,Z", help="tool-sphere centre at the start (base frame, m)")
     p.add_argument("--goal", required=True, metavar="X,Y,Z", help="tool-sphere centre at the goal (base frame, m)")
     p.add_argument("--model", required=True, metavar="CKPT", help="fine-tuned checkpoint (data/finetune/model.pt)")
-    p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument("--seed", type=_integer, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--robot", default="ur5", help="ur5 | abb_irb1410 | a URDF path (default ur5)")
     p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
                    help="camera heading about the base z axis; auto (default) faces the scene's obstacles")
