@@ -79,6 +79,7 @@ def test_points_lie_among_the_cells_and_turn_with_the_scene():
         assert torch.allclose(net(grid, cond).detach(), out, atol=1e-5)
 
 
+@pytest.mark.slow  # a heatmap-head fit: 49 s on the slow machine of 2026-12-25, the suite's second heaviest
 def test_heatmap_fine_tune_keeps_the_convolutions_frozen_finds_the_hole_and_round_trips(ds, tmp_path):
     s = heatmap_settings()
     vox = tiny_voxnet()
@@ -213,6 +214,7 @@ def test_the_geodesic_lattice_is_the_fields_in_metres_warped_and_pooled_and_is_m
     assert FIELD_MEMO >= 4 * len(ds)  # a stage-sized fit's problems fit in the memo
 
 
+@pytest.mark.slow  # two heatmap-head fits: 41 s on the slow machine of 2026-12-25
 def test_geodesic_fine_tune_finds_the_hole_better_keeps_the_convolutions_frozen_and_round_trips(ds, tmp_path):
     s = heatmap_settings(geodesic=True, epochs=25)
     with pytest.raises(BrrtInputError, match=r"the fields need the robot's tool radius \(robot\.tool_radius\)$"):

@@ -70,6 +70,7 @@ def _check_dataset(cfg: dict) -> None:
     assert {p.name for p in figures.glob("*.png")} >= {f"{f}_grid.png" for f in cfg["scene"]["families"]}
 
 
+@pytest.mark.slow  # the stage twice: 76 s on the slow machine of 2026-12-25, the fast suite's heaviest
 def test_stage_is_deterministic_and_independent_of_workers(tiny_cfg, tmp_path):
     a = _small(tiny_cfg, tmp_path, "a", workers=1)
     b = _small(tiny_cfg, tmp_path, "b", workers=2)
