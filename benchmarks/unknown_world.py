@@ -17,7 +17,7 @@ the tool sphere in that map, then checks each solved raw path against the true g
 * ``walls_ceiling_unknown``: plus the ceiling camera above the robot base (``brrt.settings.CEILING_VIEW``);
 * ``pipeline``: the set-up ``synth_scenes`` sensed these scenes with: its cameras (the manifest's
   ``sensor.extra_views``) and sensing configuration (the manifest's ``q_home``: ``robot.home``, the UR5 folded
-  upright on the default profile), unknown space as ``params.yaml``'s ``octree.unknown`` (occupied by default).
+  upright on the default profile), unknown space as the manifest's ``octree.unknown`` (occupied on the default profile).
 
 Per variant and family it reports problems whose start or goal is not free in that map (``invalid``; the stage
 draws problems valid in its own map, so they count only for the other variants), solved runs, solved runs that
@@ -72,22 +72,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
-def pipeline_variant(man: dict[str, Any], params_path: Path) -> dict[str, Any]:
-    """The ``pipeline`` variant: synth_scenes' cameras and sensing configuration from its manifest, and the octree's
-    unknown space from params.yaml (the manifest does not record it)."""
+def pipeline_variant(man: dict[str, Any]) -> dict[str, Any]:
+    """The ``pipeline`` variant: synth_scenes' cameras, sensing configuration and the octree's unknown space, all
+    from its manifest."""
     try:
         views = tuple(from_mapping(CameraView, v, f"manifest sensor.extra_views[{i}]")
                       for i, v in enumerate(man["sensor"]["extra_views"]))  # fmt: skip
         q = np.asarray(man["q_home"], dtype=float)
-    except KeyError as exc:
+        unknown = man["octree"]["unknown"]
+    except (KeyError, TypeError) as exc:
         raise BrrtInputError(f"synth_scenes' manifest.json has no {exc}: written by an older synth_scenes "
                              "(run `dvc repro synth_scenes`)") from None  # fmt: skip
-    import yaml
-
-    try:
-        unknown = yaml.safe_load(params_path.read_text(encoding="utf-8"))["octree"]["unknown"]
-    except (OSError, KeyError, TypeError) as exc:
-        raise BrrtInputError(f"{params_path}: no octree.unknown for the pipeline variant ({exc})") from None
     return {"views": views, "unknown": unknown, "q": q}
 
 
@@ -112,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{flag}: {path} not found (run the pipeline's synth_scenes and reachability stages first)")
     man = json.loads((a.synth / "manifest.json").read_text())
     robot = load_robot(man["robot"]["name"])
-    variants = {**VARIANTS, "pipeline": pipeline_variant(man, ROOT / "params.yaml")} if "pipeline" in a.variants \
+    variants = {**VARIANTS, "pipeline": pipeline_variant(man)} if "pipeline" in a.variants \
         else VARIANTS  # fmt: skip
     sensor_d = {k: v for k, v in man["sensor"].items() if k != "extra_views"}
     base_sensor = from_mapping(SensorSettings, {**sensor_d, "extra_views": []}, "sensor")

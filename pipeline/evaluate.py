@@ -124,7 +124,10 @@ def evaluate(
     if abs(synth_r - float(tool_radius)) > 1e-12:
         raise BrrtInputError(f"config key 'robot.tool_radius' is {tool_radius} but {manifest_path} was made with "
                              f"{synth_r}; re-run synth_scenes")  # fmt: skip
-    resolution = float(manifest.get("octree_resolution", 0.02))
+    if "octree_resolution" not in manifest:
+        raise BrrtInputError(f"{manifest_path}: no octree_resolution (written by an older synth_scenes); "
+                             "re-run synth_scenes")  # fmt: skip
+    resolution = float(manifest["octree_resolution"])
     problems = load_eval_problems(synth_dir, s.families, s.n_problems_per_family)
     oracle = oracle_bottlenecks(problems, labels_dir, synth_dir) if "b_rrt_star_oracle" in s.planners else None
     learned = None

@@ -17,16 +17,17 @@ def uw(benchmark_module):
     return benchmark_module("unknown_world")
 
 
-def test_the_pipeline_variant_is_read_from_the_manifest_and_params(uw, tmp_path):
+def test_the_pipeline_variant_is_read_from_the_manifest(uw):
     views = (CameraView(azimuth_deg=45.0), CameraView(position=(0.0, 0.0, 3.0), look_at=(0.5, 0.0, 0.4), tilt_deg=80.0))
     q = [0.1, -1.2, 0.3, -1.0, 0.0, 0.2]  # not the UR5's folded pose: another robot's home, say
-    man = json.loads(json.dumps({"sensor": asdict(SensorSettings(extra_views=views)), "q_home": q}))
-    params = tmp_path / "params.yaml"
-    params.write_text("octree:\n  resolution: 0.03\n  unknown: free\n")
-    var = uw.pipeline_variant(man, params)
+    man = json.loads(json.dumps({"sensor": asdict(SensorSettings(extra_views=views)), "q_home": q,
+                                 "octree": {"resolution": 0.03, "unknown": "free"}}))  # fmt: skip
+    var = uw.pipeline_variant(man)
     assert var["views"] == views and var["unknown"] == "free"
     np.testing.assert_array_equal(var["q"], q)
+    man["octree"]["unknown"] = "occupied"
+    assert uw.pipeline_variant(man)["unknown"] == "occupied"
     with pytest.raises(BrrtInputError, match="no 'q_home'"):
-        uw.pipeline_variant({"sensor": man["sensor"]}, params)
-    with pytest.raises(BrrtInputError, match="no octree.unknown"):
-        uw.pipeline_variant(man, tmp_path / "missing.yaml")
+        uw.pipeline_variant({k: v for k, v in man.items() if k != "q_home"})
+    with pytest.raises(BrrtInputError, match="no 'octree'"):
+        uw.pipeline_variant({k: v for k, v in man.items() if k != "octree"})

@@ -387,6 +387,7 @@ def synthesize(
                 "tool_rotation": np.asarray(ctx["rotation"], dtype=float).round(12).tolist(),
                 "grid": grid_spec(settings.grid).to_dict(),
                 "octree_resolution": settings.octree.resolution,
+                "octree": asdict(settings.octree),
                 "sensor": asdict(settings.sensor),
                 "preprocess": asdict(settings.preprocess),
                 "seed": settings.seed,

@@ -223,6 +223,11 @@ def test_bad_settings_name_the_key(tmp_path):
         evaluate.run(_cfg(tmp_path), Path("/"))
     with pytest.raises(BrrtInputError, match="manifest.json: missing"):
         evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))
+    synth = tmp_path / "data" / "synth_scenes"  # a manifest of an older synth_scenes: no resolution, and no guess
+    synth.mkdir(parents=True)
+    atomic_write_json(synth / "manifest.json", {"robot": {"name": "ur5", "tool_radius": TOOL_R}})
+    with pytest.raises(BrrtInputError, match="manifest.json: no octree_resolution"):
+        evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))
 
 
 def test_no_families_is_refused_by_its_key():
