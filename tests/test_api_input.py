@@ -182,6 +182,62 @@ def test_a_query_is_checked_against_the_grid_once(predictor, monkeypatch):
         pr.predict_scene(Scene(()), start, goal, predictor)
 
 
+def test_outside_the_grid_is_its_own_error_class_and_predict_scene_names_and_times_the_query(predictor, monkeypatch):
+    import brrt.learning.predict as pr
+    from brrt.errors import OutsideGridError
+    from tests.learning.test_finetune import SPEC
+
+    grid = np.zeros(SPEC.shape, dtype=np.float32)
+    inside, outside = [0.3, 0.25, 0.3], [5.0, 5.0, 5.0]
+    with pytest.raises(OutsideGridError, match="goal"):
+        pr.check_inside(SPEC, inside, outside)
+    assert issubclass(OutsideGridError, BrrtInputError)  # so the CLI still prints it on one line, exit 2
+    with pytest.raises(BrrtInputError) as exc:  # not outside the grid: the plain class, which evaluate does not skip
+        predictor.predict_on(grid, GridSpec.centered((0.0, 0.0, 0.5), 0.06, SPEC.shape), inside, inside)
+    assert not isinstance(exc.value, OutsideGridError)
+    monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, SPEC))
+    with pytest.raises(OutsideGridError, match=r"^--goal \[5.0, 5.0, 5.0\] is outside"):
+        pr.predict_scene(Scene(()), inside, outside, predictor, names=("--start", "--goal"))
+    timings: dict = {}
+    out = pr.predict_scene(Scene(()), inside, [0.6, 0.25, 0.5], predictor, timings=timings)
+    np.testing.assert_array_equal(out, predictor.predict(grid, inside, [0.6, 0.25, 0.5]))
+    assert set(timings) == {"sense_s", "inference_s"} and all(v >= 0 for v in timings.values())
+    # a checkpoint that records no grid: nothing to check before sensing, the sensed grid's check after
+    bare = pr.Predictor(model=predictor.model, frame=predictor.frame, spec=None, n_labels=3)
+    s, e = bare.check_query(outside, inside)
+    with pytest.raises(OutsideGridError, match="start"):
+        bare.predict_sensed(grid, SPEC, s, e)
+
+
+def test_learned_bottlenecks_records_a_refused_query_and_stops_on_any_other_error(tmp_path):
+    from brrt.errors import OutsideGridError
+    from brrt.evaluation.benchmark import learned_bottlenecks
+    from brrt.geometry.voxel_grid import save_grid
+    from tests.learning.test_finetune import SPEC
+
+    save_grid(tmp_path / "scenes" / "s0", np.zeros(SPEC.shape, dtype=np.float32), SPEC)
+    probs = [{"id": f"p{i}", "scene": "s0", "start": [0.3, 0.25, 0.3], "goal": [0.6, 0.25, 0.5]} for i in range(3)]
+    asked = []
+
+    def predict(grid, spec, start, goal):  # the predictor's own check decides: learned_bottlenecks has none
+        asked.append(spec)
+        if len(asked) == 2:
+            raise OutsideGridError("goal [5.0, 5.0, 5.0] is outside the network's grid")
+        return np.full((3, 3), 0.4)
+
+    refused: dict = {}
+    out = learned_bottlenecks(probs, tmp_path, predict, refused)
+    assert len(asked) == 3 and all(sp == SPEC for sp in asked)
+    assert refused == {"p1": "goal [5.0, 5.0, 5.0] is outside the network's grid"}
+    assert out["p1"].shape == (0, 3) and out["p0"].shape == out["p2"].shape == (3, 3)
+
+    def corrupt(grid, spec, start, goal):
+        raise BrrtInputError("grid: non-finite values")
+
+    with pytest.raises(BrrtInputError, match="non-finite values"):
+        learned_bottlenecks(probs, tmp_path, corrupt, {})
+
+
 def test_the_python_entry_points_are_exported_where_the_readme_says(ur5):
     import brrt.learning
     import brrt.logs

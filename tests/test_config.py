@@ -124,6 +124,20 @@ def test_unknown_key_names_the_key():
         from_mapping(SceneSettings, {"n_trian": 5}, "scene")
 
 
+def test_numpy_numbers_are_taken_as_python_ones_and_bools_are_not_numbers():
+    import numpy as np
+
+    s = from_mapping(SceneSettings, {"n_train": np.int64(7)}, "scene")
+    assert s.n_train == 7 and type(s.n_train) is int  # JSON and settings keys take it as it is
+    g = from_mapping(GridSettings, {"center": [np.float32(0.5), np.int64(0), 0.5]}, "grid")
+    assert g.center == (0.5, 0.0, 0.5) and all(type(v) is float for v in g.center)
+    for bad in (np.float64(7.5), True, np.float64("nan")):
+        with pytest.raises(ConfigError, match=r"scene\.n_train"):
+            from_mapping(SceneSettings, {"n_train": bad}, "scene")
+    with pytest.raises(ConfigError, match=r"grid\.center\[1\]': non-finite"):
+        from_mapping(GridSettings, {"center": [0.5, np.float32("inf"), 0.5]}, "grid")
+
+
 def test_mistyped_value_names_the_key():
     with pytest.raises(ConfigError, match=r"scene\.n_train"):
         from_mapping(SceneSettings, {"n_train": "many"}, "scene")

@@ -342,11 +342,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
-        from brrt.learning.predict import check_inside, load_predictor
+        from brrt.learning.predict import load_predictor
 
         predictor = load_predictor(model_path)
-        if predictor.spec is not None:  # the network knows the scene inside its grid only; before sensing
-            check_inside(predictor.spec, start, goal, ("--start", "--goal"))
+        # the network knows the scene inside its grid only: the start and goal are checked before sensing
+        query = predictor.check_query(start, goal, ("--start", "--goal"))
     robot = load_robot(args.robot)
     if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
         raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
@@ -385,7 +385,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             grid_values, spec = sensed.grid, sensed.spec
         else:
             grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
-        bottlenecks = predictor.predict_on(grid_values, spec, start, goal)
+        bottlenecks = predictor.predict_sensed(grid_values, spec, *query, ("--start", "--goal"))
 
     want_logs = args.mcap is not None or args.rrd is not None
     result = plan_scene(
@@ -492,8 +492,6 @@ def _write_plan_logs(args: argparse.Namespace, result: dict, robot, world, sense
 def cmd_predict(args: argparse.Namespace) -> int:
     """Sense the scene (the robot in its sensing configuration), run the fine-tuned network, write the points in
     metres (base frame)."""
-    import time
-
     from brrt.atomic import atomic_write_json
 
     start = parse_point(args.start, "--start")
@@ -516,20 +514,14 @@ def cmd_predict(args: argparse.Namespace) -> int:
     _check_outputs_not_inputs({"--out": args.out}, {"the scene": scene_path, "--model": model_path})
 
     from brrt.geometry.scene_io import load_scene
-    from brrt.learning.predict import check_inside, load_predictor, sense_grid
+    from brrt.learning.predict import load_predictor, predict_scene
 
     names = ("--start", "--goal")  # the network knows the scene inside its grid only
     predictor = load_predictor(model_path)
-    if predictor.spec is not None:  # before sensing, which takes seconds
-        check_inside(predictor.spec, start, goal, names)
-    scene = load_scene(scene_path)
-    grid, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
-    predictor.check_spec(spec)
-    if predictor.spec is None:  # a checkpoint that does not record its grid: the sensed one's
-        check_inside(spec, start, goal, names)
-    t0 = time.perf_counter()
-    points = predictor.predict(grid, start, goal)
-    dt = time.perf_counter() - t0
+    timings: dict[str, float] = {}  # predict_scene checks the start and goal before it senses the scene
+    points = predict_scene(load_scene(scene_path), start, goal, predictor, robot=args.robot, seed=args.seed,
+                           camera_yaw=yaw, names=names, timings=timings)  # fmt: skip
+    dt = timings["inference_s"]
     out = Path(args.out)
     atomic_write_json(out, {
         "bottlenecks": [[round(float(v), 6) for v in p] for p in points],

@@ -26,7 +26,8 @@ def _type_name(tp: Any) -> str:
 
 
 def _coerce(value: Any, tp: Any, key: str) -> Any:
-    """Check ``value`` against the annotation ``tp`` (ints accepted for floats, lists for tuples)."""
+    """Check ``value`` against the annotation ``tp`` (ints accepted for floats, lists for tuples; numpy's integers
+    and reals as Python's)."""
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if tp is Any:
@@ -69,12 +70,12 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
         if not isinstance(value, bool):
             raise ConfigError(f"config key '{key}': expected true/false, got {value!r}")
         return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+    if tp is int:  # numpy's integers too (a settings dict built in Python), stored as plain ints
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ConfigError(f"config key '{key}': expected an integer, got {value!r}")
-        return value
+        return int(value)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ConfigError(f"config key '{key}': expected a number, got {value!r}")
         if not math.isfinite(float(value)):
             raise ConfigError(f"config key '{key}': non-finite value {value!r}")

@@ -30,3 +30,11 @@ class SettingsError(BrrtInputError):
 
     def __reduce__(self) -> tuple:  # so it crosses a process pool whole (the default would call it with one arg)
         return (type(self), (self.owner, self.field, self.reason))
+
+
+class OutsideGridError(BrrtInputError):
+    """A query's start or goal lies outside the grid the network sees (:func:`brrt.learning.check_inside`).
+
+    Its own class so that a caller running many queries (``evaluate``) can record the one query as refused and go
+    on, while any other bad input (a checkpoint for another grid, a corrupt grid) still stops it.
+    """

@@ -136,21 +136,18 @@ class SensorSettings:
                               f"{self.min_range} and {self.max_range}")  # fmt: skip
         from brrt.sensing.camera import FOV_RANGE_DEG, TILT_RANGE_DEG  # the camera's own limits
 
-        def real(name: str) -> Optional[float]:
-            return _real(getattr(self, name))
-
         for name in ("hfov_deg", "vfov_deg"):
-            v = real(name)
+            v = _real(getattr(self, name))
             if v is None or not FOV_RANGE_DEG[0] < v < FOV_RANGE_DEG[1]:
                 raise ConfigError(f"config key 'sensor.{name}' must be in (0, 180) degrees, "
                                   f"got {getattr(self, name)!r}")  # fmt: skip
             object.__setattr__(self, name, v)
         if self.tilt_deg is not None:
-            t = real("tilt_deg")
+            t = _real(self.tilt_deg)
             if t is None or not TILT_RANGE_DEG[0] < t < TILT_RANGE_DEG[1]:
                 raise ConfigError(f"config key 'sensor.tilt_deg' must be in (-90, 90) or null, got {self.tilt_deg!r}")
             object.__setattr__(self, "tilt_deg", t)
-        y = real("yaw_deg")
+        y = _real(self.yaw_deg)
         if y is None or not math.isfinite(y):
             raise ConfigError(f"config key 'sensor.yaw_deg' must be a finite angle in degrees, got {self.yaw_deg!r}")
         object.__setattr__(self, "yaw_deg", y)

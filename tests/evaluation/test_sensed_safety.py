@@ -99,5 +99,7 @@ def test_invalid_runs_are_counted_by_reason():
                                      "start_in_margin": {"runs": 2, "problems": 1}}  # fmt: skip
     assert invalid_reason("goal [1, 2] is within the safety margin: x") == "goal_in_margin"
     assert invalid_reason("start [1] is outside the reachable workspace of robot 'ur5': no IK") == "unreachable"
+    assert invalid_reason("goal [5.0, 5.0, 5.0] is outside the network's grid [0, 0, 0] - [1, 1, 1] m") \
+        == "outside_grid"
     s = summarize(rows, ["rrt_star"], ["f"], n_boot=20)
     assert s["invalid_reasons"]["start_in_margin"]["problems"] == 1 and s["sensed_margin"] == 0.015

@@ -270,12 +270,13 @@ def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, 
                         refused: Optional[dict[str, str]] = None) -> dict[str, np.ndarray]:  # fmt: skip
     """problem id -> the predictor's (k, 3) points from the scene's sensed grid (``grid.npy``), start and goal.
 
-    A problem whose start or goal lies outside the scene's grid (the network's: the predictor refuses any other)
-    gets no points, a ``(0, 3)`` array, so its b-RRT* runs are recorded as invalid (``outside_grid``) and the other
-    problems still run; its message goes into ``refused`` (problem id -> message) when given. Any other error of the
-    predictor (a checkpoint trained on another grid, a corrupt grid) stops the evaluation."""
+    A problem the predictor refuses because its start or goal lies outside the grid (an
+    :class:`~brrt.errors.OutsideGridError`: ``Predictor.predict_on`` checks it) gets no points, a ``(0, 3)`` array,
+    so its b-RRT* runs are recorded as invalid (``outside_grid``) and the other problems still run; its message goes
+    into ``refused`` (problem id -> message) when given. Any other error of the predictor (a checkpoint trained on
+    another grid, a corrupt grid) stops the evaluation."""
+    from brrt.errors import OutsideGridError
     from brrt.geometry.voxel_grid import load_grid
-    from brrt.learning.predict import check_inside
 
     grids: dict[str, tuple[np.ndarray, Any]] = {}
     out: dict[str, np.ndarray] = {}
@@ -283,15 +284,14 @@ def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, 
         if p["scene"] not in grids:
             grids[p["scene"]] = load_grid(Path(synth_dir) / "scenes" / p["scene"])
         g, spec = grids[p["scene"]]
-        start, goal = np.asarray(p["start"], float), np.asarray(p["goal"], float)
         try:
-            check_inside(spec, start, goal)
-        except BrrtInputError as exc:
+            b = np.asarray(predict(g, spec, np.asarray(p["start"], float), np.asarray(p["goal"], float)),
+                           dtype=np.float64)  # fmt: skip
+        except OutsideGridError as exc:
             if refused is not None:
                 refused[p["id"]] = str(exc)
             out[p["id"]] = np.empty((0, 3))
             continue
-        b = np.asarray(predict(g, spec, start, goal), dtype=np.float64)
         if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
             raise BrrtInputError(f"predictor: expected finite (k, 3) points for {p['id']}, got shape {b.shape}")
         out[p["id"]] = b
@@ -351,7 +351,7 @@ def resolved_margin(s: EvaluateSettings, octree_resolution: float) -> float:
 
 def invalid_reason(error: str) -> str:
     """A short class of an invalid run's error: start_in_margin, goal_in_margin, start_in_collision,
-    goal_in_collision, unreachable, outside_domain, no_bottlenecks or other."""
+    goal_in_collision, unreachable, outside_domain, outside_grid, no_bottlenecks or other."""
     e = error.lower()
     what = "start" if e.startswith("start") else "goal" if e.startswith("goal") else ""
     if "safety margin" in e and what:
@@ -362,6 +362,8 @@ def invalid_reason(error: str) -> str:
         return "unreachable"
     if "domain" in e:
         return "outside_domain"
+    if "network's grid" in e:  # check_inside's message, or the learned planner's row for a refused query
+        return "outside_grid"
     if "bottleneck" in e:
         return "no_bottlenecks"
     return "other"

@@ -10,13 +10,15 @@ was trained on (``grid``: a GridSpec dict). So::
     points = predict_scene(scene, start, goal, p)    # senses the scene first (robot at home)
 
 Bad input (missing or foreign checkpoint, a grid of another shape or spec, a non-finite start or goal) is a
-:class:`~brrt.errors.BrrtInputError` naming the file or value.
+:class:`~brrt.errors.BrrtInputError` naming the file or value; a start or goal outside the network's grid is its
+subclass :class:`~brrt.errors.OutsideGridError`.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
@@ -24,7 +26,7 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, OutsideGridError
 from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import load_checkpoint
@@ -115,19 +117,40 @@ class Predictor:
         check_inside(spec, s, e)  # the spec is the network's (check_spec): once is enough
         return self._predict_one(grid, s, e)
 
+    def check_query(self, start: Any, goal: Any, names: tuple[str, str] = ("start", "goal")
+                    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The checks a query can have before its scene is sensed (which takes seconds): the start and goal as
+        finite 3-vectors, inside the network's grid when the checkpoint records it. ``names`` name them in the
+        errors (the CLI's ``("--start", "--goal")``). Pass what it returns to :meth:`predict_sensed`."""
+        s, e = _finite_point(start, names[0]), _finite_point(goal, names[1])
+        if self.spec is not None:
+            check_inside(self.spec, s, e, names)
+        return s, e
+
+    def predict_sensed(self, grid: Any, spec: GridSpec, start: np.ndarray, goal: np.ndarray,
+                       names: tuple[str, str] = ("start", "goal")) -> np.ndarray:  # fmt: skip
+        """The rest of a query :meth:`check_query` passed, on the grid sensed for it: that grid must be the
+        network's (:meth:`check_spec`, so the start and goal were checked against it already); a checkpoint that
+        records no grid has them checked against the sensed one here."""
+        self.check_spec(spec)
+        if self.spec is None:
+            check_inside(spec, start, goal, names)
+        return self._predict_one(grid, start, goal)
+
     def _predict_one(self, grid: Any, s: np.ndarray, e: np.ndarray) -> np.ndarray:
         """One query whose start and goal (finite 3-vectors) were checked against the grid already."""
         return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
 
 
 def check_inside(spec: GridSpec, start: Any, goal: Any, names: tuple[str, str] = ("start", "goal")) -> None:
-    """BrrtInputError when ``start`` or ``goal`` (m, base frame) lies outside the grid of ``spec``: the network
-    sees the scene inside its grid only, and its predictions for a query outside are extrapolation."""
+    """:class:`~brrt.errors.OutsideGridError` (a BrrtInputError) when ``start`` or ``goal`` (m, base frame) lies
+    outside the grid of ``spec``: the network sees the scene inside its grid only, and its predictions for a query
+    outside are extrapolation."""
     for what, p in zip(names, (start, goal)):
         p = np.asarray(p, dtype=np.float64).reshape(3)
         if not spec.contains(p[None])[0]:
             box = " - ".join("[" + ", ".join(f"{v:.2f}" for v in c) + "]" for c in (spec.lo, spec.hi))
-            raise BrrtInputError(f"{what} {p.tolist()} is outside the network's grid {box} m")
+            raise OutsideGridError(f"{what} {p.tolist()} is outside the network's grid {box} m")
 
 
 def load_predictor(path: str | os.PathLike) -> Predictor:
@@ -192,15 +215,20 @@ def sense_grid(scene: Any, robot: Any = "ur5", seed: int = 0, camera_yaw: Option
 
 
 def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str | os.PathLike, *,
-                  robot: Any = "ur5", seed: int = 0, camera_yaw: Optional[float] = None) -> np.ndarray:  # fmt: skip
+                  robot: Any = "ur5", seed: int = 0, camera_yaw: Optional[float] = None,
+                  names: tuple[str, str] = ("start", "goal"), timings: Optional[dict[str, float]] = None
+                  ) -> np.ndarray:  # fmt: skip
     """Sense ``scene`` (see :func:`sense_grid`; ``robot`` a name, URDF path or RobotModel) and predict its ``(k, 3)``
-    bottleneck points (m, base frame) for the start and goal (m, base frame)."""
-    s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
+    bottleneck points (m, base frame) for the start and goal (m, base frame).
+
+    The start and goal are checked before sensing (:meth:`Predictor.check_query`; ``names`` name them in the
+    errors). ``timings``, when given, receives ``sense_s`` and ``inference_s`` (seconds)."""
     p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
-    if p.spec is not None:  # before sensing, which takes seconds
-        check_inside(p.spec, s, e)
+    s, e = p.check_query(start, goal, names)
+    t0 = time.perf_counter()
     grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
-    p.check_spec(spec)  # the sensed grid is the network's: the start and goal were checked against it above
-    if p.spec is None:  # a checkpoint without its grid: check against the one sensed
-        check_inside(spec, s, e)
-    return p._predict_one(grid, s, e)
+    t1 = time.perf_counter()
+    points = p.predict_sensed(grid, spec, s, e, names)
+    if timings is not None:
+        timings.update(sense_s=t1 - t0, inference_s=time.perf_counter() - t1)
+    return points
