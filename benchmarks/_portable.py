@@ -96,6 +96,22 @@ def number_list(ap: argparse.ArgumentParser, text: str, option: str, kind: Calla
         ap.error(f"{option}: comma-separated numbers, got {text!r}")
 
 
+def labels_tool_radius(ds, where: Path) -> float:
+    """The tool radius a label dataset was made with (its metadata's, which label_expert writes), so a study's
+    clearances and fields are those of its labels, not of whatever ``params.yaml`` says now; an older dataset
+    without it is a :class:`~brrt.errors.BrrtInputError` rather than a guess."""
+    from brrt.errors import BrrtInputError
+
+    r = (getattr(ds, "meta", None) or {}).get("tool_radius")
+    if r is None:
+        raise BrrtInputError(f"{where}: no tool_radius in the labels' metadata (an older label_expert); re-run it "
+                             "(dvc repro label_expert)")  # fmt: skip
+    r = float(r)
+    if not (math.isfinite(r) and r >= 0):
+        raise BrrtInputError(f"{where}: the labels' tool_radius is {r!r}, not a radius")
+    return r
+
+
 def save_figure(fig, path: Path, dpi: int = 120) -> None:
     """Write a matplotlib figure as PNG atomically (:mod:`brrt.atomic`): a killed run leaves the committed figure
     whole, not a truncated one; the folder is made if missing."""

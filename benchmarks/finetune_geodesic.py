@@ -237,7 +237,7 @@ def render(out: dict) -> list[str]:
     groups = list(out["test_groups"])
     eval_groups = list(out["eval_groups"])
     flags = f"--seeds {out['seeds']}" + (" --reverse" if out.get("reverse") else "") + (
-        f" --epochs {out['epochs']}" if out.get("epochs", 40) != 40 else "") + (
+        f" --epochs {out['epochs']}" if out.get("epochs", 40) != out.get("epochs_default", 40) else "") + (
         f" --tau {out['tau']}" if out.get("tau", TAU) != TAU else "") + (
         f" --scenes {out['scenes']}" if out.get("scenes") else "") + (
         f" --loss {out['loss']}" if out.get("loss", "mse") != "mse" else "") + (
@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         ds, new_rows = with_new_scenes(ds, a.data, a.scenes)
         train, n_new = np.concatenate([split.train, new_rows]), len(new_rows)
     ev = load_label_dataset(a.data / "labels" / "eval")
-    tool_radius = float(yaml.safe_load((ROOT / "params.yaml").read_text())["robot"]["tool_radius"])
+    tool_radius = _portable.labels_tool_radius(ds, a.data / "labels")
     t0 = time.perf_counter()
     fl = field_lattices(ds, ev, voxnet, train, tool_radius, a.tau)
     lat, lat_ev, f_tr, f_ev, stats = fl.lat, fl.lat_ev, fl.train, fl.eval, fl.stats
@@ -334,7 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     te, ev_idx = torch.from_numpy(split.test), torch.arange(n_ev)
     scores, fam_te, fam_ev, seg_m = scorer(ds, ev, split.test)
 
-    out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "patience": s.patience,
+    out: dict[str, Any] = {"seeds": a.seeds, "reverse": a.reverse, "epochs": epochs, "epochs_default": s.epochs,
+                           "patience": s.patience,
                            "n_train": len(train), "n_val": len(split.val),
                            "loss": a.loss, "threads": a.threads,
                            "scenes": a.scenes, "n_train_new": n_new * (2 if a.reverse else 1),

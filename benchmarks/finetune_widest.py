@@ -52,7 +52,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 from scipy import ndimage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -191,7 +190,9 @@ def render(out: dict) -> list[str]:
         f"# Widest-path fields for the heatmap head ({out['n_train']} train / {out['n_val']} val / {out['n_test']} "
         f"test problems; {out['n_eval']} evaluation problems)", "",
         f"Written by `benchmarks/finetune_widest.py --seeds {out['seeds']} --levels {out['levels']}"
-        + (" --bounded" if out.get("bounded") else "") + f"`: per head the "
+        + (" --bounded" if out.get("bounded") else "")
+        + (f" --epochs {out['epochs']}" if out["epochs"] != out.get("epochs_default", out["epochs"]) else "")
+        + f"`: per head the "
         f"mean of {out['seeds']} fit(s), the range in brackets, each early-stopped (patience {out['patience']}) within "
         f"{out['epochs']} epochs; \"averaged\": the ratio of the fits' mean prediction. Val loss: normalized MSE. "
         "Ratios: matched error over `segment_even`'s; test: the stage's test split, by family; eval: "
@@ -242,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     ds, voxnet, split = stage_inputs(a.data, s)
     train = split.train
     ev = load_label_dataset(a.data / "labels" / "eval")
-    tool_radius = float(yaml.safe_load((ROOT / "params.yaml").read_text())["robot"]["tool_radius"])
+    tool_radius = _portable.labels_tool_radius(ds, a.data / "labels")
     t0 = time.perf_counter()
     fl = field_lattices(ds, ev, voxnet, train, tool_radius)
     lat, lat_ev, g_tr, g_ev = fl.lat, fl.lat_ev, fl.train, fl.eval
@@ -258,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
 
     out: dict[str, Any] = {"seeds": a.seeds, "levels": a.levels, "bounded": a.bounded,
                            "step_m": 0.5 * float(ds.meta["grid"]["voxel_size"]),
-                           "epochs": epochs, "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
+                           "epochs": epochs, "epochs_default": s.epochs,
+                           "patience": s.patience, "n_train": len(train), "n_val": len(split.val),
                            "n_test": len(split.test), "n_eval": n_ev, "tau": TAU, "fields": list(WIDE_FIELDS),
                            "tool_radius": tool_radius, "widest_cost": {"train": cost_tr, "eval": cost_ev},
                            "test_groups": ["all", *sorted(set(fam_te.tolist()))],

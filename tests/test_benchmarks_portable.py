@@ -147,3 +147,16 @@ def test_a_bad_option_is_named_in_one_line_with_exit_2(tmp_path, script, args, s
     assert res.returncode == 2, res.stderr
     assert says in res.stderr and "Traceback" not in res.stderr, res.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_study_takes_the_tool_radius_its_labels_were_made_with(benchmark_module, tmp_path):
+    from types import SimpleNamespace
+
+    from brrt.errors import BrrtInputError
+
+    portable = benchmark_module("_portable")
+    assert portable.labels_tool_radius(SimpleNamespace(meta={"tool_radius": 0.06}), tmp_path) == 0.06
+    for meta, says in (({}, "no tool_radius in the labels' metadata"), ({"tool_radius": -1}, "not a radius"),
+                       ({"tool_radius": float("nan")}, "not a radius")):
+        with pytest.raises(BrrtInputError, match=says):
+            portable.labels_tool_radius(SimpleNamespace(meta=meta), tmp_path)

@@ -56,6 +56,10 @@ def test_report_lists_every_head_with_its_mean(geo):
     assert '`benchmarks/finetune_geodesic.py --seeds 2 --scenes 12 --heads "lattice"`' in text
     text = "\n".join(geo.render({**out, "threads": 1, "heads": dict.fromkeys(geo.HEADS, {"fits": [fit]})}))
     assert "`benchmarks/finetune_geodesic.py --seeds 2 --threads 1`" in text
+    # --epochs shows where it is not the conf's cap of the run (recorded), whatever that cap is
+    assert "--epochs" not in "\n".join(geo.render({**out, "epochs": 60, "epochs_default": 60}))
+    assert "`benchmarks/finetune_geodesic.py --seeds 2 --epochs 40 --heads \"lattice\"`" in "\n".join(
+        geo.render({**out, "epochs": 40, "epochs_default": 60}))
 
 
 @pytest.mark.parametrize("k", [0, 487])
