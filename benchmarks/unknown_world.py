@@ -80,9 +80,14 @@ def pipeline_variant(man: dict[str, Any]) -> dict[str, Any]:
                       for i, v in enumerate(man["sensor"]["extra_views"]))  # fmt: skip
         q = np.asarray(man["q_home"], dtype=float)
         unknown = man["octree"]["unknown"]
-    except (KeyError, TypeError) as exc:
+    except KeyError as exc:
         raise BrrtInputError(f"synth_scenes' manifest.json has no {exc}: written by an older synth_scenes "
                              "(run `dvc repro synth_scenes`)") from None  # fmt: skip
+    except (TypeError, ValueError) as exc:
+        raise BrrtInputError(f"synth_scenes' manifest.json: a malformed sensor, q_home or octree entry ({exc})") \
+            from None  # fmt: skip
+    if unknown not in ("free", "occupied"):
+        raise BrrtInputError(f"synth_scenes' manifest.json: octree.unknown is {unknown!r}, not free or occupied")
     return {"views": views, "unknown": unknown, "q": q}
 
 

@@ -120,7 +120,11 @@ def evaluate(
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise BrrtInputError(f"{manifest_path}: missing; run the synth_scenes stage first") from exc
-    synth_r = float(manifest.get("robot", {}).get("tool_radius", tool_radius))
+    synth_r = (manifest.get("robot") or {}).get("tool_radius") if isinstance(manifest, dict) else None
+    if synth_r is None:
+        raise BrrtInputError(f"{manifest_path}: no robot.tool_radius (written by an older synth_scenes); "
+                             "re-run synth_scenes")  # fmt: skip
+    synth_r = float(synth_r)
     if abs(synth_r - float(tool_radius)) > 1e-12:
         raise BrrtInputError(f"config key 'robot.tool_radius' is {tool_radius} but {manifest_path} was made with "
                              f"{synth_r}; re-run synth_scenes")  # fmt: skip

@@ -212,8 +212,11 @@ def label_expert(
     manifest = _read_json(synth_dir / "manifest.json", "the dataset manifest")
     if not isinstance(problems, dict) or any(not isinstance(problems.get(k), list) for k in SPLITS):
         raise BrrtInputError(f"{synth_dir / 'problems.json'}: expected {{'train': [...], 'eval': [...]}}")
-    synth_r = float(manifest.get("robot", {}).get("tool_radius", tool_radius))
-    if abs(synth_r - float(tool_radius)) > 1e-12:
+    synth_r = (manifest.get("robot") or {}).get("tool_radius") if isinstance(manifest, dict) else None
+    if synth_r is None:
+        raise BrrtInputError(f"{synth_dir / 'manifest.json'}: no robot.tool_radius (written by an older "
+                             "synth_scenes); re-run synth_scenes")  # fmt: skip
+    if abs(float(synth_r) - float(tool_radius)) > 1e-12:
         raise BrrtInputError(
             f"config key 'robot.tool_radius' is {tool_radius} but {synth_dir / 'manifest.json'} was made with "
             f"{synth_r}; re-run synth_scenes"

@@ -156,3 +156,20 @@ def test_plan_with_model_takes_the_camera_yaw_predict_takes(capsys, files, tmp_p
     capsys.readouterr()
     assert rc in (0, 3)
     assert np.allclose(json.loads((tmp_path / "plan.json").read_text())["bottlenecks_given"], got["30"], atol=1e-5)
+
+
+def test_plan_with_model_refuses_a_query_outside_the_networks_grid_by_its_option_before_sensing(
+        capsys, files, tmp_path, monkeypatch):
+    import brrt.learning.predict as pr
+
+    monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: pytest.fail("sensed the scene before checking the query"))
+    out = tmp_path / "plan.json"
+    for option, value, says in (("--start", "5,5,5", "--start [5.0, 5.0, 5.0] is outside the network's grid"),
+                                ("--goal", "-0.6,0.25,3.5", "--goal [-0.6, 0.25, 3.5] is outside the network's grid")):
+        argv = ["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
+                "--model", str(files["model"]), "--out", str(out)]  # fmt: skip
+        argv[argv.index(option) + 1] = value
+        rc = main(argv)
+        err = capsys.readouterr().err
+        assert rc == 2 and says in err and err.count("\n") == 1, err
+    assert not out.exists()

@@ -31,3 +31,7 @@ def test_the_pipeline_variant_is_read_from_the_manifest(uw):
         uw.pipeline_variant({k: v for k, v in man.items() if k != "q_home"})
     with pytest.raises(BrrtInputError, match="no 'octree'"):
         uw.pipeline_variant({k: v for k, v in man.items() if k != "octree"})
+    with pytest.raises(BrrtInputError, match="malformed sensor, q_home or octree entry"):
+        uw.pipeline_variant({**man, "octree": "occupied"})
+    with pytest.raises(BrrtInputError, match="octree.unknown is 'maybe', not free or occupied"):
+        uw.pipeline_variant({**man, "octree": {"unknown": "maybe"}})

@@ -228,6 +228,9 @@ def test_bad_settings_name_the_key(tmp_path):
     atomic_write_json(synth / "manifest.json", {"robot": {"name": "ur5", "tool_radius": TOOL_R}})
     with pytest.raises(BrrtInputError, match="manifest.json: no octree_resolution"):
         evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))
+    atomic_write_json(synth / "manifest.json", {"robot": {"name": "ur5"}, "octree_resolution": 0.02})
+    with pytest.raises(BrrtInputError, match="manifest.json: no robot.tool_radius"):
+        evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_oracle"]), Path("/"))
 
 
 def test_no_families_is_refused_by_its_key():

@@ -208,6 +208,10 @@ def test_missing_reach_map_and_mismatched_tool_radius_are_clear_errors(synth):
     cfg["robot"]["tool_radius"] = 0.04
     with pytest.raises(BrrtInputError, match="robot.tool_radius"):
         label_expert.run(cfg, synth)
+    man = synth / "data" / "synth_scenes" / "manifest.json"  # an older synth_scenes' manifest: refused, not assumed
+    atomic_write_json(man, {"robot": {"name": "ur5"}, "grid": SPEC.to_dict()})
+    with pytest.raises(BrrtInputError, match="manifest.json: no robot.tool_radius"):
+        label_expert.run(_cfg(synth), synth)
     shutil.rmtree(synth / "data" / "synth_scenes")
     with pytest.raises(BrrtInputError, match="run the synth_scenes stage"):
         label_expert.run(_cfg(synth), synth)

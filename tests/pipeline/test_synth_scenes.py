@@ -59,6 +59,10 @@ def _check_dataset(cfg: dict) -> None:
         assert len(points) > 100 and colors is not None
         assert spec.contains(points).all()
         assert parse_octree(sdir / "octree.bt").size > 0
+    # the manifest records the octree settings the scenes' octrees were made with (unknown_world's pipeline variant)
+    manifest = json.loads((data / "manifest.json").read_text())
+    assert manifest["octree"] == {"resolution": cfg["octree"]["resolution"], "unknown": cfg["octree"]["unknown"]}
+    assert manifest["octree_resolution"] == cfg["octree"]["resolution"]
     report = json.loads((Path(cfg["paths"]["reports"]) / "scenes.json").read_text())
     for method in ("colour", "kinematic"):
         assert report["self_filter"][method]["recall"] > 0.95

@@ -127,15 +127,15 @@ class Predictor:
             check_inside(self.spec, s, e, names)
         return s, e
 
-    def predict_sensed(self, grid: Any, spec: GridSpec, start: np.ndarray, goal: np.ndarray,
+    def predict_sensed(self, grid: Any, spec: GridSpec, start: Any, goal: Any,
                        names: tuple[str, str] = ("start", "goal")) -> np.ndarray:  # fmt: skip
         """The rest of a query :meth:`check_query` passed, on the grid sensed for it: that grid must be the
-        network's (:meth:`check_spec`, so the start and goal were checked against it already); a checkpoint that
-        records no grid has them checked against the sensed one here."""
+        network's (:meth:`check_spec`), and the start and goal inside it (checked again, which costs microseconds,
+        so a caller that skipped :meth:`check_query` is refused too; ``names`` as there)."""
         self.check_spec(spec)
-        if self.spec is None:
-            check_inside(spec, start, goal, names)
-        return self._predict_one(grid, start, goal)
+        s, e = _finite_point(start, names[0]), _finite_point(goal, names[1])
+        check_inside(spec, s, e, names)
+        return self._predict_one(grid, s, e)
 
     def _predict_one(self, grid: Any, s: np.ndarray, e: np.ndarray) -> np.ndarray:
         """One query whose start and goal (finite 3-vectors) were checked against the grid already."""
@@ -223,6 +223,8 @@ def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str 
 
     The start and goal are checked before sensing (:meth:`Predictor.check_query`; ``names`` name them in the
     errors). ``timings``, when given, receives ``sense_s`` and ``inference_s`` (seconds)."""
+    for point, name in ((start, names[0]), (goal, names[1])):  # before loading a checkpoint (torch: seconds)
+        _finite_point(point, name)
     p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
     s, e = p.check_query(start, goal, names)
     t0 = time.perf_counter()
