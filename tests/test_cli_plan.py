@@ -216,9 +216,11 @@ def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys, mon
         (["--planner", "b_rrt_star", "--bottlenecks", "0.4,0.1;0.5,0.1,0.4"], "--bottlenecks"),
         (["--bottlenecks", "a,b,c"], "--bottlenecks"),
         (["--start", "0.45,0.3,0.3"], "start"),  # the tool sphere overlaps the wall
-        (["--goal", "0.6,0.25,-0.1"], "outside the domain"),  # below the mounting plane: outside the sampling domain
+        # below the mounting plane: outside the sampling domain, named by its option, with the box
+        (["--goal", "0.6,0.25,-0.1"], "--goal [0.6, 0.25, -0.1] is outside the workspace box of robot 'ur5', ["),
         (["--goal", "0.0,0.0,0.3"], "reachable workspace"),  # inside the robot's own base column
-        (["--goal", "1.5,0.0,0.4"], "goal"),  # beyond reach
+        (["--goal", "1.5,0.0,0.4"], "--goal [1.5, 0.0, 0.4] is outside the workspace box"),  # beyond reach
+        (["--start", "5,5,5"], "--start [5.0, 5.0, 5.0] is outside the workspace box"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_no_file(files, tmp_path, capsys, extra, needle):

@@ -351,6 +351,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
         raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
                              f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
+    if domain is None:  # plan_scene refuses an endpoint outside the default box too; here before any sensing
+        import numpy as np
+
+        from brrt.planning.pipeline import workspace_domain
+
+        box = workspace_domain(robot)
+        for name, point in (("--start", start), ("--goal", goal)):
+            if not box.contains(point)[0]:
+                raise BrrtInputError(
+                    f"{name} {np.round(point, 4).tolist()} is outside the workspace box of robot {robot.name!r}, "
+                    f"{np.round(box.lo, 3).tolist()} to {np.round(box.hi, 3).tolist()} m (the bounding box of its "
+                    "reach sphere above the floor, the default sampling domain)")  # fmt: skip
     if radius is None:
         radius = default_tool_radius(robot)
     sensed = None
