@@ -161,15 +161,32 @@ def test_plan_with_model_takes_the_camera_yaw_predict_takes(capsys, files, tmp_p
 def test_plan_with_model_refuses_a_query_outside_the_networks_grid_by_its_option_before_sensing(
         capsys, files, tmp_path, monkeypatch):
     import brrt.learning.predict as pr
+    from brrt.geometry.voxel_grid import GridSpec
 
+    # a network of a smaller grid than the robot's box (the fixture's covers the whole box): x in [0.13, 0.77] m
+    small = GridSpec.centered((0.45, 0.1, 0.4), 0.02, (32, 32, 32))
+    cfg = BottleneckNetConfig(backbone=VoxNetConfig(n_classes=3, conv1_filters=4, conv2_filters=4), fc_hidden=16)
+    save_checkpoint(tmp_path / "small.pt", BottleneckNet(cfg), cfg,
+                    predictor_extra(LabelFrame.from_grid_spec(small), small))  # fmt: skip
     monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: pytest.fail("sensed the scene before checking the query"))
     out = tmp_path / "plan.json"
-    for option, value, says in (("--start", "5,5,5", "--start [5.0, 5.0, 5.0] is outside the network's grid"),
-                                ("--goal", "-0.6,0.25,3.5", "--goal [-0.6, 0.25, 3.5] is outside the network's grid")):
+    for option, value, says in (("--start", "0.05,0.25,0.3", "--start [0.05, 0.25, 0.3] is outside the network's grid"),
+                                ("--goal", "0.6,0.25,0.9", "--goal [0.6, 0.25, 0.9] is outside the network's grid")):
         argv = ["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
-                "--model", str(files["model"]), "--out", str(out)]  # fmt: skip
+                "--model", str(tmp_path / "small.pt"), "--out", str(out)]  # fmt: skip
         argv[argv.index(option) + 1] = value
         rc = main(argv)
         err = capsys.readouterr().err
         assert rc == 2 and says in err and err.count("\n") == 1, err
     assert not out.exists()
+
+
+def test_plan_with_model_refuses_a_point_outside_the_workspace_box_before_loading_torch(
+        capsys, files, tmp_path, monkeypatch):
+    import brrt.learning.predict as pr
+
+    monkeypatch.setattr(pr, "load_predictor", lambda *a, **k: pytest.fail("loaded the checkpoint before the box check"))
+    rc = main(["plan", str(files["scene"]), "--start", START, "--goal", "0.6,0.25,-0.1", "--planner", "b_rrt_star",
+               "--model", str(files["model"]), "--out", str(tmp_path / "plan.json")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "--goal [0.6, 0.25, -0.1] is outside the workspace box" in err and err.count("\n") == 1, err

@@ -235,6 +235,27 @@ def cmd_sense(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _check_in_box(robot: Any, start: Any, goal: Any) -> None:
+    """The start and goal inside ``robot``'s workspace box (``plan_scene``'s default domain), named by their options;
+    the failing coordinate and bound are given unrounded, so the message cannot look like a point inside."""
+    import numpy as np
+
+    from brrt.planning.pipeline import workspace_domain
+
+    box = workspace_domain(robot)
+    for name, point in (("--start", start), ("--goal", goal)):
+        p = np.asarray(point, dtype=np.float64)
+        if box.contains(p)[0]:
+            continue
+        axis = next(i for i in range(3) if not box.lo[i] <= p[i] <= box.hi[i])
+        side, bound = ("below", box.lo[axis]) if p[axis] < box.lo[axis] else ("above", box.hi[axis])
+        raise BrrtInputError(
+            f"{name} {p.tolist()} is outside the workspace box of robot {robot.name!r}: {'xyz'[axis]} = "
+            f"{float(p[axis])!r} is {side} {float(bound)!r} (the box {np.round(box.lo, 3).tolist()} to "
+            f"{np.round(box.hi, 3).tolist()} m bounds the robot's reach sphere above its mounting plane, z >= 0; "
+            "it is the default sampling domain)")  # fmt: skip
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan one query; the geometry-world path imports neither open3d nor torch (the sensing chain only when
     ``--world sensed`` is asked for on a scene file, a point cloud only through its reader)."""
@@ -340,6 +361,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from brrt.robots.catalog import load_robot
     from brrt.settings import default_tool_radius, model_defaults
 
+    robot = load_robot(args.robot)
+    if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
+        raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
+                             f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
+    if domain is None:  # plan_scene refuses an endpoint outside the default box too; here before torch and sensing
+        _check_in_box(robot, start, goal)
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
         from brrt.learning.predict import load_predictor
@@ -347,22 +374,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
         predictor = load_predictor(model_path)
         # the network knows the scene inside its grid only: the start and goal are checked before sensing
         query = predictor.check_query(start, goal, ("--start", "--goal"))
-    robot = load_robot(args.robot)
-    if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
-        raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
-                             f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
-    if domain is None:  # plan_scene refuses an endpoint outside the default box too; here before any sensing
-        import numpy as np
-
-        from brrt.planning.pipeline import workspace_domain
-
-        box = workspace_domain(robot)
-        for name, point in (("--start", start), ("--goal", goal)):
-            if not box.contains(point)[0]:
-                raise BrrtInputError(
-                    f"{name} {np.round(point, 4).tolist()} is outside the workspace box of robot {robot.name!r}, "
-                    f"{np.round(box.lo, 3).tolist()} to {np.round(box.hi, 3).tolist()} m (the bounding box of its "
-                    "reach sphere above the floor, the default sampling domain)")  # fmt: skip
     if radius is None:
         radius = default_tool_radius(robot)
     sensed = None
