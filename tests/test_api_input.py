@@ -175,7 +175,7 @@ def test_a_query_is_checked_against_the_grid_once(predictor, monkeypatch):
     calls.clear()
     monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, SPEC))  # no camera: the checks are the subject
     np.testing.assert_array_equal(pr.predict_scene(Scene(()), start, goal, predictor), out)
-    # before sensing (the early refusal), then predict_sensed's own guard on the sensed grid (was three)
+    # before sensing (the early refusal), then predict_on's own guard on the sensed grid (was three)
     assert len(calls) == 2
     other = GridSpec.centered((0.0, 0.0, 0.5), 0.06, SPEC.shape)
     monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, other))
@@ -208,13 +208,13 @@ def test_outside_the_grid_is_its_own_error_class_and_predict_scene_names_and_tim
     bare = pr.Predictor(model=predictor.model, frame=predictor.frame, spec=None, n_labels=3)
     s, e = bare.check_query(outside, inside)
     with pytest.raises(OutsideGridError, match="start"):
-        bare.predict_sensed(grid, SPEC, s, e)
-    # predict_sensed on its own (no check_query first) takes lists and still refuses what is outside or not finite
-    np.testing.assert_array_equal(predictor.predict_sensed(grid, SPEC, inside, [0.6, 0.25, 0.5]), out)
+        bare.predict_on(grid, SPEC, s, e)
+    # predict_on on its own (no check_query first) takes lists and still refuses what is outside or not finite
+    np.testing.assert_array_equal(predictor.predict_on(grid, SPEC, inside, [0.6, 0.25, 0.5]), out)
     with pytest.raises(OutsideGridError, match="^--start"):
-        predictor.predict_sensed(grid, SPEC, outside, inside, names=("--start", "--goal"))
+        predictor.predict_on(grid, SPEC, outside, inside, names=("--start", "--goal"))
     with pytest.raises(BrrtInputError, match="goal: non-finite"):
-        predictor.predict_sensed(grid, SPEC, inside, [0.3, float("nan"), 0.3])
+        predictor.predict_on(grid, SPEC, inside, [0.3, float("nan"), 0.3])
     # predict_scene checks the points before it loads a checkpoint: a bad --start is named, not the missing file
     with pytest.raises(BrrtInputError, match="^--start: expected 3 numbers"):
         pr.predict_scene(Scene(()), [1.0, 2.0], inside, tmp_path / "missing.pt", names=("--start", "--goal"))

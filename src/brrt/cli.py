@@ -408,7 +408,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             grid_values, spec = sensed.grid, sensed.spec
         else:
             grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
-        bottlenecks = predictor.predict_sensed(grid_values, spec, *query, ("--start", "--goal"))
+        bottlenecks = predictor.predict_on(grid_values, spec, *query, ("--start", "--goal"))
 
     want_logs = args.mcap is not None or args.rrd is not None
     result = plan_scene(

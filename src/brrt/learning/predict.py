@@ -102,39 +102,28 @@ class Predictor:
 
     def predict(self, grid: Any, start: Any, goal: Any) -> np.ndarray:
         """One query: a ``(X, Y, Z)`` grid, start and goal (m, base frame) -> ``(k, 3)`` bottleneck points (m).
-        A start or goal outside the grid the network was trained on is refused (:func:`check_inside`)."""
-        s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
-        if self.spec is not None:
-            check_inside(self.spec, s, e)
-        return self._predict_one(grid, s, e)
-
-    def predict_on(self, grid: Any, spec: GridSpec, start: Any, goal: Any) -> np.ndarray:
-        """:meth:`predict` of a grid of ``spec``, checked first (:meth:`check_spec`, and the start and goal inside
-        it): the ``(grid, spec, start, goal) -> (k, 3)`` signature of the planners' bottleneck predictors
-        (``evaluate``'s ``model_predictor``)."""
-        self.check_spec(spec)
-        s, e = _finite_point(start, "start"), _finite_point(goal, "goal")
-        check_inside(spec, s, e)  # the spec is the network's (check_spec): once is enough
-        return self._predict_one(grid, s, e)
+        A start or goal outside the grid the network was trained on is refused (:meth:`check_query`)."""
+        return self._predict_one(grid, *self.check_query(start, goal))
 
     def check_query(self, start: Any, goal: Any, names: tuple[str, str] = ("start", "goal")
                     ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
         """The checks a query can have before its scene is sensed (which takes seconds): the start and goal as
         finite 3-vectors, inside the network's grid when the checkpoint records it. ``names`` name them in the
-        errors (the CLI's ``("--start", "--goal")``). Pass what it returns to :meth:`predict_sensed`."""
+        errors (the CLI's ``("--start", "--goal")``); :meth:`predict_on` then runs the query on the sensed grid."""
         s, e = _finite_point(start, names[0]), _finite_point(goal, names[1])
         if self.spec is not None:
             check_inside(self.spec, s, e, names)
         return s, e
 
-    def predict_sensed(self, grid: Any, spec: GridSpec, start: Any, goal: Any,
-                       names: tuple[str, str] = ("start", "goal")) -> np.ndarray:  # fmt: skip
-        """The rest of a query :meth:`check_query` passed, on the grid sensed for it: that grid must be the
-        network's (:meth:`check_spec`), and the start and goal inside it (checked again, which costs microseconds,
-        so a caller that skipped :meth:`check_query` is refused too; ``names`` as there)."""
+    def predict_on(self, grid: Any, spec: GridSpec, start: Any, goal: Any,
+                   names: tuple[str, str] = ("start", "goal")) -> np.ndarray:  # fmt: skip
+        """:meth:`predict` of a grid of ``spec``, checked first (:meth:`check_spec`, and the start and goal inside
+        it, named by ``names`` as in :meth:`check_query`): the ``(grid, spec, start, goal) -> (k, 3)`` signature of
+        the planners' bottleneck predictors (``evaluate``'s ``model_predictor``), and the second half of a query
+        :meth:`check_query` passed before sensing (the check here costs microseconds)."""
         self.check_spec(spec)
         s, e = _finite_point(start, names[0]), _finite_point(goal, names[1])
-        check_inside(spec, s, e, names)
+        check_inside(spec, s, e, names)  # the spec is the network's (check_spec): once is enough
         return self._predict_one(grid, s, e)
 
     def _predict_one(self, grid: Any, s: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -230,7 +219,7 @@ def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str 
     t0 = time.perf_counter()
     grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
     t1 = time.perf_counter()
-    points = p.predict_sensed(grid, spec, s, e, names)
+    points = p.predict_on(grid, spec, s, e, names)
     if timings is not None:
         timings.update(sense_s=t1 - t0, inference_s=time.perf_counter() - t1)
     return points
