@@ -162,6 +162,7 @@ stages:
       - src/brrt/__init__.py
       - src/brrt/atomic.py
       - src/brrt/errors.py
+      - src/brrt/manifest.py
       - src/brrt/parallel.py
       - src/brrt/numerics.py
       - src/brrt/progress.py
@@ -354,6 +355,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/manifest.py
       - src/brrt/parallel.py
       - src/brrt/numerics.py
       - src/brrt/progress.py

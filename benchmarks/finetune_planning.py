@@ -48,7 +48,6 @@ import _portable  # noqa: E402
 
 from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.config import from_mapping  # noqa: E402
-from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.evaluation.benchmark import (  # noqa: E402
     EvaluateSettings, learned_bottlenecks, load_eval_problems, oracle_bottlenecks, run_benchmark)
 from brrt.evaluation.metrics import summarize  # noqa: E402
@@ -57,6 +56,7 @@ from brrt.labelling.dataset import load_label_dataset  # noqa: E402
 from brrt.learning.finetune import evaluate_m, predict_normalized, tensor_dataset  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
 from brrt.learning.predict import Predictor  # noqa: E402
+from brrt.manifest import read_manifest  # noqa: E402
 from finetune_reverse import fit_frozen, stage_inputs  # noqa: E402
 from finetune_reverse import settings as stage_settings  # noqa: E402
 
@@ -173,15 +173,9 @@ def main(argv: list[str] | None = None) -> int:
     val, test = tensor_dataset(ds, split.val), tensor_dataset(ds, split.test)
     synth = a.data / "synth_scenes"
     problems = load_eval_problems(synth, families, ev.n_problems_per_family)
-    manifest = json.loads((synth / "manifest.json").read_text())
-    tool_radius = float(params["robot"]["tool_radius"])
-    synth_r = manifest.get("robot", {}).get("tool_radius")
-    if "octree_resolution" not in manifest or synth_r is None:
-        raise BrrtInputError(f"{synth / 'manifest.json'}: no octree_resolution or robot.tool_radius (an older "
-                             "synth_scenes: run `dvc repro synth_scenes`)")  # fmt: skip
-    if abs(float(synth_r) - tool_radius) > 1e-12:  # as the evaluate stage refuses it
-        raise BrrtInputError(f"params.yaml's robot.tool_radius is {tool_radius} but {synth / 'manifest.json'} was "
-                             f"made with {synth_r}; re-run synth_scenes")  # fmt: skip
+    tool_radius = float(params["robot"]["tool_radius"])  # as the evaluate stage, refused if not the scenes'
+    manifest = read_manifest(synth, require=("octree_resolution",), tool_radius=tool_radius,
+                             radius_source="params.yaml's robot.tool_radius")  # fmt: skip
     common = dict(synth_dir=synth, robot=str(params["robot"]["name"]), tool_radius=tool_radius,
                   octree_resolution=float(manifest["octree_resolution"]),
                   reach_map_path=a.data / "reachability" / "reach_map.npz", progress=False)  # fmt: skip

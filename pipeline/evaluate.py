@@ -46,6 +46,7 @@ from brrt.evaluation.benchmark import (
 )
 from brrt.evaluation.metrics import summarize
 from brrt.evaluation.report import summary_line, write_report
+from brrt.manifest import read_manifest
 
 try:
     from _stage import stage_main
@@ -112,25 +113,8 @@ def evaluate(
     progress: Optional[bool] = None,
 ) -> dict[str, Any]:
     """Run the evaluation and write its files (``paths`` from :func:`output_paths`); returns evaluate.json's doc."""
-    import json
-
     t0 = time.perf_counter()
-    manifest_path = Path(synth_dir) / "manifest.json"
-    try:
-        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise BrrtInputError(f"{manifest_path}: missing; run the synth_scenes stage first") from exc
-    synth_r = (manifest.get("robot") or {}).get("tool_radius") if isinstance(manifest, dict) else None
-    if synth_r is None:
-        raise BrrtInputError(f"{manifest_path}: no robot.tool_radius (written by an older synth_scenes); "
-                             "re-run synth_scenes")  # fmt: skip
-    synth_r = float(synth_r)
-    if abs(synth_r - float(tool_radius)) > 1e-12:
-        raise BrrtInputError(f"config key 'robot.tool_radius' is {tool_radius} but {manifest_path} was made with "
-                             f"{synth_r}; re-run synth_scenes")  # fmt: skip
-    if "octree_resolution" not in manifest:
-        raise BrrtInputError(f"{manifest_path}: no octree_resolution (written by an older synth_scenes); "
-                             "re-run synth_scenes")  # fmt: skip
+    manifest = read_manifest(synth_dir, require=("octree_resolution",), tool_radius=tool_radius)
     resolution = float(manifest["octree_resolution"])
     problems = load_eval_problems(synth_dir, s.families, s.n_problems_per_family)
     oracle = oracle_bottlenecks(problems, labels_dir, synth_dir) if "b_rrt_star_oracle" in s.planners else None

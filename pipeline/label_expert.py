@@ -43,6 +43,7 @@ from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_d
 from brrt.numerics import numerics_switches
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
+from brrt.manifest import read_manifest
 
 try:
     from _stage import stage_main
@@ -209,18 +210,9 @@ def label_expert(
     ``out_dir`` (replaced whole) and the report; returns the report."""
     t0 = time.perf_counter()
     problems = _read_json(synth_dir / "problems.json", "the problems")
-    manifest = _read_json(synth_dir / "manifest.json", "the dataset manifest")
+    manifest = read_manifest(synth_dir, require=("grid",), tool_radius=tool_radius)
     if not isinstance(problems, dict) or any(not isinstance(problems.get(k), list) for k in SPLITS):
         raise BrrtInputError(f"{synth_dir / 'problems.json'}: expected {{'train': [...], 'eval': [...]}}")
-    synth_r = (manifest.get("robot") or {}).get("tool_radius") if isinstance(manifest, dict) else None
-    if synth_r is None:
-        raise BrrtInputError(f"{synth_dir / 'manifest.json'}: no robot.tool_radius (written by an older "
-                             "synth_scenes); re-run synth_scenes")  # fmt: skip
-    if abs(float(synth_r) - float(tool_radius)) > 1e-12:
-        raise BrrtInputError(
-            f"config key 'robot.tool_radius' is {tool_radius} but {synth_dir / 'manifest.json'} was made with "
-            f"{synth_r}; re-run synth_scenes"
-        )
     spec = GridSpec.from_dict(manifest["grid"], where=f"{synth_dir / 'manifest.json'} key 'grid'")
     if s.domain == "reach_map":
         if reach_map_path is None or not Path(reach_map_path).is_file():

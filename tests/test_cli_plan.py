@@ -215,13 +215,14 @@ def test_enclosed_goal_exits_3_with_unsolved_result(files, tmp_path, capsys, mon
         (["--planner", "b_rrt_star"], "--bottlenecks"),
         (["--planner", "b_rrt_star", "--bottlenecks", "0.4,0.1;0.5,0.1,0.4"], "--bottlenecks"),
         (["--bottlenecks", "a,b,c"], "--bottlenecks"),
-        (["--start", "0.45,0.3,0.3"], "start"),  # the tool sphere overlaps the wall
+        (["--start", "0.45,0.3,0.3"], "--start [0.45, 0.3, 0.3] is in collision"),  # the sphere overlaps the wall
         # below the mounting plane: outside the sampling domain, named by its option, with the box
         (["--goal", "0.6,0.25,-0.1"],
          "--goal [0.6, 0.25, -0.1] is outside the workspace box of robot 'ur5': z = -0.1 is below 0.0 (the box ["),
         # just outside: the failing coordinate and bound unrounded, so the message cannot read as a point inside
         (["--goal", "0.5,0,-0.00001"], "z = -1e-05 is below 0.0"),
-        (["--goal", "0.0,0.0,0.3"], "reachable workspace"),  # inside the robot's own base column
+        # inside the robot's own base column: no IK, named by its option
+        (["--goal", "0.0,0.0,0.3"], "--goal [0.0, 0.0, 0.3] is outside the reachable workspace"),
         (["--goal", "1.5,0.0,0.4"], "--goal [1.5, 0.0, 0.4] is outside the workspace box"),  # beyond reach
         (["--start", "5,5,5"], "--start [5.0, 5.0, 5.0] is outside the workspace box"),
     ],

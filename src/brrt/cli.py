@@ -237,23 +237,20 @@ def cmd_sense(args: argparse.Namespace) -> int:
 
 def _check_in_box(robot: Any, start: Any, goal: Any) -> None:
     """The start and goal inside ``robot``'s workspace box (``plan_scene``'s default domain), named by their options;
-    the failing coordinate and bound are given unrounded, so the message cannot look like a point inside."""
+    the failing coordinate and bound are given unrounded (:meth:`BoxDomain.outside_reason`), so the message cannot
+    look like a point inside."""
     import numpy as np
 
     from brrt.planning.pipeline import workspace_domain
 
     box = workspace_domain(robot)
     for name, point in (("--start", start), ("--goal", goal)):
-        p = np.asarray(point, dtype=np.float64)
-        if box.contains(p)[0]:
-            continue
-        axis = next(i for i in range(3) if not box.lo[i] <= p[i] <= box.hi[i])
-        side, bound = ("below", box.lo[axis]) if p[axis] < box.lo[axis] else ("above", box.hi[axis])
-        raise BrrtInputError(
-            f"{name} {p.tolist()} is outside the workspace box of robot {robot.name!r}: {'xyz'[axis]} = "
-            f"{float(p[axis])!r} is {side} {float(bound)!r} (the box {np.round(box.lo, 3).tolist()} to "
-            f"{np.round(box.hi, 3).tolist()} m bounds the robot's reach sphere above its mounting plane, z >= 0; "
-            "it is the default sampling domain)")  # fmt: skip
+        why = box.outside_reason(point)
+        if why is not None:
+            raise BrrtInputError(
+                f"{name} {np.asarray(point, dtype=np.float64).tolist()} is outside the workspace box of robot "
+                f"{robot.name!r}: {why}; the box bounds the robot's reach sphere above its mounting plane, z >= 0, "
+                "and is the default sampling domain")  # fmt: skip
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -416,6 +413,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         step=step, tool_radius=radius, robot=robot, domain=domain, keep_tree=want_logs,
         settings=None if args.max_iterations is None else {"max_iterations": args.max_iterations},
         sampler_settings={"project_radius": project} if args.planner == "b_rrt_star" else None,
+        names=("--start", "--goal"),
     )  # fmt: skip
     tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
     box = result["domain"]["type"] == "box"  # convex: the tree may leave it; the reach map's tree cannot

@@ -25,3 +25,15 @@ def test_another_robots_reach_map_is_refused(ur5):
                      robot="abb_irb1410", q=np.zeros((8, 6), np.float32))  # fmt: skip
     with pytest.raises(BrrtInputError, match="reach map of robot 'abb_irb1410' cannot plan for robot 'ur5'"):
         plan_scene(Scene(()), START, GOAL, robot=ur5, domain=other, arm_check=False)
+
+
+def test_names_are_what_the_messages_call_the_points(ur5):
+    with pytest.raises(BrrtInputError, match=r"^goal \[0.0, 0.0, 0.3\] is outside the reachable workspace"):
+        plan_scene(Scene(()), START, (0.0, 0.0, 0.3), robot=ur5, arm_check=False)  # the base column: no IK
+    with pytest.raises(BrrtInputError, match=r"^to \[0.0, 0.0, 0.3\] is outside the reachable workspace"):
+        plan_scene(Scene(()), START, (0.0, 0.0, 0.3), robot=ur5, arm_check=False, names=("from", "to"))
+    with pytest.raises(BrrtInputError, match="^from: non-finite value"):
+        plan_scene(Scene(()), (0.4, float("nan"), 0.4), GOAL, robot=ur5, arm_check=False, names=("from", "to"))
+    for bad in (("start",), ("start", ""), "ab", ("start", 3)):
+        with pytest.raises(BrrtInputError, match="plan_scene: names must be two non-empty strings"):
+            plan_scene(Scene(()), START, GOAL, robot=ur5, arm_check=False, names=bad)

@@ -153,5 +153,20 @@ def test_problem_validation():
         PlanningProblem([0, 0, float("nan")], [0, 0, 0], DOMAIN)
     with pytest.raises(BrrtInputError, match="goal"):
         PlanningProblem([0, 0, 0], [0, 0], DOMAIN)
-    with pytest.raises(BrrtInputError, match="outside"):
-        PlanningProblem([0, 0, 0], [2, 0, 0], BoxDomain([-1, -1, -1], [1, 1, 1]))
+    box = BoxDomain([-1, -1, -1], [1, 1, 1.0004])
+    # the failing coordinate and bound unrounded, then the box to the millimetre (not the raw repr)
+    with pytest.raises(BrrtInputError, match=r"^planning problem goal \[2.0, 0.0, 0.0\] is outside the sampling "
+                       r"domain: x = 2.0 is above 1.0 \(the box \[-1.0, -1.0, -1.0\] to \[1.0, 1.0, 1.0\] m\)$"):
+        PlanningProblem([0, 0, 0], [2, 0, 0], box)
+    with pytest.raises(BrrtInputError, match=r"^planning problem start \[0.0, 0.0, 1.0005\] is outside the "
+                       r"sampling domain: z = 1.0005 is above 1.0004 \("):  # rounded, the bound would read 1.0
+        PlanningProblem([0, 0, 1.0005], [0, 0, 0], box)
+
+
+def test_box_outside_reason_names_the_first_failing_axis():
+    box = BoxDomain([-1, -2, 0], [1, 2, 3])
+    assert box.outside_reason([0.5, -1.5, 2.9]) is None and box.outside_reason([1, 2, 0]) is None  # edges: inside
+    assert box.outside_reason([0, -2.5, -1]).startswith("y = -2.5 is below -2.0 (the box")  # y before z
+    assert box.outside_reason([0, 0, -1e-05]).startswith("z = -1e-05 is below 0.0")
+    with pytest.raises(BrrtInputError, match="box domain point: non-finite"):
+        box.outside_reason([0, float("nan"), 0])

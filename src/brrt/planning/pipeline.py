@@ -254,6 +254,7 @@ def plan_scene(
     start_branches: int = 8,
     arm_check: bool = True,
     keep_tree: bool = False,
+    names: tuple[str, str] = ("start", "goal"),
 ) -> dict[str, Any]:
     """Plan one query in one world; returns the result dict (JSON-ready; see :data:`RESULT_KEYS`).
 
@@ -272,7 +273,8 @@ def plan_scene(
     ``smoothed`` is the smoothed path resampled every ``path_spacing`` m, and ``joint_path[i]`` puts the tool at
     ``smoothed[i]``; it starts from the start's IK solution, or from up to ``start_branches - 1`` other IK
     branches there when the path cannot be followed continuously from that one. Raises :class:`BrrtInputError`
-    for bad input (see the module notes).
+    for bad input (see the module notes); ``names`` is what its messages call the start and goal (a CLI passes
+    its option names, ``("--start", "--goal")``).
     """
     from brrt.planning.rrt_star import solve
     from brrt.planning.samplers import BottleneckSampler, GoalBiasedSampler, project_to_free
@@ -288,8 +290,10 @@ def plan_scene(
     B = parse_bottlenecks(bottlenecks)
     if planner == "b_rrt_star" and len(B) == 0:
         raise BrrtInputError("bottlenecks: b_rrt_star needs at least one bottleneck point")
-    p_start = as_point(start, "start")
-    p_goal = as_point(goal, "goal")
+    if not (isinstance(names, (tuple, list)) and len(names) == 2 and all(isinstance(n, str) and n for n in names)):
+        raise BrrtInputError(f"plan_scene: names must be two non-empty strings (start, goal), got {names!r}")
+    p_start = as_point(start, names[0])
+    p_goal = as_point(goal, names[1])
     d = _positive(step, "step")
     tl = _positive(time_limit, "time limit")
     spacing = _positive(path_spacing, "path spacing")
@@ -313,7 +317,7 @@ def plan_scene(
     R = robot.default_tool_rotation() if rotation is None else np.asarray(rotation, dtype=np.float64)
 
     checker = planning_checker(world, r)
-    for what, p in (("start", p_start), ("goal", p_goal)):
+    for what, p in ((names[0], p_start), (names[1], p_goal)):
         if not checker.point_free(p):
             if world.kind == "sensed" and world.margin > 0 and planning_checker(
                     replace(world, margin=0.0), r).point_free(p):
@@ -332,8 +336,8 @@ def plan_scene(
         raise BrrtInputError(f"domain: a reach map of robot {domain_robot!r} cannot plan for robot {robot.name!r} "
                              "(its voxels and IK seeds are the other robot's)")  # fmt: skip
     problem = PlanningProblem(p_start, p_goal, domain)  # rejects a start or goal outside the domain
-    q_start = _ik_at(robot, p_start, R, domain, "start")
-    _ik_at(robot, p_goal, R, domain, "goal")
+    q_start = _ik_at(robot, p_start, R, domain, names[0])
+    _ik_at(robot, p_goal, R, domain, names[1])
 
     B_given, B_moved, t_project = B, np.zeros(len(B)), 0.0
     B_blocked = np.zeros(len(B), dtype=bool)

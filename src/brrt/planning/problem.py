@@ -57,6 +57,18 @@ class BoxDomain:
         p = np.atleast_2d(np.asarray(points, dtype=np.float64))
         return np.all((p >= self.lo) & (p <= self.hi), axis=1)
 
+    def outside_reason(self, point: Any) -> str | None:
+        """None for a point inside the box, else why not: the first failing coordinate and its bound, unrounded
+        (a rounded one could look inside), then the box to the millimetre: ``z = -1e-05 is below 0.0 (the box
+        [-0.95, -0.95, 0.0] to [0.95, 0.95, 1.039] m)``."""
+        p = as_point(point, "box domain point")
+        for i in range(3):
+            if p[i] < self.lo[i] or p[i] > self.hi[i]:
+                side, bound = ("below", self.lo[i]) if p[i] < self.lo[i] else ("above", self.hi[i])
+                return (f"{'xyz'[i]} = {float(p[i])!r} is {side} {float(bound)!r} (the box "
+                        f"{np.round(self.lo, 3).tolist()} to {np.round(self.hi, 3).tolist()} m)")  # fmt: skip
+        return None
+
     @property
     def volume(self) -> float:
         return float(np.prod(self._span))
@@ -89,7 +101,9 @@ class PlanningProblem:
         contains = getattr(self.domain, "contains", None)
         if callable(contains) and getattr(self.domain, "convex", False):
             inside = np.asarray(contains(np.stack([s, g])), dtype=bool)
-            if not inside[0]:
-                raise BrrtInputError(f"planning problem start {s.tolist()} is outside the domain {self.domain!r}")
-            if not inside[1]:
-                raise BrrtInputError(f"planning problem goal {g.tolist()} is outside the domain {self.domain!r}")
+            reason = getattr(self.domain, "outside_reason", None)
+            for what, p, ok in (("start", s, inside[0]), ("goal", g, inside[1])):
+                if not ok:
+                    why = reason(p) if callable(reason) else None
+                    raise BrrtInputError(f"planning problem {what} {p.tolist()} is outside the sampling domain: "
+                                         + (why or repr(self.domain)))  # fmt: skip
