@@ -40,10 +40,10 @@ from brrt.errors import BrrtInputError, ConfigError, SettingsError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
+from brrt.manifest import read_manifest
 from brrt.numerics import numerics_switches
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
-from brrt.manifest import read_manifest
 
 try:
     from _stage import stage_main

@@ -22,6 +22,10 @@ def test_a_complete_manifest_is_returned_whole(tmp_path):
     d = _write(tmp_path / "s", doc)
     assert read_manifest(d, require=("octree_resolution", "grid"), tool_radius=0.05) == doc
     assert read_manifest(d) == doc  # nothing asked, nothing checked beyond a JSON object
+    _write(d, {**doc, "robot": {"tool_radius": 1}})
+    assert read_manifest(d, tool_radius=1.0)["robot"]["tool_radius"] == 1  # an integer radius is a number
+    with pytest.raises(BrrtInputError, match="require is a sequence of key names, got the string 'grid'"):
+        read_manifest(d, require="grid")  # not the keys 'g', 'r', 'i', 'd'
 
 
 @pytest.mark.parametrize(
@@ -34,7 +38,9 @@ def test_a_complete_manifest_is_returned_whole(tmp_path):
          "manifest.json: no octree_resolution (written by an older synth_scenes); re-run synth_scenes"),
         ({"octree_resolution": 0.02}, {"tool_radius": 0.05}, "manifest.json: no robot.tool_radius"),
         ({"robot": "ur5"}, {"tool_radius": 0.05}, "manifest.json: no robot.tool_radius"),
+        ({"robot": {"tool_radius": 0.05}}, {"require": ("grid",)}, "manifest.json: no grid (written by an older"),
         ({"robot": {"tool_radius": "5 cm"}}, {"tool_radius": 0.05}, "robot.tool_radius is '5 cm', not a number"),
+        ({"robot": {"tool_radius": True}}, {"tool_radius": 1.0}, "robot.tool_radius is True, not a number"),
         ({"robot": {"tool_radius": 0.06}}, {"tool_radius": 0.05},
          "config key 'robot.tool_radius' is 0.05 but "),
         ({"robot": {"tool_radius": 0.06}}, {"tool_radius": 0.05, "radius_source": "params.yaml's robot.tool_radius"},

@@ -1,6 +1,6 @@
 """Reading ``synth_scenes``' ``manifest.json`` (written by :func:`brrt.synthesis.synthesize`), checked for what the
 reader needs: the stages and benchmarks downstream of the scenes share this one check. It imports only the
-standard library, so a stage that reads the manifest does not depend on the synthesis code."""
+standard library and :mod:`brrt.errors`, so a stage that reads the manifest does not depend on the synthesis code."""
 
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ def read_manifest(
     problems were drawn for that sphere, so labels or runs made with another would not be the dataset's.
     ``radius_source`` names where the caller's radius came from, for the message. A missing, unreadable or
     incomplete manifest raises :class:`BrrtInputError` naming the file and saying to re-run synth_scenes."""
+    if isinstance(require, str):
+        raise BrrtInputError(f"read_manifest: require is a sequence of key names, got the string {require!r}")
     path = Path(synth_dir) / "manifest.json"
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))

@@ -37,3 +37,20 @@ def test_names_are_what_the_messages_call_the_points(ur5):
     for bad in (("start",), ("start", ""), "ab", ("start", 3)):
         with pytest.raises(BrrtInputError, match="plan_scene: names must be two non-empty strings"):
             plan_scene(Scene(()), START, GOAL, robot=ur5, arm_check=False, names=bad)
+
+
+def test_outside_the_box_is_named_and_classified_as_evaluate_counts_it(ur5):
+    from brrt.evaluation.benchmark import invalid_reason
+    from brrt.planning.problem import BoxDomain, PlanningProblem
+
+    box = BoxDomain([0.0, -0.5, 0.0], [0.8, 0.5, 0.8])
+    with pytest.raises(BrrtInputError) as e:
+        plan_scene(Scene(()), START, (0.4, 0.2, 0.9), robot=ur5, domain=box, arm_check=False, names=("from", "to"))
+    assert str(e.value).startswith("to [0.4, 0.2, 0.9] is outside the sampling domain: z = 0.9 is above 0.8 (the box")
+    for names in (("start", "goal"), ("from", "to")):  # the library's own message, and PlanningProblem's
+        with pytest.raises(BrrtInputError) as e:
+            plan_scene(Scene(()), (0.4, -0.7, 0.4), GOAL, robot=ur5, domain=box, arm_check=False, names=names)
+        assert invalid_reason(str(e.value)) == "outside_domain", str(e.value)
+    with pytest.raises(BrrtInputError) as e:
+        PlanningProblem(START, (0.4, 0.2, 0.9), box)
+    assert invalid_reason(str(e.value)) == "outside_domain", str(e.value)

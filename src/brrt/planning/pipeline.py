@@ -335,6 +335,12 @@ def plan_scene(
     if isinstance(domain_robot, str) and domain_robot != robot.name:
         raise BrrtInputError(f"domain: a reach map of robot {domain_robot!r} cannot plan for robot {robot.name!r} "
                              "(its voxels and IK seeds are the other robot's)")  # fmt: skip
+    reason = getattr(domain, "outside_reason", None)  # a box: named here, as PlanningProblem cannot
+    if callable(reason) and getattr(domain, "convex", False):
+        for what, p in ((names[0], p_start), (names[1], p_goal)):
+            why = reason(p)
+            if why is not None:
+                raise BrrtInputError(f"{what} {p.tolist()} is outside the sampling domain: {why}")
     problem = PlanningProblem(p_start, p_goal, domain)  # rejects a start or goal outside the domain
     q_start = _ik_at(robot, p_start, R, domain, names[0])
     _ik_at(robot, p_goal, R, domain, names[1])
