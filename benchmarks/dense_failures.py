@@ -45,6 +45,7 @@ from brrt.atomic import atomic_write_bytes, atomic_write_text  # noqa: E402
 from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.geometry.meshing import scene_meshes  # noqa: E402
 from brrt.geometry.scene_io import load_scene, read_point_cloud  # noqa: E402
+from brrt.manifest import read_manifest  # noqa: E402
 from brrt.planning.distance import scene_distance  # noqa: E402
 from brrt.planning.rrt_star import densify  # noqa: E402
 
@@ -205,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"{name} must be a positive number of metres, got {v}")
     if not a.runs.is_file():
         raise BrrtInputError(f"{a.runs}: not found; run `dvc repro evaluate` first")
-    manifest = json.loads((a.synth / "manifest.json").read_text())
+    manifest = read_manifest(a.synth)
     if a.seen_radius is None and "octree_resolution" not in manifest:
         raise BrrtInputError(f"{a.synth / 'manifest.json'}: no octree_resolution (an older synth_scenes): give "
                              "--seen-radius, or run `dvc repro synth_scenes`")  # fmt: skip

@@ -191,11 +191,12 @@ def with_new_scenes(ds: Any, data: Path, k: int, workers: int = 2) -> tuple[Any,
     appended (``finetune_problems.augmented``; made and cached by ``finetune_problems.scene_lever`` if not yet
     there), and the indices of the appended rows."""
     from brrt.geometry.voxel_grid import GridSpec
+    from brrt.manifest import read_manifest
 
     if not 1 <= k <= NEW_SCENES:
         raise ValueError(f"--scenes must lie in 1..{NEW_SCENES} (finetune_problems.py's new scenes), not {k}")
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    spec = GridSpec.from_dict(json.loads((data / "synth_scenes" / "manifest.json").read_text())["grid"])
+    spec = GridSpec.from_dict(read_manifest(data / "synth_scenes", require=("grid",))["grid"])
     big, rows = with_cached_scenes(ds, params, data, spec, k, NEW_RUNS, workers)
     return big, rows(k)
 

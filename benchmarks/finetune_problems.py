@@ -224,13 +224,14 @@ def stage_context(data: Path) -> tuple[dict, Any, Any, Any, Any, Any]:
     from brrt.geometry.voxel_grid import GridSpec
     from brrt.labelling.dataset import load_label_dataset
     from brrt.learning.checkpoint import load_checkpoint
+    from brrt.manifest import read_manifest
     from brrt.learning.finetune import FinetuneSettings, scene_split
 
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     conf = yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text())
     s = dataclasses.replace(from_mapping(FinetuneSettings, conf, "finetune"), ablations=False)
     ds = load_label_dataset(data / "labels" / "train")
-    spec = GridSpec.from_dict(json.loads((data / "synth_scenes" / "manifest.json").read_text())["grid"])
+    spec = GridSpec.from_dict(read_manifest(data / "synth_scenes", require=("grid",))["grid"])
     voxnet, _, _ = load_checkpoint(data / "pretrain" / "voxnet.pt")
     voxnet.eval()
     return params, s, ds, spec, voxnet, scene_split(ds, s.test_fraction, s.val_fraction, s.seed)

@@ -49,6 +49,7 @@ from brrt.config import from_mapping  # noqa: E402
 from brrt.evaluation.benchmark import load_eval_problems  # noqa: E402
 from brrt.geometry.octree import fcl_octree  # noqa: E402
 from brrt.geometry.scene_io import load_scene  # noqa: E402
+from brrt.manifest import read_manifest  # noqa: E402
 from brrt.planning import GoalBiasedSampler, PlanningProblem, RRTStarSettings, solve  # noqa: E402
 from brrt.planning.collision import OctreeChecker  # noqa: E402
 from brrt.planning.smoothing import dense_path_check  # noqa: E402
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     for flag, path in (("--synth", a.synth / "manifest.json"), ("--reach-map", a.reach_map)):
         if not path.is_file():
             ap.error(f"{flag}: {path} not found (run the pipeline's synth_scenes and reachability stages first)")
-    man = json.loads((a.synth / "manifest.json").read_text())
+    man = read_manifest(a.synth, require=("robot",))
     robot = load_robot(man["robot"]["name"])
     variants = {**VARIANTS, "pipeline": pipeline_variant(man)} if "pipeline" in a.variants \
         else VARIANTS  # fmt: skip
