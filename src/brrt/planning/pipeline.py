@@ -50,7 +50,7 @@ import numpy as np
 
 from brrt.errors import BrrtInputError
 from brrt.geometry.scene import Scene
-from brrt.planning.problem import BoxDomain, PlanningProblem, as_point
+from brrt.planning.problem import BoxDomain, PlanningProblem, as_point, check_endpoints
 
 __all__ = [
     "PLANNERS",
@@ -335,13 +335,8 @@ def plan_scene(
     if isinstance(domain_robot, str) and domain_robot != robot.name:
         raise BrrtInputError(f"domain: a reach map of robot {domain_robot!r} cannot plan for robot {robot.name!r} "
                              "(its voxels and IK seeds are the other robot's)")  # fmt: skip
-    reason = getattr(domain, "outside_reason", None)  # a box: named here, as PlanningProblem cannot
-    if callable(reason) and getattr(domain, "convex", False):
-        for what, p in ((names[0], p_start), (names[1], p_goal)):
-            why = reason(p)
-            if why is not None:
-                raise BrrtInputError(f"{what} {p.tolist()} is outside the sampling domain: {why}")
-    problem = PlanningProblem(p_start, p_goal, domain)  # rejects a start or goal outside the domain
+    check_endpoints(domain, p_start, p_goal, names)  # PlanningProblem's check, with the caller's names
+    problem = PlanningProblem(p_start, p_goal, domain)
     q_start = _ik_at(robot, p_start, R, domain, names[0])
     _ik_at(robot, p_goal, R, domain, names[1])
 

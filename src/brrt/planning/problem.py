@@ -77,6 +77,25 @@ class BoxDomain:
         return f"BoxDomain(lo={self.lo.tolist()}, hi={self.hi.tolist()})"
 
 
+def check_endpoints(domain: Any, start: np.ndarray, goal: np.ndarray, names: tuple[str, str] = ("start", "goal")
+                    ) -> None:  # fmt: skip
+    """BrrtInputError when the ``start`` or ``goal`` point lies outside an exact (convex) ``domain`` such as a box,
+    named by ``names``, with the domain's ``outside_reason`` when it has one (a box's), else its repr.
+
+    A voxelized domain (the reach map) is only where samples come from: its voxel centres were tested by IK, and an
+    endpoint in a boundary voxel may still be reachable by exact IK, which is the caller's check
+    (planning.pipeline, synth_scenes); it is not checked here."""
+    contains = getattr(domain, "contains", None)
+    if not (callable(contains) and getattr(domain, "convex", False)):
+        return
+    inside = np.asarray(contains(np.stack([start, goal])), dtype=bool)
+    reason = getattr(domain, "outside_reason", None)
+    for what, p, ok in ((names[0], start, inside[0]), (names[1], goal, inside[1])):
+        if not ok:
+            why = reason(p) if callable(reason) else None
+            raise BrrtInputError(f"{what} {p.tolist()} is outside the sampling domain: {why or repr(domain)}")
+
+
 @dataclass(frozen=True, eq=False)
 class PlanningProblem:
     """Start and goal sphere centres and the sampling domain (validated: finite 3-vectors, a sampling domain;
@@ -95,15 +114,4 @@ class PlanningProblem:
         object.__setattr__(self, "goal", g)
         if not callable(getattr(self.domain, "sample", None)):
             raise BrrtInputError(f"planning problem domain: {type(self.domain).__name__} has no sample(rng, n) method")
-        # An exact (convex) domain such as a box must hold the endpoints. A voxelized domain (the reach map)
-        # is only where samples come from: its voxel centres were tested by IK, an endpoint in a boundary voxel
-        # may still be reachable by exact IK, which is the caller's check (planning.pipeline, synth_scenes).
-        contains = getattr(self.domain, "contains", None)
-        if callable(contains) and getattr(self.domain, "convex", False):
-            inside = np.asarray(contains(np.stack([s, g])), dtype=bool)
-            reason = getattr(self.domain, "outside_reason", None)
-            for what, p, ok in (("start", s, inside[0]), ("goal", g, inside[1])):
-                if not ok:
-                    why = reason(p) if callable(reason) else None
-                    raise BrrtInputError(f"planning problem {what} {p.tolist()} is outside the sampling domain: "
-                                         + (why or repr(self.domain)))  # fmt: skip
+        check_endpoints(self.domain, s, g, ("planning problem start", "planning problem goal"))
