@@ -27,7 +27,7 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-from brrt.atomic import atomic_directory, atomic_write_json
+from brrt.atomic import atomic_directory, atomic_write_json, read_json
 from brrt.config import from_mapping
 from brrt.errors import BrrtInputError
 from brrt.logs.export import (
@@ -47,20 +47,14 @@ except ImportError:  # imported as pipeline.export_logs (tests)
     from pipeline._stage import stage_main
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise BrrtInputError(f"{path}: missing; run the synth_scenes stage first") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{path}: not valid JSON ({exc})") from exc
-
-
 def run(cfg: dict, repo: Path) -> dict:
     settings = from_mapping(ExportSettings, cfg.get("export_logs"), "export_logs")
     data = repo / cfg["paths"]["data"]
     synth = data / "synth_scenes"
-    problems = _read_json(synth / "problems.json").get("eval") or []
+    doc = read_json(synth / "problems.json", missing="missing; run the synth_scenes stage first")
+    if not isinstance(doc, dict) or not isinstance(doc.get("eval", []), list):
+        raise BrrtInputError(f"{synth / 'problems.json'}: expected an object with an 'eval' list; re-run synth_scenes")
+    problems = doc.get("eval") or []
     runs = select_runs(problems, settings)
     sources = {PLANNER_VARIANTS[r.planner][1] for r in runs} - {None}
 

@@ -34,7 +34,7 @@ from typing import Any, Iterator, Literal
 
 import numpy as np
 
-from brrt.atomic import atomic_directory, atomic_write_json, dumps_json
+from brrt.atomic import atomic_directory, atomic_write_json, dumps_json, read_json
 from brrt.config import check_seed, from_mapping
 from brrt.errors import BrrtInputError, ConfigError, SettingsError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
@@ -102,15 +102,6 @@ class LabelExpertSettings:
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _read_json(path: Path, what: str) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise BrrtInputError(f"{path}: missing ({what}); run the synth_scenes stage first") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{path}: not valid JSON ({exc})") from exc
 
 
 def code_hash() -> str:
@@ -209,7 +200,8 @@ def label_expert(
     """Label every problem of ``synth_dir`` (cached per problem under ``work_root``), write the datasets into
     ``out_dir`` (replaced whole) and the report; returns the report."""
     t0 = time.perf_counter()
-    problems = _read_json(synth_dir / "problems.json", "the problems")
+    problems = read_json(synth_dir / "problems.json",
+                         missing="missing (the problems); run the synth_scenes stage first")  # fmt: skip
     manifest = read_manifest(synth_dir, require=("grid",), tool_radius=tool_radius)
     if not isinstance(problems, dict) or any(not isinstance(problems.get(k), list) for k in SPLITS):
         raise BrrtInputError(f"{synth_dir / 'problems.json'}: expected {{'train': [...], 'eval': [...]}}")

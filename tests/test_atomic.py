@@ -81,3 +81,31 @@ def test_a_failed_write_names_the_file_asked_for_and_leaves_nothing(tmp_path, mo
         atomic_write_text(tmp_path / "r.json", "x")
     assert (info.value.errno, info.value.filename) == (28, str(tmp_path / "r.json"))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_read_json_names_the_file_and_says_what_is_wrong(tmp_path):
+    from brrt.atomic import atomic_write_json, read_json
+    from brrt.errors import BrrtInputError
+
+    path = atomic_write_json(tmp_path / "doc.json", {"b": [1, 2.5], "a": None})
+    assert read_json(path) == {"a": None, "b": [1, 2.5]}
+    missing = tmp_path / "none.json"
+    with pytest.raises(BrrtInputError) as info:
+        read_json(missing)
+    assert str(info.value) == f"{missing}: file not found"
+    with pytest.raises(BrrtInputError) as info:
+        read_json(missing, missing="missing; run the synth_scenes stage first")
+    assert str(info.value) == f"{missing}: missing; run the synth_scenes stage first"
+    bad = tmp_path / "bad.json"
+    bad.write_text("{\"a\": ", encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"bad\.json: not valid JSON \(Expecting value") as info:
+        read_json(bad)
+    assert "; " not in str(info.value).split(")")[-1]  # no remedy unless one is given
+    with pytest.raises(BrrtInputError, match=r"not valid JSON \(.*\); re-run synth_scenes$"):
+        read_json(bad, remedy="re-run synth_scenes")
+    bad.write_bytes(b"\xff\xfe{}")  # not UTF-8
+    with pytest.raises(BrrtInputError, match=r"bad\.json: not valid JSON \(.*codec"):
+        read_json(bad)
+    with pytest.raises(BrrtInputError) as info:
+        read_json(tmp_path)
+    assert str(info.value) == f"{tmp_path}: is a folder, not a JSON file"

@@ -160,6 +160,18 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
             and min(p["bottlenecks_moved_m"][1:]) > 0)
 
 
+def test_a_step_longer_than_the_workspace_is_planned_with_a_warning(files, tmp_path, capsys):
+    out = tmp_path / "long.json"
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--step", "5",
+                     "--max-iterations", "3000", "--out", str(out))  # fmt: skip
+    assert rc in (0, 3), err  # planned (a straight-line tree may not get through the hole in 3000 iterations)
+    assert json.loads(out.read_text())["solved"] == (rc == 0)
+    assert "warning: --step 5 m is longer than robot 'ur5''s workspace box is across (" in err
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--step", "0.5",
+                     "--max-iterations", "3000", "--out", str(out))  # fmt: skip
+    assert rc in (0, 3) and "--step" not in err
+
+
 def test_plan_scene_moves_bottlenecks_out_of_obstacles_when_asked():
     from brrt.planning.pipeline import plan_scene
 

@@ -1,4 +1,5 @@
-"""Atomic file output: write to a temporary file beside the target, then rename over it.
+"""Atomic file output: write to a temporary file beside the target, then rename over it; and :func:`read_json`,
+the checked reader of the JSON files the stages write.
 
 A reader (or an interrupted run) never sees a half-written file; a failed write leaves no partial output. A target
 that is a symbolic link is written through: the file it points to is replaced and the link stays. A target that
@@ -15,6 +16,8 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
+
+from brrt.errors import BrrtInputError
 
 
 def _umask() -> int:
@@ -83,6 +86,22 @@ def dumps_json(obj: Any) -> str:
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
     return atomic_write_text(path, dumps_json(obj))
+
+
+def read_json(path: str | os.PathLike, *, missing: str = "file not found", remedy: str | None = None) -> Any:
+    """The JSON document in ``path``, or :class:`~brrt.errors.BrrtInputError` naming the file: a missing file says
+    ``"{path}: {missing}"``; a folder, ``"{path}: is a folder, not a JSON file"``; a file that is not UTF-8 JSON,
+    ``"{path}: not valid JSON (why)"``, then ``"; {remedy}"`` when one is given. The document's shape is the
+    caller's to check."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise BrrtInputError(f"{path}: {missing}") from exc
+    except IsADirectoryError as exc:
+        raise BrrtInputError(f"{path}: is a folder, not a JSON file") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise BrrtInputError(f"{path}: not valid JSON ({exc})" + (f"; {remedy}" if remedy else "")) from exc
 
 
 @contextmanager

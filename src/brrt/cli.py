@@ -253,6 +253,22 @@ def _check_in_box(robot: Any, start: Any, goal: Any) -> None:
                 "and is the default sampling domain")  # fmt: skip
 
 
+def _warn_long_step(robot: Any, step: float) -> None:
+    """A warning on stderr when ``--step`` is longer than the robot's workspace box is across (a reach map lies
+    inside it): the plan still runs, but every extension then reaches its sample, which is rarely what was meant
+    (a step in cm given as m, say)."""
+    import numpy as np
+
+    from brrt.planning.pipeline import workspace_domain
+
+    box = workspace_domain(robot)
+    diagonal = float(np.linalg.norm(box.hi - box.lo))
+    if step > diagonal:
+        print(f"brrt plan: warning: --step {step:g} m is longer than robot {robot.name!r}'s workspace box is across "
+              f"({diagonal:.2f} m): every extension reaches its sample, so the tree grows straight to each sample "
+              "(the default step is 0.05 m)", file=sys.stderr)  # fmt: skip
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan one query; the geometry-world path imports neither open3d nor torch (the sensing chain only when
     ``--world sensed`` is asked for on a scene file, a point cloud only through its reader)."""
@@ -364,6 +380,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                              f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
     if domain is None:  # plan_scene refuses an endpoint outside the default box too; here before torch and sensing
         _check_in_box(robot, start, goal)
+    _warn_long_step(robot, step)
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
         from brrt.learning.predict import load_predictor

@@ -1,13 +1,14 @@
 """Reading ``synth_scenes``' ``manifest.json`` (written by :func:`brrt.synthesis.synthesize`), checked for what the
 reader needs: the stages and benchmarks downstream of the scenes share this one check. It imports only the
-standard library and :mod:`brrt.errors`, so a stage that reads the manifest does not depend on the synthesis code."""
+standard library, :mod:`brrt.errors` and :mod:`brrt.atomic`, so a stage that reads the manifest does not depend on
+the synthesis code."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Iterable
 
+from brrt.atomic import read_json
 from brrt.errors import BrrtInputError
 
 
@@ -28,12 +29,7 @@ def read_manifest(
     if isinstance(require, str):
         raise BrrtInputError(f"read_manifest: require is a sequence of key names, got the string {require!r}")
     path = Path(synth_dir) / "manifest.json"
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise BrrtInputError(f"{path}: missing; run the synth_scenes stage first") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{path}: not valid JSON ({exc}); re-run synth_scenes") from exc
+    manifest = read_json(path, missing="missing; run the synth_scenes stage first", remedy="re-run synth_scenes")
     if not isinstance(manifest, dict):
         raise BrrtInputError(f"{path}: expected a JSON object, got {type(manifest).__name__}; re-run synth_scenes")
     older = "(written by an older synth_scenes); re-run synth_scenes"

@@ -97,3 +97,19 @@ def test_missing_inputs_name_the_path(stage_cfg, key, value, match):
     with pytest.raises(BrrtInputError, match=match):
         export_logs.run(cfg, REPO)
     assert not (Path(cfg["paths"]["reports"]) / "export_logs.json").exists()
+
+
+@pytest.mark.parametrize("text, match", [(None, r"problems\.json: missing; run the synth_scenes stage first"),
+                                         ("[1, 2]", r"problems\.json: expected an object with an 'eval' list"),
+                                         ('{"eval": {"a": 1}}', r"problems\.json: expected an object with an 'eval'"),
+                                         ("{\"eval\": [", r"problems\.json: not valid JSON")])
+def test_a_missing_or_malformed_problems_file_is_one_clear_error(stage_cfg, tmp_path, text, match):
+    cfg = json.loads(json.dumps(stage_cfg))
+    cfg["paths"] = {"data": str(tmp_path / "data"), "reports": str(tmp_path / "reports")}
+    synth = tmp_path / "data" / "synth_scenes"
+    synth.mkdir(parents=True)
+    if text is not None:
+        (synth / "problems.json").write_text(text, encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=match):
+        export_logs.run(cfg, REPO)
+    assert not (tmp_path / "reports").exists()

@@ -56,6 +56,7 @@ from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
 import numpy as np
 
+from brrt.atomic import read_json
 from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
 from brrt.parallel import process_pool
@@ -204,20 +205,12 @@ def ompl_seed(seed: int, k: int) -> int:
     return run_seed(seed, "ompl", k) % (2**31 - 2) + 1
 
 
-def _read_json(path: Path, what: str) -> Any:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise BrrtInputError(f"{path}: missing ({what})") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{path}: not valid JSON ({exc})") from exc
-
-
 def load_eval_problems(synth_dir: Path, families: Sequence[str], n_per_family: int) -> list[dict[str, Any]]:
     """The first ``n_per_family`` held-out problems of each family (``problems.json`` order), family by family.
 
     A family with fewer problems gives what it has (the report states the counts)."""
-    doc = _read_json(Path(synth_dir) / "problems.json", "the problems; run the synth_scenes stage first")
+    doc = read_json(Path(synth_dir) / "problems.json",
+                    missing="missing (the problems; run the synth_scenes stage first)")  # fmt: skip
     if not isinstance(doc, dict) or not isinstance(doc.get("eval"), list):
         raise BrrtInputError(f"{Path(synth_dir) / 'problems.json'}: expected an 'eval' list")
     out: list[dict[str, Any]] = []

@@ -40,7 +40,7 @@ from typing import Any, Sequence, Union
 
 import numpy as np
 
-from brrt.atomic import atomic_write_bytes
+from brrt.atomic import atomic_write_bytes, read_json
 from brrt.errors import BrrtInputError
 
 __all__ = [
@@ -463,12 +463,7 @@ def save_grid(dir_or_paths: Any, grid: np.ndarray, spec: GridSpec) -> tuple[Path
 def load_grid(dir_or_paths: Any) -> tuple[np.ndarray, GridSpec]:
     """Read a grid written by :func:`save_grid`; validates dtype, shape and range (``BrrtInputError``)."""
     npy_path, json_path = _grid_paths(dir_or_paths)
-    try:
-        data = json.loads(json_path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise BrrtInputError(f"{json_path}: file not found") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{json_path}: not valid JSON ({exc})") from exc
+    data = read_json(json_path)
     spec = GridSpec.from_dict(data, where=str(json_path))
     try:
         grid = np.load(npy_path, allow_pickle=False)

@@ -31,7 +31,6 @@ to metres in the base frame.
 from __future__ import annotations
 
 import io
-import json
 import math
 import zipfile
 from dataclasses import dataclass, field
@@ -40,7 +39,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from brrt.atomic import atomic_directory, atomic_write_bytes, atomic_write_json
+from brrt.atomic import atomic_directory, atomic_write_bytes, atomic_write_json, read_json
 from brrt.errors import BrrtInputError
 from brrt.geometry.voxel_grid import GridSpec
 
@@ -277,10 +276,7 @@ def load_label_dataset(path: str | Path, split: str | None = None) -> LabelDatas
     npz, meta_path = d / NPZ_NAME, d / META_NAME
     if not npz.is_file() or not meta_path.is_file():
         raise BrrtInputError(f"{d}: not a label dataset (needs {NPZ_NAME} and {META_NAME}; run the label_expert stage)")
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{meta_path}: not valid JSON ({exc})") from exc
+    meta = read_json(meta_path)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise BrrtInputError(f"{meta_path}: not a {FORMAT} metadata file")
     if meta.get("version") != VERSION:
