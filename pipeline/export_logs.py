@@ -52,9 +52,9 @@ def run(cfg: dict, repo: Path) -> dict:
     data = repo / cfg["paths"]["data"]
     synth = data / "synth_scenes"
     doc = read_json(synth / "problems.json", missing="missing; run the synth_scenes stage first")
-    if not isinstance(doc, dict) or not isinstance(doc.get("eval", []), list):
+    if not isinstance(doc, dict) or not isinstance(doc.get("eval"), list):
         raise BrrtInputError(f"{synth / 'problems.json'}: expected an object with an 'eval' list; re-run synth_scenes")
-    problems = doc.get("eval") or []
+    problems = doc["eval"]
     runs = select_runs(problems, settings)
     sources = {PLANNER_VARIANTS[r.planner][1] for r in runs} - {None}
 

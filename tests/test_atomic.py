@@ -104,8 +104,9 @@ def test_read_json_names_the_file_and_says_what_is_wrong(tmp_path):
     with pytest.raises(BrrtInputError, match=r"not valid JSON \(.*\); re-run synth_scenes$"):
         read_json(bad, remedy="re-run synth_scenes")
     bad.write_bytes(b"\xff\xfe{}")  # not UTF-8
-    with pytest.raises(BrrtInputError, match=r"bad\.json: not valid JSON \(.*codec"):
+    with pytest.raises(BrrtInputError, match=r"bad\.json: not valid JSON \(") as info:
         read_json(bad)
+    assert isinstance(info.value.__cause__, UnicodeDecodeError)
     with pytest.raises(BrrtInputError) as info:
         read_json(tmp_path)
     assert str(info.value) == f"{tmp_path}: is a folder, not a JSON file"

@@ -167,9 +167,11 @@ def test_a_step_longer_than_the_workspace_is_planned_with_a_warning(files, tmp_p
     assert rc in (0, 3), err  # planned (a straight-line tree may not get through the hole in 3000 iterations)
     assert json.loads(out.read_text())["solved"] == (rc == 0)
     assert "warning: --step 5 m is longer than robot 'ur5''s workspace box is across (" in err
-    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--step", "0.5",
-                     "--max-iterations", "3000", "--out", str(out))  # fmt: skip
-    assert rc in (0, 3) and "--step" not in err
+    assert "(the goal tolerance is the step; the default step is 0.05 m)" in err
+    for step, warned in (("2.8", False), ("2.9", True)):  # the UR5's box is 2.88 m across
+        rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--step", step,
+                         "--max-iterations", "300", "--out", str(out))  # fmt: skip
+        assert rc in (0, 3) and ("warning: --step" in err) == warned, (step, err)
 
 
 def test_plan_scene_moves_bottlenecks_out_of_obstacles_when_asked():

@@ -260,13 +260,15 @@ def _warn_long_step(robot: Any, step: float) -> None:
     import numpy as np
 
     from brrt.planning.pipeline import workspace_domain
+    from brrt.planning.settings import RRTStarSettings
 
     box = workspace_domain(robot)
     diagonal = float(np.linalg.norm(box.hi - box.lo))
     if step > diagonal:
         print(f"brrt plan: warning: --step {step:g} m is longer than robot {robot.name!r}'s workspace box is across "
-              f"({diagonal:.2f} m): every extension reaches its sample, so the tree grows straight to each sample "
-              "(the default step is 0.05 m)", file=sys.stderr)  # fmt: skip
+              f"({diagonal:.2f} m): every extension goes straight to its sample, and every new vertex tries the goal "
+              f"(the goal tolerance is the step; the default step is {RRTStarSettings().step:g} m)",
+              file=sys.stderr)  # fmt: skip
 
 
 def cmd_plan(args: argparse.Namespace) -> int:

@@ -102,9 +102,12 @@ def test_missing_inputs_name_the_path(stage_cfg, key, value, match):
 @pytest.mark.parametrize("text, match", [(None, r"problems\.json: missing; run the synth_scenes stage first"),
                                          ("[1, 2]", r"problems\.json: expected an object with an 'eval' list"),
                                          ('{"eval": {"a": 1}}', r"problems\.json: expected an object with an 'eval'"),
+                                         ('{"train": []}', r"problems\.json: expected an object with an 'eval' list"),
                                          ("{\"eval\": [", r"problems\.json: not valid JSON")])
-def test_a_missing_or_malformed_problems_file_is_one_clear_error(stage_cfg, tmp_path, text, match):
-    cfg = json.loads(json.dumps(stage_cfg))
+def test_a_missing_or_malformed_problems_file_is_one_clear_error(tmp_path, text, match):
+    from tests.conftest import compose
+
+    cfg = compose("profile=tiny", tmp_path=tmp_path)  # the file is read first: no synth_scenes run needed
     cfg["paths"] = {"data": str(tmp_path / "data"), "reports": str(tmp_path / "reports")}
     synth = tmp_path / "data" / "synth_scenes"
     synth.mkdir(parents=True)
