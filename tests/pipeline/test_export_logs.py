@@ -103,6 +103,9 @@ def test_missing_inputs_name_the_path(stage_cfg, key, value, match):
                                          ("[1, 2]", r"problems\.json: expected an object with an 'eval' list"),
                                          ('{"eval": {"a": 1}}', r"problems\.json: expected an object with an 'eval'"),
                                          ('{"train": []}', r"problems\.json: expected an object with an 'eval' list"),
+                                         ('{"eval": [1]}', r"problems\.json: eval problem 0 is 1, not an object"),
+                                         ('{"eval": [{"id": "a", "family": "f", "scene": "s", "start": [0, 0, 0]}]}',
+                                          r"problems\.json: eval problem 0 has no 'goal'"),
                                          ("{\"eval\": [", r"problems\.json: not valid JSON")])
 def test_a_missing_or_malformed_problems_file_is_one_clear_error(tmp_path, text, match):
     from tests.conftest import compose
