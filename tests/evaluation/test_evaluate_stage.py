@@ -265,6 +265,21 @@ def test_a_family_with_fewer_problems_than_asked_is_a_warning(tmp_path, caplog):
     assert caplog.text == ""
 
 
+@pytest.mark.parametrize("text, match", [(None, r"problems\.json: missing \(the problems; run the synth_scenes"),
+                                         ('{"train": []}', r"problems\.json: expected an 'eval' list"),
+                                         ('{"eval": [{"family": "x"}, 7]}', r"eval problem 1 is 7, not an object"),
+                                         ('{"eval": [{"family": "f", "id": "a"}]}',
+                                          r"eval problem without 'scene'"),
+                                         ("[", r"problems\.json: not valid JSON")])
+def test_a_missing_or_malformed_problems_file_is_one_clear_error(tmp_path, text, match):
+    from brrt.evaluation.benchmark import load_eval_problems
+
+    if text is not None:
+        (tmp_path / "problems.json").write_text(text, encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=match):
+        load_eval_problems(tmp_path, ["f"], 2)
+
+
 def test_problems_invalid_under_the_safety_margin_are_counted_not_dropped(evaluated, tmp_path):
     tmp, _ = evaluated
     # 15 cm of margin: the starts and goals (19-21 cm from the wall) are free for the real sphere, not beyond it

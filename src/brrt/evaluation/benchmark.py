@@ -213,6 +213,9 @@ def load_eval_problems(synth_dir: Path, families: Sequence[str], n_per_family: i
                     missing="missing (the problems; run the synth_scenes stage first)")  # fmt: skip
     if not isinstance(doc, dict) or not isinstance(doc.get("eval"), list):
         raise BrrtInputError(f"{Path(synth_dir) / 'problems.json'}: expected an 'eval' list")
+    for i, p in enumerate(doc["eval"]):
+        if not isinstance(p, dict):
+            raise BrrtInputError(f"{Path(synth_dir) / 'problems.json'}: eval problem {i} is {p!r}, not an object")
     out: list[dict[str, Any]] = []
     for fam in families:
         rows = [p for p in doc["eval"] if p.get("family") == fam]
