@@ -13,7 +13,7 @@ import contextlib
 import math
 import sys
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 _SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -26,6 +26,16 @@ def ensure() -> None:
     from brrt.numerics import ensure_portable_numerics
 
     ensure_portable_numerics()
+
+
+def read_output(path: Path) -> Any:
+    """A pipeline output's JSON document (``problems.json``, a label split's ``meta.json``): a missing or malformed
+    file is a :class:`~brrt.errors.BrrtInputError` naming it, which :func:`one_line_errors` prints as one line."""
+    if str(_SRC) not in sys.path:
+        sys.path.insert(0, str(_SRC))
+    from brrt.atomic import read_json  # the standard library and brrt.errors only: no NumPy before the switches
+
+    return read_json(path, missing="not found (the pipeline's outputs: make run)", remedy="make run writes it again")
 
 
 @contextlib.contextmanager

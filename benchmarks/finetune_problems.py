@@ -191,7 +191,7 @@ def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int
     link = root / "reachability"
     if not link.exists():
         link.symlink_to((data / "reachability").resolve(), target_is_directory=True)
-    return root, json.loads((synth / "problems.json").read_text())["train"], t_synth
+    return root, _portable.read_output(synth / "problems.json")["train"], t_synth
 
 
 def scene_lever(n_scenes: int, params: dict, data: Path, work: Path, runs: int, workers: int

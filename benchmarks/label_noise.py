@@ -31,7 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # _portable
 
+import _portable  # noqa: E402
 from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.labelling.bottlenecks import combine_runs  # noqa: E402
@@ -53,14 +55,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="train", choices=("train", "eval"),
                     help="the label split whose runs are compared (default train)")
     a = ap.parse_args(argv)
-    meta = json.loads((a.data / "labels" / a.split / "meta.json").read_text())
+    meta = _portable.read_output(a.data / "labels" / a.split / "meta.json")
     s = meta["settings"]
     R, k = int(s["runs_per_problem"]), int(s["n_labels"])
     if R < 2:
         print(f"label_expert ran {R} run per problem: nothing to compare (set label_expert.runs_per_problem >= 2)")
         return 2
     work = a.data / ".work" / "label_expert" / meta["settings_key"]
-    problems = json.loads((a.data / "synth_scenes" / "problems.json").read_text())[a.split]
+    problems = _portable.read_output(a.data / "synth_scenes" / "problems.json")[a.split]
     runs, sg, fam = [], [], []
     for p in problems:
         f = work / f"{p['id']}.json"

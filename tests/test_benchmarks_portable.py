@@ -92,6 +92,26 @@ def test_a_study_without_its_data_says_so_in_one_line(tmp_path):
     assert res.returncode == 2 and "not found" in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
+def test_a_study_with_a_malformed_output_says_so_in_one_line(tmp_path):
+    meta = tmp_path / "labels" / "train" / "meta.json"
+    meta.parent.mkdir(parents=True)
+    meta.write_text("{\"settings\": ", encoding="utf-8")
+    res = subprocess.run([sys.executable, str(BENCH / "label_noise.py"), "--data", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert res.stderr.startswith(f"label_noise.py: error: {meta}: not valid JSON (")
+    assert len(res.stderr.splitlines()) == 1
+    assert res.stderr.rstrip().endswith("; make run writes it again")
+
+
+def test_read_output_names_a_missing_output(benchmark_module, tmp_path):
+    from brrt.errors import BrrtInputError
+
+    with pytest.raises(BrrtInputError) as info:
+        benchmark_module("_portable").read_output(tmp_path / "problems.json")
+    assert str(info.value) == f"{tmp_path / 'problems.json'}: not found (the pipeline's outputs: make run)"
+
+
 def _calls(path: Path) -> list[ast.Call]:
     return [n for n in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(n, ast.Call)]
 
