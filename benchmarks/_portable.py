@@ -28,14 +28,19 @@ def ensure() -> None:
     ensure_portable_numerics()
 
 
-def read_output(path: Path) -> Any:
-    """A pipeline output's JSON document (``problems.json``, a label split's ``meta.json``): a missing or malformed
-    file is a :class:`~brrt.errors.BrrtInputError` naming it, which :func:`one_line_errors` prints as one line."""
+def read_output(path: Path, key: str | None = None, remedy: str = "make run writes it again") -> Any:
+    """A pipeline output's JSON document (``problems.json``, a label split's ``meta.json``); with ``key``, an
+    object that holds it. A missing, malformed or other-shaped file is a :class:`~brrt.errors.BrrtInputError`
+    naming it (then ``remedy``), which :func:`one_line_errors` prints as one line."""
     if str(_SRC) not in sys.path:
         sys.path.insert(0, str(_SRC))
-    from brrt.atomic import read_json  # the standard library and brrt.errors only: no NumPy before the switches
+    from brrt.atomic import read_json  # the standard library and brrt.errors only
+    from brrt.errors import BrrtInputError
 
-    return read_json(path, missing="not found (the pipeline's outputs: make run)", remedy="make run writes it again")
+    doc = read_json(path, missing="not found (the pipeline's outputs: make run)", remedy=remedy)
+    if key is not None and (not isinstance(doc, dict) or key not in doc):
+        raise BrrtInputError(f"{path}: expected an object with {key!r}; {remedy}")
+    return doc
 
 
 @contextlib.contextmanager

@@ -191,7 +191,8 @@ def new_scenes(n_scenes: int, params: dict, data: Path, work: Path, workers: int
     link = root / "reachability"
     if not link.exists():
         link.symlink_to((data / "reachability").resolve(), target_is_directory=True)
-    return root, _portable.read_output(synth / "problems.json")["train"], t_synth
+    doc = _portable.read_output(synth / "problems.json", "train", remedy=f"delete {root} to synthesize it again")
+    return root, doc["train"], t_synth
 
 
 def scene_lever(n_scenes: int, params: dict, data: Path, work: Path, runs: int, workers: int

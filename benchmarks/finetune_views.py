@@ -341,7 +341,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.expert_runs:
         le = dict(params["label_expert"], runs_per_problem=a.expert_runs)
         ids = [str(x) for x in ds.problem_ids]
-        problems = {p["id"]: p for p in _portable.read_output(a.data / "synth_scenes" / "problems.json")["train"]}
+        doc = _portable.read_output(a.data / "synth_scenes" / "problems.json", "train")
+        problems = {p["id"]: p for p in doc["train"]}
         labels = ds.labels_m()
         from brrt.learning.metrics import even_fractions, segment_baseline
 

@@ -55,14 +55,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="train", choices=("train", "eval"),
                     help="the label split whose runs are compared (default train)")
     a = ap.parse_args(argv)
-    meta = _portable.read_output(a.data / "labels" / a.split / "meta.json")
+    meta = _portable.read_output(a.data / "labels" / a.split / "meta.json", "settings")
     s = meta["settings"]
     R, k = int(s["runs_per_problem"]), int(s["n_labels"])
     if R < 2:
         print(f"label_expert ran {R} run per problem: nothing to compare (set label_expert.runs_per_problem >= 2)")
         return 2
     work = a.data / ".work" / "label_expert" / meta["settings_key"]
-    problems = _portable.read_output(a.data / "synth_scenes" / "problems.json")[a.split]
+    problems = _portable.read_output(a.data / "synth_scenes" / "problems.json", a.split)[a.split]
     runs, sg, fam = [], [], []
     for p in problems:
         f = work / f"{p['id']}.json"

@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     ds = load_label_dataset(a.data / "labels" / "train")
     ids = [str(x) for x in ds.problem_ids]
-    by_id = {p["id"]: p for p in _portable.read_output(a.data / "synth_scenes" / "problems.json")["train"]}
+    by_id = {p["id"]: p for p in _portable.read_output(a.data / "synth_scenes" / "problems.json", "train")["train"]}
     t0 = time.perf_counter()
     rec = _label_all([by_id[i] for i in ids], params, a.data, a.data / "benchmarks" / "label_shortcut" / "train.jsonl",
                      a.workers)  # fmt: skip

@@ -30,6 +30,7 @@ from pathlib import Path
 from brrt.atomic import atomic_directory, atomic_write_json, read_json
 from brrt.config import from_mapping
 from brrt.errors import BrrtInputError
+from brrt.evaluation.benchmark import check_eval_problems
 from brrt.logs.export import (
     PLANNER_VARIANTS,
     ExportSettings,
@@ -47,25 +48,14 @@ except ImportError:  # imported as pipeline.export_logs (tests)
     from pipeline._stage import stage_main
 
 
-def _eval_problems(path: Path) -> list[dict]:
-    """``problems.json``'s held-out problems, each an object with the keys the stage reads."""
-    doc = read_json(path, missing="missing; run the synth_scenes stage first")
-    if not isinstance(doc, dict) or not isinstance(doc.get("eval"), list):
-        raise BrrtInputError(f"{path}: expected an object with an 'eval' list; re-run synth_scenes")
-    for i, p in enumerate(doc["eval"]):
-        if not isinstance(p, dict):
-            raise BrrtInputError(f"{path}: eval problem {i} is {p!r}, not an object; re-run synth_scenes")
-        for key in ("id", "family", "scene", "start", "goal"):
-            if key not in p:
-                raise BrrtInputError(f"{path}: eval problem {i} has no {key!r}; re-run synth_scenes")
-    return doc["eval"]
-
-
 def run(cfg: dict, repo: Path) -> dict:
     settings = from_mapping(ExportSettings, cfg.get("export_logs"), "export_logs")
     data = repo / cfg["paths"]["data"]
     synth = data / "synth_scenes"
-    problems = _eval_problems(synth / "problems.json")
+    path = synth / "problems.json"
+    problems = check_eval_problems(
+        read_json(path, missing="missing; run the synth_scenes stage first", remedy="re-run synth_scenes"), path
+    )
     runs = select_runs(problems, settings)
     sources = {PLANNER_VARIANTS[r.planner][1] for r in runs} - {None}
 

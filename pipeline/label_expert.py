@@ -201,7 +201,7 @@ def label_expert(
     ``out_dir`` (replaced whole) and the report; returns the report."""
     t0 = time.perf_counter()
     problems = read_json(synth_dir / "problems.json",
-                         missing="missing (the problems); run the synth_scenes stage first")  # fmt: skip
+                         missing="missing; run the synth_scenes stage first", remedy="re-run synth_scenes")  # fmt: skip
     manifest = read_manifest(synth_dir, require=("grid",), tool_radius=tool_radius)
     if not isinstance(problems, dict) or any(not isinstance(problems.get(k), list) for k in SPLITS):
         raise BrrtInputError(f"{synth_dir / 'problems.json'}: expected {{'train': [...], 'eval': [...]}}")

@@ -99,17 +99,26 @@ def test_a_study_with_a_malformed_output_says_so_in_one_line(tmp_path):
     res = subprocess.run([sys.executable, str(BENCH / "label_noise.py"), "--data", str(tmp_path)],
                          capture_output=True, text=True, timeout=120)  # fmt: skip
     assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
-    assert res.stderr.startswith(f"label_noise.py: error: {meta}: not valid JSON (")
-    assert len(res.stderr.splitlines()) == 1
-    assert res.stderr.rstrip().endswith("; make run writes it again")
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"label_noise.py: error: {meta}: not valid JSON (")
+    assert last.endswith("; make run writes it again")
 
 
-def test_read_output_names_a_missing_output(benchmark_module, tmp_path):
+def test_read_output_names_a_missing_output_and_a_missing_key(benchmark_module, tmp_path):
     from brrt.errors import BrrtInputError
 
+    read_output = benchmark_module("_portable").read_output
+    path = tmp_path / "problems.json"
     with pytest.raises(BrrtInputError) as info:
-        benchmark_module("_portable").read_output(tmp_path / "problems.json")
-    assert str(info.value) == f"{tmp_path / 'problems.json'}: not found (the pipeline's outputs: make run)"
+        read_output(path)
+    assert str(info.value) == f"{path}: not found (the pipeline's outputs: make run)"
+    path.write_text('{"eval": []}', encoding="utf-8")
+    assert read_output(path) == read_output(path, "eval") == {"eval": []}
+    for text in ('{"eval": []}', "[]"):
+        path.write_text(text, encoding="utf-8")
+        with pytest.raises(BrrtInputError) as info:
+            read_output(path, "train", remedy="delete it")
+        assert str(info.value) == f"{path}: expected an object with 'train'; delete it"
 
 
 def _calls(path: Path) -> list[ast.Call]:

@@ -265,12 +265,22 @@ def test_a_family_with_fewer_problems_than_asked_is_a_warning(tmp_path, caplog):
     assert caplog.text == ""
 
 
-@pytest.mark.parametrize("text, match", [(None, r"problems\.json: missing \(the problems; run the synth_scenes"),
-                                         ('{"train": []}', r"problems\.json: expected an 'eval' list"),
-                                         ('{"eval": [{"family": "x"}, 7]}', r"eval problem 1 is 7, not an object"),
-                                         ('{"eval": [{"family": "f", "id": "a"}]}',
-                                          r"eval problem without 'scene'"),
-                                         ("[", r"problems\.json: not valid JSON")])
+_P = '{"id": "a", "family": "f", "scene": "s", "start": [0.1, 0.2, 0.3], "goal": [0.3, 0.2, 0.1]}'
+
+
+@pytest.mark.parametrize("text, match", [
+    (None, r"problems\.json: missing; run the synth_scenes stage first$"),
+    ('{"train": []}', r"problems\.json: expected an object with an 'eval' list; re-run synth_scenes$"),
+    ('{"eval": [' + _P + ', 7]}', r"problems\.json: eval problem 1 is 7, not an object; re-run synth_scenes$"),
+    ('{"eval": [{"family": "f", "id": "a"}]}', r"problems\.json: eval problem 0 has no 'scene'; re-run synth_scenes$"),
+    ('{"eval": [' + _P.replace('"family": "f", ', "") + ']}', r"eval problem 0 has no 'family'"),
+    ('{"eval": [' + _P.replace("[0.1, 0.2, 0.3]", "null") + ']}',
+     r"problems\.json: eval problem 0 \('a'\) start: expected 3 numbers, got shape \(\)"),
+    ('{"eval": [' + _P.replace("[0.3, 0.2, 0.1]", "[0.3, 0.2]") + ']}',
+     r"eval problem 0 \('a'\) goal: expected 3 numbers, got shape \(2,\)"),
+    ('{"eval": [' + _P + ", " + _P + ']}', r"eval problem 1: id 'a' given twice; re-run synth_scenes$"),
+    ("[", r"problems\.json: not valid JSON \(.*\); re-run synth_scenes$"),
+])  # fmt: skip
 def test_a_missing_or_malformed_problems_file_is_one_clear_error(tmp_path, text, match):
     from brrt.evaluation.benchmark import load_eval_problems
 

@@ -99,14 +99,21 @@ def test_missing_inputs_name_the_path(stage_cfg, key, value, match):
     assert not (Path(cfg["paths"]["reports"]) / "export_logs.json").exists()
 
 
-@pytest.mark.parametrize("text, match", [(None, r"problems\.json: missing; run the synth_scenes stage first"),
-                                         ("[1, 2]", r"problems\.json: expected an object with an 'eval' list"),
-                                         ('{"eval": {"a": 1}}', r"problems\.json: expected an object with an 'eval'"),
-                                         ('{"train": []}', r"problems\.json: expected an object with an 'eval' list"),
-                                         ('{"eval": [1]}', r"problems\.json: eval problem 0 is 1, not an object"),
-                                         ('{"eval": [{"id": "a", "family": "f", "scene": "s", "start": [0, 0, 0]}]}',
-                                          r"problems\.json: eval problem 0 has no 'goal'"),
-                                         ("{\"eval\": [", r"problems\.json: not valid JSON")])
+_P = '{"id": "a", "family": "f", "scene": "s", "start": [0.1, 0.2, 0.3], "goal": [0.3, 0.2, 0.1]}'
+
+
+@pytest.mark.parametrize("text, match", [
+    (None, r"problems\.json: missing; run the synth_scenes stage first$"),
+    ("[1, 2]", r"problems\.json: expected an object with an 'eval' list; re-run synth_scenes$"),
+    ('{"eval": {"a": 1}}', r"problems\.json: expected an object with an 'eval' list"),
+    ('{"train": []}', r"problems\.json: expected an object with an 'eval' list"),
+    ('{"eval": [1]}', r"problems\.json: eval problem 0 is 1, not an object; re-run synth_scenes$"),
+    *[('{"eval": [' + _P.replace(f'"{key}": ', '"other": ') + ']}', rf"eval problem 0 has no '{key}'")
+      for key in ("id", "family", "scene", "start", "goal")],
+    ('{"eval": [' + _P.replace("[0.1, 0.2, 0.3]", "null") + ']}', r"eval problem 0 \('a'\) start: expected 3 numbers"),
+    ('{"eval": [' + _P + ", " + _P + ']}', r"eval problem 1: id 'a' given twice"),
+    ("{\"eval\": [", r"problems\.json: not valid JSON \(.*\); re-run synth_scenes$"),
+])  # fmt: skip
 def test_a_missing_or_malformed_problems_file_is_one_clear_error(tmp_path, text, match):
     from tests.conftest import compose
 
