@@ -235,15 +235,12 @@ def cmd_sense(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _check_in_box(robot: Any, start: Any, goal: Any) -> None:
-    """The start and goal inside ``robot``'s workspace box (``plan_scene``'s default domain), named by their options;
-    the failing coordinate and bound are given unrounded (:meth:`BoxDomain.outside_reason`), so the message cannot
-    look like a point inside."""
+def _check_in_box(box: Any, robot: Any, start: Any, goal: Any) -> None:
+    """The start and goal inside ``box``, ``robot``'s workspace box (``plan_scene``'s default domain), named by their
+    options; the failing coordinate and bound are given unrounded (:meth:`BoxDomain.outside_reason`), so the message
+    cannot look like a point inside."""
     import numpy as np
 
-    from brrt.planning.pipeline import workspace_domain
-
-    box = workspace_domain(robot)
     for name, point in (("--start", start), ("--goal", goal)):
         why = box.outside_reason(point)
         if why is not None:
@@ -253,16 +250,14 @@ def _check_in_box(robot: Any, start: Any, goal: Any) -> None:
                 "and is the default sampling domain")  # fmt: skip
 
 
-def _warn_long_step(robot: Any, step: float) -> None:
-    """A warning on stderr when ``--step`` is longer than the robot's workspace box is across (a reach map lies
-    inside it): the plan still runs, but every extension then reaches its sample, which is rarely what was meant
-    (a step in cm given as m, say)."""
+def _warn_long_step(box: Any, robot: Any, step: float) -> None:
+    """A warning on stderr when ``--step`` is longer than ``box``, ``robot``'s workspace box, is across (a reach map
+    lies inside it): the plan still runs, but every extension then reaches its sample, which is rarely what was
+    meant (a step in cm given as m, say)."""
     import numpy as np
 
-    from brrt.planning.pipeline import workspace_domain
     from brrt.planning.settings import RRTStarSettings
 
-    box = workspace_domain(robot)
     diagonal = float(np.linalg.norm(box.hi - box.lo))
     if step > diagonal:
         print(f"brrt plan: warning: --step {step:g} m is longer than robot {robot.name!r}'s workspace box is across "
@@ -282,6 +277,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         parse_bottlenecks,
         plan_scene,
         sensed_world,
+        workspace_domain,
     )
 
     # Cheap checks first, before any file or robot is loaded.
@@ -380,9 +376,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
         raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
                              f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
+    box = workspace_domain(robot)
     if domain is None:  # plan_scene refuses an endpoint outside the default box too; here before torch and sensing
-        _check_in_box(robot, start, goal)
-    _warn_long_step(robot, step)
+        _check_in_box(box, robot, start, goal)
+    _warn_long_step(box, robot, step)
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
         from brrt.learning.predict import load_predictor
