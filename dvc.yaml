@@ -14,6 +14,7 @@ stages:
       - src/brrt/atomic.py
       - src/brrt/config.py
       - src/brrt/errors.py
+      - src/brrt/manifest.py
       - src/brrt/numerics.py
       - src/brrt/parallel.py
       - src/brrt/progress.py
@@ -439,6 +440,7 @@ stages:
       - src/brrt/robots
       - src/brrt/geometry
       - src/brrt/evaluation/benchmark.py
+      - src/brrt/manifest.py
       - src/brrt/learning/predict.py
       - data/synth_scenes
       - data/reachability

@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         f = work / f"{p['id']}.json"
         if not f.is_file():
             raise BrrtInputError(f"{f}: missing; re-run `dvc repro label_expert`")
-        r = json.loads(f.read_text())["result"]
+        r = _portable.read_output(f, "result", "re-run `dvc repro label_expert`")["result"]
         runs.append(r.get("runs") or [])
         sg.append([p["start"], p["goal"]])
         fam.append(p["family"])

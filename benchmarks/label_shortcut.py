@@ -116,8 +116,10 @@ def label_runs(job: dict) -> dict:
 
             _CACHE[key] = fcl_octree((here / "octree.bt").read_bytes())
         elif world == "grid":
-            spec = json.loads((here / "grid.json").read_text())
-            _CACHE[key] = grid_octree(np.load(here / "grid.npy"), spec["origin"], float(spec["voxel_size"]))
+            from brrt.geometry.voxel_grid import load_grid
+
+            grid, spec = load_grid(here)  # checked: a bad grid.json or grid.npy names its file
+            _CACHE[key] = grid_octree(grid, spec.origin, float(spec.voxel_size))
         else:
             _CACHE[key] = load_scene(job["scene_path"])
     st = ExpertSettings(step=le["step"], max_iterations=le["max_iterations"], time_limit_s=le["time_limit_s"],

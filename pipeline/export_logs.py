@@ -27,10 +27,9 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-from brrt.atomic import atomic_directory, atomic_write_json, read_json
+from brrt.atomic import atomic_directory, atomic_write_json
 from brrt.config import from_mapping
 from brrt.errors import BrrtInputError
-from brrt.evaluation.benchmark import check_eval_problems
 from brrt.logs.export import (
     PLANNER_VARIANTS,
     ExportSettings,
@@ -40,6 +39,7 @@ from brrt.logs.export import (
     select_runs,
     summarize,
 )
+from brrt.manifest import read_problems
 from brrt.progress import progress_bar
 
 try:
@@ -52,10 +52,7 @@ def run(cfg: dict, repo: Path) -> dict:
     settings = from_mapping(ExportSettings, cfg.get("export_logs"), "export_logs")
     data = repo / cfg["paths"]["data"]
     synth = data / "synth_scenes"
-    path = synth / "problems.json"
-    problems = check_eval_problems(
-        read_json(path, missing="missing; run the synth_scenes stage first", remedy="re-run synth_scenes"), path
-    )
+    problems = read_problems(synth, ("eval",))["eval"]
     runs = select_runs(problems, settings)
     sources = {PLANNER_VARIANTS[r.planner][1] for r in runs} - {None}
 

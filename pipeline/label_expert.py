@@ -34,13 +34,13 @@ from typing import Any, Iterator, Literal
 
 import numpy as np
 
-from brrt.atomic import atomic_directory, atomic_write_json, dumps_json, read_json
+from brrt.atomic import atomic_directory, atomic_write_json, dumps_json
 from brrt.config import check_seed, from_mapping
 from brrt.errors import BrrtInputError, ConfigError, SettingsError
 from brrt.geometry.voxel_grid import GridSpec, load_grid
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
-from brrt.manifest import read_manifest
+from brrt.manifest import PROBLEM_KEYS, SYNTH_REMEDY, read_manifest, read_problems
 from brrt.numerics import numerics_switches
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
@@ -134,7 +134,7 @@ def settings_key(s: LabelExpertSettings, tool_radius: float, domain_id: str) -> 
 
 
 def _problem_record(p: dict) -> dict:
-    return {k: p[k] for k in ("id", "scene", "family", "start", "goal")}
+    return {k: p[k] for k in PROBLEM_KEYS}
 
 
 def _load_cached(path: Path, record: dict, scene_hash: str) -> dict | None:
@@ -200,11 +200,8 @@ def label_expert(
     """Label every problem of ``synth_dir`` (cached per problem under ``work_root``), write the datasets into
     ``out_dir`` (replaced whole) and the report; returns the report."""
     t0 = time.perf_counter()
-    problems = read_json(synth_dir / "problems.json",
-                         missing="missing; run the synth_scenes stage first", remedy="re-run synth_scenes")  # fmt: skip
+    problems = read_problems(synth_dir, SPLITS)
     manifest = read_manifest(synth_dir, require=("grid",), tool_radius=tool_radius)
-    if not isinstance(problems, dict) or any(not isinstance(problems.get(k), list) for k in SPLITS):
-        raise BrrtInputError(f"{synth_dir / 'problems.json'}: expected {{'train': [...], 'eval': [...]}}")
     spec = GridSpec.from_dict(manifest["grid"], where=f"{synth_dir / 'manifest.json'} key 'grid'")
     if s.domain == "reach_map":
         if reach_map_path is None or not Path(reach_map_path).is_file():
@@ -236,7 +233,7 @@ def label_expert(
             spath = synth_dir / "scenes" / sid / "scene.json"
             if sid not in scene_hash:
                 if not spath.is_file():
-                    raise BrrtInputError(f"{spath}: missing (problem {p['id']!r}); re-run synth_scenes")
+                    raise BrrtInputError(f"{spath}: missing (problem {p['id']!r}); {SYNTH_REMEDY}")
                 scene_hash[sid] = _sha256(spath)
             rec = _problem_record(p)
             cached = _load_cached(work / f"{p['id']}.json", rec, scene_hash[sid])

@@ -110,3 +110,53 @@ def test_read_json_names_the_file_and_says_what_is_wrong(tmp_path):
     with pytest.raises(BrrtInputError) as info:
         read_json(tmp_path)
     assert str(info.value) == f"{tmp_path}: is a folder, not a JSON file"
+    with pytest.raises(BrrtInputError) as info:
+        read_json(tmp_path, remedy="re-run synth_scenes")
+    assert str(info.value) == f"{tmp_path}: is a folder, not a JSON file; re-run synth_scenes"
+
+
+def test_read_json_says_a_path_through_a_file(tmp_path):
+    from brrt.atomic import read_json
+    from brrt.errors import BrrtInputError
+
+    plain = tmp_path / "synth_scenes"
+    plain.write_text("not a folder", encoding="utf-8")
+    with pytest.raises(BrrtInputError) as info:
+        read_json(plain / "problems.json", missing="missing; run the synth_scenes stage first")
+    assert str(info.value) == f"{plain / 'problems.json'}: {plain} is a file, not a folder"
+    with pytest.raises(BrrtInputError) as info:
+        read_json(plain / "scenes" / "grid.json", remedy="re-run synth_scenes")  # the first file on the path
+    assert str(info.value) == f"{plain / 'scenes' / 'grid.json'}: {plain} is a file, not a folder; re-run synth_scenes"
+    assert isinstance(info.value.__cause__, NotADirectoryError)
+
+
+def test_read_json_says_a_file_it_may_not_read(tmp_path, monkeypatch):
+    # The tests run as root here and in CI, where file modes do not bind: the OS's error is raised by hand.
+    import errno
+    import pathlib
+
+    from brrt.atomic import atomic_write_json, read_json
+    from brrt.errors import BrrtInputError
+
+    path = atomic_write_json(tmp_path / "doc.json", {"a": 1})
+
+    def denied(self, *args, **kwargs):
+        raise PermissionError(errno.EACCES, "Permission denied", str(self))
+
+    monkeypatch.setattr(pathlib.Path, "read_text", denied)
+    with pytest.raises(BrrtInputError) as info:
+        read_json(path)
+    assert str(info.value) == f"{path}: cannot be read (Permission denied)"
+    assert isinstance(info.value.__cause__, PermissionError)
+
+
+def test_read_json_names_a_loop_of_links(tmp_path):
+    from brrt.atomic import read_json
+    from brrt.errors import BrrtInputError
+
+    loop = tmp_path / "doc.json"
+    loop.symlink_to(loop)
+    with pytest.raises(BrrtInputError) as info:
+        read_json(loop)
+    assert str(info.value).startswith(f"{loop}: cannot be read (") and "symbolic links" in str(info.value)
+    assert isinstance(info.value.__cause__, OSError)

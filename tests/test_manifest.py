@@ -1,5 +1,5 @@
-"""brrt.manifest.read_manifest: the one check of synth_scenes' manifest that label_expert, evaluate and the
-planning benchmark share."""
+"""brrt.manifest: read_synth_json, the one reading of synth_scenes' JSON files, and read_manifest, the one check of
+its manifest that label_expert, evaluate and the planning benchmark share."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 import pytest
 
 from brrt.errors import BrrtInputError
-from brrt.manifest import read_manifest
+from brrt.manifest import read_manifest, read_problems, read_synth_json
 
 
 def _write(d, doc):
@@ -58,3 +58,46 @@ def test_a_bad_manifest_is_refused_naming_the_file(tmp_path, doc, kwargs, says):
     assert says in str(e.value) and str(d / "manifest.json") in str(e.value), str(e.value)
     if "tool_radius is 0.05 but" in says:
         assert str(e.value).endswith("was made with 0.06; re-run synth_scenes")
+
+
+def test_read_synth_json_says_to_run_or_re_run_synth_scenes(tmp_path):
+    d = tmp_path / "synth_scenes"
+    d.mkdir()
+    with pytest.raises(BrrtInputError) as e:
+        read_synth_json(d, "problems.json")
+    assert str(e.value) == f"{d / 'problems.json'}: missing; run the synth_scenes stage first"
+    (d / "problems.json").write_text('{"train": [', encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"problems\.json: not valid JSON \(.*\); re-run synth_scenes$"):
+        read_synth_json(d, "problems.json")
+    (d / "problems.json").write_text('{"train": [], "eval": [1]}', encoding="utf-8")
+    assert read_synth_json(d, "problems.json") == {"train": [], "eval": [1]}  # the shape is the caller's to check
+
+
+_P = {"id": "a", "family": "f", "scene": "s", "start": [0.1, 0.2, 0.3], "goal": [0.3, 0.2, 0.1]}
+
+
+def test_read_problems_returns_the_splits_asked_for(tmp_path):
+    (tmp_path / "problems.json").write_text(json.dumps({"train": [_P], "eval": [{**_P, "id": "b"}]}))
+    assert read_problems(tmp_path, ("eval",)) == {"eval": [{**_P, "id": "b"}]}
+    assert read_problems(tmp_path, ("train", "eval")) == {"train": [_P], "eval": [{**_P, "id": "b"}]}
+    with pytest.raises(BrrtInputError, match=r"^read_problems: splits is a sequence of split names, got 'eval'$"):
+        read_problems(tmp_path, "eval")
+
+
+@pytest.mark.parametrize("doc, splits, says", [
+    ({"eval": []}, ("train", "eval"), "expected an object with 'train' and 'eval' lists"),
+    ({"train": [], "eval": {}}, ("eval",), "expected an object with an 'eval' list"),
+    ({"train": [_P, 3]}, ("train",), "train problem 1 is 3, not an object"),
+    ({"train": [{**_P, "goal": None}]}, ("train",), "train problem 0 ('a') goal: expected 3 numbers, got None"),
+    ({"train": [{**_P, "start": [0, 0, 1e400]}]}, ("train",), "train problem 0 ('a') start: non-finite value"),
+    ({"train": [_P], "eval": [_P]}, ("train", "eval"), "eval problem 0: id 'a' given twice"),
+    ({"train": [{**_P, "scene": None}]}, ("train",), "train problem 0 has 'scene' None, not a non-empty string"),
+    ({"eval": [{**_P, "id": 7}]}, ("eval",), "eval problem 0 has 'id' 7, not a non-empty string"),
+    ({"eval": [{**_P, "family": ""}]}, ("eval",), "eval problem 0 has 'family' '', not a non-empty string"),
+])  # fmt: skip
+def test_a_bad_problems_file_names_the_split_and_the_problem(tmp_path, doc, splits, says):
+    (tmp_path / "problems.json").write_text(json.dumps(doc).replace("Infinity", "1e400"))
+    with pytest.raises(BrrtInputError) as e:
+        read_problems(tmp_path, splits)
+    assert str(e.value).startswith(f"{tmp_path / 'problems.json'}: {says}"), str(e.value)
+    assert str(e.value).endswith("; re-run synth_scenes")

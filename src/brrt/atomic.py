@@ -91,17 +91,25 @@ def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
 def read_json(path: str | os.PathLike, *, missing: str = "file not found", remedy: str | None = None) -> Any:
     """The JSON document in ``path``, or :class:`~brrt.errors.BrrtInputError` naming the file: a missing file says
     ``"{path}: {missing}"``; a folder, ``"{path}: is a folder, not a JSON file"``; a file that is not UTF-8 JSON,
-    ``"{path}: not valid JSON (why)"``, then ``"; {remedy}"`` when one is given. The document's shape is the
-    caller's to check."""
+    ``"{path}: not valid JSON (why)"``; a path through a file, ``"{path}: {file} is a file, not a folder"``; any
+    other error of the OS (a file this user may not read, a loop of links), ``"{path}: cannot be read (the OS's
+    reason)"``. Each but the missing file's then ends ``"; {remedy}"`` when one is given. The document's shape is
+    the caller's to check."""
     path = Path(path)
+    tail = f"; {remedy}" if remedy else ""
     try:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise BrrtInputError(f"{path}: {missing}") from exc
     except IsADirectoryError as exc:
-        raise BrrtInputError(f"{path}: is a folder, not a JSON file") from exc
+        raise BrrtInputError(f"{path}: is a folder, not a JSON file{tail}") from exc
+    except NotADirectoryError as exc:
+        plain = next((a for a in reversed(path.parents) if a.is_file()), None)
+        raise BrrtInputError(f"{path}: {plain or 'a part of the path'} is a file, not a folder{tail}") from exc
+    except OSError as exc:
+        raise BrrtInputError(f"{path}: cannot be read ({exc.strerror or exc}){tail}") from exc
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BrrtInputError(f"{path}: not valid JSON ({exc})" + (f"; {remedy}" if remedy else "")) from exc
+        raise BrrtInputError(f"{path}: not valid JSON ({exc}){tail}") from exc
 
 
 @contextmanager

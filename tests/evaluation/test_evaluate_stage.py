@@ -275,7 +275,7 @@ _P = '{"id": "a", "family": "f", "scene": "s", "start": [0.1, 0.2, 0.3], "goal":
     ('{"eval": [{"family": "f", "id": "a"}]}', r"problems\.json: eval problem 0 has no 'scene'; re-run synth_scenes$"),
     ('{"eval": [' + _P.replace('"family": "f", ', "") + ']}', r"eval problem 0 has no 'family'"),
     ('{"eval": [' + _P.replace("[0.1, 0.2, 0.3]", "null") + ']}',
-     r"problems\.json: eval problem 0 \('a'\) start: expected 3 numbers, got shape \(\)"),
+     r"problems\.json: eval problem 0 \('a'\) start: expected 3 numbers, got None; re-run synth_scenes$"),
     ('{"eval": [' + _P.replace("[0.3, 0.2, 0.1]", "[0.3, 0.2]") + ']}',
      r"eval problem 0 \('a'\) goal: expected 3 numbers, got shape \(2,\)"),
     ('{"eval": [' + _P + ", " + _P + ']}', r"eval problem 1: id 'a' given twice; re-run synth_scenes$"),

@@ -208,6 +208,26 @@ def test_missing_reach_map_and_mismatched_tool_radius_are_clear_errors(synth):
     cfg["robot"]["tool_radius"] = 0.04
     with pytest.raises(BrrtInputError, match="robot.tool_radius"):
         label_expert.run(cfg, synth)
+    problems = synth / "data" / "synth_scenes" / "problems.json"
+    good = problems.read_text(encoding="utf-8")
+    problems.write_text('{"train": []}', encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"problems\.json: expected an object with 'train' and 'eval' lists; "
+                                             r"re-run synth_scenes$"):  # fmt: skip
+        label_expert.run(_cfg(synth), synth)
+    doc = json.loads(good)
+    del doc["train"][1]["scene"]  # a KeyError traceback before
+    problems.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"problems\.json: train problem 1 has no 'scene'; re-run synth_scenes$"):
+        label_expert.run(_cfg(synth), synth)
+    doc = json.loads(good)
+    doc["eval"][0]["id"] = doc["train"][0]["id"]  # one cache file for two problems
+    problems.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"eval problem 0: id 'train-narrow_circular-0000-000' given twice; "):
+        label_expert.run(_cfg(synth), synth)
+    problems.write_text("[", encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"problems\.json: not valid JSON \(.*\); re-run synth_scenes$"):
+        label_expert.run(_cfg(synth), synth)
+    problems.write_text(good, encoding="utf-8")
     man = synth / "data" / "synth_scenes" / "manifest.json"  # an older synth_scenes' manifest: refused, not assumed
     atomic_write_json(man, {"robot": {"name": "ur5"}, "grid": SPEC.to_dict()})
     with pytest.raises(BrrtInputError, match="manifest.json: no robot.tool_radius"):

@@ -47,7 +47,7 @@ def test_outside_the_box_is_named_and_classified_as_evaluate_counts_it(ur5):
     with pytest.raises(BrrtInputError) as e:
         plan_scene(Scene(()), START, (0.4, 0.2, 0.9), robot=ur5, domain=box, arm_check=False, names=("from", "to"))
     assert str(e.value).startswith("to [0.4, 0.2, 0.9] is outside the sampling domain: z = 0.9 is above 0.8 (the box")
-    for names in (("start", "goal"), ("from", "to")):  # the library's own message, and PlanningProblem's
+    for names in (("start", "goal"), ("from", "to")):  # PlanningProblem's message, with the default and given names
         with pytest.raises(BrrtInputError) as e:
             plan_scene(Scene(()), (0.4, -0.7, 0.4), GOAL, robot=ur5, domain=box, arm_check=False, names=names)
         assert invalid_reason(str(e.value)) == "outside_domain", str(e.value)

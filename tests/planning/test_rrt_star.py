@@ -163,6 +163,34 @@ def test_problem_validation():
         PlanningProblem([0, 0, 1.0005], [0, 0, 0], box)
 
 
+def test_problem_messages_use_the_callers_names():
+    box = BoxDomain([-1, -1, -1], [1, 1, 1])
+    with pytest.raises(BrrtInputError, match=r"^--goal \[2\.0, 0\.0, 0\.0\] is outside the sampling domain: x = 2.0"):
+        PlanningProblem([0, 0, 0], [2, 0, 0], box, ("--start", "--goal"))
+    with pytest.raises(BrrtInputError, match=r"^--start: non-finite value in \[0\.0, nan, 0\.0\]$"):
+        PlanningProblem([0, float("nan"), 0], [0, 0, 0], box, names=("--start", "--goal"))
+    with pytest.raises(BrrtInputError, match=r"^planning problem: names must be two non-empty strings"):
+        PlanningProblem([0, 0, 0], [0, 0, 0], box, ("--start", ""))
+    pp = PlanningProblem([0, 0, 0], [0.5, 0, 0], box, ("a", "b"))  # the names are not kept
+    assert "names" not in vars(pp) and "names" not in repr(pp) and pp.goal.tolist() == [0.5, 0.0, 0.0]
+    assert pp.names is None  # an InitVar's class attribute: never the names given, so not a wrong pair
+
+
+def test_as_point_names_a_scalar_it_was_given():
+    from brrt.planning.problem import as_point
+
+    with pytest.raises(BrrtInputError, match=r"^start: expected 3 numbers, got None$"):
+        as_point(None, "start")
+    with pytest.raises(BrrtInputError, match=r"^goal: expected 3 numbers, got 0\.5$"):
+        as_point(0.5, "goal")
+    with pytest.raises(BrrtInputError, match=r"^goal: expected 3 numbers, got shape \(2, 3\)$"):
+        as_point([[0, 0, 0], [1, 1, 1]], "goal")
+    with pytest.raises(BrrtInputError, match=r"^goal: expected 3 numbers, got 'abc'$"):
+        as_point("abc", "goal")
+    with pytest.raises(BrrtInputError, match=r"^goal: expected 3 numbers, got 0\.25$"):  # not np.float64(0.25)
+        as_point(np.float64(0.25), "goal")
+
+
 def test_box_outside_reason_names_the_first_failing_axis():
     box = BoxDomain([-1, -2, 0], [1, 2, 3])
     assert box.outside_reason([0.5, -1.5, 2.9]) is None and box.outside_reason([1, 2, 0]) is None  # edges: inside

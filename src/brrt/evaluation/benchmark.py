@@ -56,9 +56,9 @@ from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
 import numpy as np
 
-from brrt.atomic import read_json
 from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
+from brrt.manifest import read_problems
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
 
@@ -205,40 +205,13 @@ def ompl_seed(seed: int, k: int) -> int:
     return run_seed(seed, "ompl", k) % (2**31 - 2) + 1
 
 
-def check_eval_problems(doc: Any, path: Path) -> list[dict[str, Any]]:
-    """``problems.json``'s held-out problems (``doc`` as read from ``path``), checked: an object with an ``eval``
-    list, each problem an object with a distinct ``id``, a ``family``, a ``scene`` and a ``start`` and ``goal`` of
-    three finite numbers. Anything else is one :class:`BrrtInputError` naming the file and the problem's index;
-    the ``evaluate`` and ``export_logs`` stages share this check."""
-    from brrt.planning.problem import as_point
-
-    again = "re-run synth_scenes"
-    if not isinstance(doc, dict) or not isinstance(doc.get("eval"), list):
-        raise BrrtInputError(f"{path}: expected an object with an 'eval' list; {again}")
-    seen: set[str] = set()
-    for i, p in enumerate(doc["eval"]):
-        if not isinstance(p, dict):
-            raise BrrtInputError(f"{path}: eval problem {i} is {p!r}, not an object; {again}")
-        for key in ("id", "family", "scene", "start", "goal"):
-            if key not in p:
-                raise BrrtInputError(f"{path}: eval problem {i} has no {key!r}; {again}")
-        for key in ("start", "goal"):
-            as_point(p[key], f"{path}: eval problem {i} ({p['id']!r}) {key}")
-        if str(p["id"]) in seen:
-            raise BrrtInputError(f"{path}: eval problem {i}: id {p['id']!r} given twice; {again}")
-        seen.add(str(p["id"]))
-    return doc["eval"]
-
-
 def load_eval_problems(synth_dir: Path, families: Sequence[str], n_per_family: int) -> list[dict[str, Any]]:
     """The first ``n_per_family`` held-out problems of each family (``problems.json`` order), family by family,
-    checked by :func:`check_eval_problems`.
+    checked by :func:`brrt.manifest.read_problems`.
 
     A family with fewer problems gives what it has (the report states the counts)."""
     path = Path(synth_dir) / "problems.json"
-    problems = check_eval_problems(
-        read_json(path, missing="missing; run the synth_scenes stage first", remedy="re-run synth_scenes"), path
-    )
+    problems = read_problems(synth_dir, ("eval",))["eval"]
     out: list[dict[str, Any]] = []
     for fam in families:
         rows = [p for p in problems if p["family"] == fam]

@@ -31,20 +31,9 @@ from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import load_checkpoint
 from brrt.learning.heatmap import BOTTLENECK_MODELS, BottleneckModel
+from brrt.planning.problem import as_point
 
 __all__ = ["Predictor", "check_inside", "load_predictor", "predictor_extra", "sense_grid", "predict_scene"]
-
-
-def _finite_point(p: Any, what: str) -> np.ndarray:
-    try:
-        a = np.asarray(p, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise BrrtInputError(f"{what}: expected 3 numbers, got {p!r}") from None
-    if a.shape != (3,):
-        raise BrrtInputError(f"{what}: expected 3 numbers, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise BrrtInputError(f"{what}: non-finite value in {a.tolist()}")
-    return a
 
 
 def predictor_extra(frame: LabelFrame, spec: Optional[GridSpec], n_labels: int = 3) -> dict[str, Any]:
@@ -110,7 +99,7 @@ class Predictor:
         """The checks a query can have before its scene is sensed (which takes seconds): the start and goal as
         finite 3-vectors, inside the network's grid when the checkpoint records it. ``names`` name them in the
         errors (the CLI's ``("--start", "--goal")``); :meth:`predict_on` then runs the query on the sensed grid."""
-        s, e = _finite_point(start, names[0]), _finite_point(goal, names[1])
+        s, e = as_point(start, names[0]), as_point(goal, names[1])
         if self.spec is not None:
             check_inside(self.spec, s, e, names)
         return s, e
@@ -122,7 +111,7 @@ class Predictor:
         the planners' bottleneck predictors (``evaluate``'s ``model_predictor``), and the second half of a query
         :meth:`check_query` passed before sensing (the check here costs microseconds)."""
         self.check_spec(spec)
-        s, e = _finite_point(start, names[0]), _finite_point(goal, names[1])
+        s, e = as_point(start, names[0]), as_point(goal, names[1])
         check_inside(spec, s, e, names)  # the spec is the network's (check_spec): once is enough
         return self._predict_one(grid, s, e)
 
@@ -213,7 +202,7 @@ def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str 
     The start and goal are checked before sensing (:meth:`Predictor.check_query`; ``names`` name them in the
     errors). ``timings``, when given, receives ``sense_s`` and ``inference_s`` (seconds)."""
     for point, name in ((start, names[0]), (goal, names[1])):  # before loading a checkpoint (torch: seconds)
-        _finite_point(point, name)
+        as_point(point, name)
     p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
     s, e = p.check_query(start, goal, names)
     t0 = time.perf_counter()

@@ -50,7 +50,7 @@ import numpy as np
 
 from brrt.errors import BrrtInputError
 from brrt.geometry.scene import Scene
-from brrt.planning.problem import BoxDomain, PlanningProblem, as_point, check_endpoints
+from brrt.planning.problem import BoxDomain, PlanningProblem, as_point
 
 __all__ = [
     "PLANNERS",
@@ -335,8 +335,7 @@ def plan_scene(
     if isinstance(domain_robot, str) and domain_robot != robot.name:
         raise BrrtInputError(f"domain: a reach map of robot {domain_robot!r} cannot plan for robot {robot.name!r} "
                              "(its voxels and IK seeds are the other robot's)")  # fmt: skip
-    check_endpoints(domain, p_start, p_goal, names)  # PlanningProblem's check, with the caller's names
-    problem = PlanningProblem(p_start, p_goal, domain)
+    problem = PlanningProblem(p_start, p_goal, domain, names)  # checks the endpoints lie in an exact domain
     q_start = _ik_at(robot, p_start, R, domain, names[0])
     _ik_at(robot, p_goal, R, domain, names[1])
 

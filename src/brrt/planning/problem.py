@@ -10,7 +10,7 @@ reach-map domain with all three methods.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -30,7 +30,11 @@ def as_point(value: Any, what: str) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         raise BrrtInputError(f"{what}: expected 3 numbers, got {value!r}") from exc
     if p.shape != (3,):
-        raise BrrtInputError(f"{what}: expected 3 numbers, got shape {p.shape}")
+        if p.ndim == 0:  # NumPy reads None as NaN: name what was given (a NumPy scalar as its number)
+            got = repr(value.item() if isinstance(value, (np.generic, np.ndarray)) else value)
+        else:
+            got = f"shape {p.shape}"
+        raise BrrtInputError(f"{what}: expected 3 numbers, got {got}")
     if not np.all(np.isfinite(p)):
         raise BrrtInputError(f"{what}: non-finite value in {p.tolist()}")
     return p
@@ -99,19 +103,25 @@ def check_endpoints(domain: Any, start: np.ndarray, goal: np.ndarray, names: tup
 @dataclass(frozen=True, eq=False)
 class PlanningProblem:
     """Start and goal sphere centres and the sampling domain (validated: finite 3-vectors, a sampling domain;
-    inside it when the domain is convex, i.e. exact)."""
+    inside it when the domain is convex, i.e. exact). ``names`` is what the messages call the start and goal (a
+    caller passes its own, e.g. a CLI's option names); it is not stored."""
 
     start: np.ndarray
     goal: np.ndarray
     domain: Domain
+    names: InitVar[tuple[str, str] | None] = None
 
-    def __post_init__(self) -> None:
-        s = as_point(self.start, "planning problem start")
-        g = as_point(self.goal, "planning problem goal")
+    def __post_init__(self, names: tuple[str, str] | None) -> None:
+        if names is None:
+            names = ("planning problem start", "planning problem goal")
+        if not (isinstance(names, (tuple, list)) and len(names) == 2 and all(isinstance(n, str) and n for n in names)):
+            raise BrrtInputError(f"planning problem: names must be two non-empty strings (start, goal), got {names!r}")
+        s = as_point(self.start, names[0])
+        g = as_point(self.goal, names[1])
         s.setflags(write=False)
         g.setflags(write=False)
         object.__setattr__(self, "start", s)
         object.__setattr__(self, "goal", g)
         if not callable(getattr(self.domain, "sample", None)):
             raise BrrtInputError(f"planning problem domain: {type(self.domain).__name__} has no sample(rng, n) method")
-        check_endpoints(self.domain, s, g, ("planning problem start", "planning problem goal"))
+        check_endpoints(self.domain, s, g, tuple(names))
