@@ -37,10 +37,10 @@ import numpy as np
 from brrt.atomic import atomic_directory, atomic_write_json, dumps_json
 from brrt.config import check_seed, from_mapping
 from brrt.errors import BrrtInputError, ConfigError, SettingsError
-from brrt.geometry.voxel_grid import GridSpec, load_grid
+from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.bottlenecks import ExpertSettings, label_job
 from brrt.labelling.dataset import LabelEntry, build_label_dataset, save_label_dataset
-from brrt.manifest import PROBLEM_KEYS, SYNTH_REMEDY, read_manifest, read_problems
+from brrt.manifest import PROBLEM_KEYS, SYNTH_REMEDY, read_manifest, read_problems, read_scene_grid
 from brrt.numerics import numerics_switches
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
@@ -285,10 +285,10 @@ def label_expert(
                     continue
                 sid = p["scene"]
                 if sid not in grids:
-                    g, gspec = load_grid(synth_dir / "scenes" / sid)
+                    g, gspec = read_scene_grid(synth_dir / "scenes" / sid)
                     if gspec != spec:
                         raise BrrtInputError(f"{synth_dir / 'scenes' / sid / 'grid.json'}: grid differs from "
-                                             "the manifest's")
+                                             f"the manifest's; {SYNTH_REMEDY}")
                     grids[sid] = g
                 entries.append(
                     LabelEntry(

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from brrt.errors import BrrtInputError
-from brrt.manifest import read_manifest, read_problems, read_synth_json
+from brrt.manifest import read_manifest, read_problems, read_scene_grid, read_synth_json
 
 
 def _write(d, doc):
@@ -101,3 +101,25 @@ def test_a_bad_problems_file_names_the_split_and_the_problem(tmp_path, doc, spli
         read_problems(tmp_path, splits)
     assert str(e.value).startswith(f"{tmp_path / 'problems.json'}: {says}"), str(e.value)
     assert str(e.value).endswith("; re-run synth_scenes")
+
+
+def test_read_scene_grid_says_to_run_or_re_run_synth_scenes(tmp_path):
+    import numpy as np
+
+    from brrt.geometry.voxel_grid import GridSpec, save_grid
+
+    scene = tmp_path / "scenes" / "s"
+    with pytest.raises(BrrtInputError) as e:
+        read_scene_grid(scene)
+    assert str(e.value) == f"{scene / 'grid.json'}: missing; run the synth_scenes stage first"
+    spec = GridSpec.centered((0.0, 0.0, 0.4), 0.06, (32, 32, 32))
+    save_grid(scene, np.zeros((32, 32, 32), np.float32), spec)
+    grid, got = read_scene_grid(scene)
+    assert got == spec and grid.shape == (32, 32, 32)
+    np.save(scene / "grid.npy", np.full((32, 32, 32), 2.0, np.float32))
+    with pytest.raises(BrrtInputError, match=r"grid\.npy: .*; re-run synth_scenes$"):
+        read_scene_grid(scene)
+    (scene / "grid.json").write_text("{", encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"grid\.json: not valid JSON \(") as e:
+        read_scene_grid(scene)
+    assert str(e.value).endswith("; re-run synth_scenes") and str(e.value).count("re-run synth_scenes") == 1

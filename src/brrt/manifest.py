@@ -2,8 +2,9 @@
 :func:`brrt.synthesis.synthesize`) and ``problems.json``. The stages and benchmarks downstream of the scenes share
 these checks: a missing file says to run synth_scenes, any other fault to re-run it. At import it needs only the
 standard library, :mod:`brrt.errors` and :mod:`brrt.atomic`; :func:`read_problems` imports
-:func:`brrt.planning.problem.as_point` (and so :mod:`brrt.planning`) to check a problem's points. A stage that reads
-them does not depend on the synthesis code."""
+:func:`brrt.planning.problem.as_point` (and so :mod:`brrt.planning`) to check a problem's points, and
+:func:`read_scene_grid` :mod:`brrt.geometry.voxel_grid`. A stage that reads them does not depend on the synthesis
+code."""
 
 from __future__ import annotations
 
@@ -23,6 +24,15 @@ def read_synth_json(synth_dir: Path, name: str) -> Any:
     ``synth_dir``, read by :func:`brrt.atomic.read_json`: a missing file says to run synth_scenes first, a malformed
     one to re-run it. Its shape is the caller's to check."""
     return read_json(Path(synth_dir) / name, missing=SYNTH_MISSING, remedy=SYNTH_REMEDY)
+
+
+def read_scene_grid(scene_dir: Path) -> tuple[Any, Any]:
+    """A synth_scenes scene's ``grid.npy`` and ``grid.json`` (``scenes/<id>/``) as ``(grid, GridSpec)``, read by
+    :func:`brrt.geometry.voxel_grid.load_grid` with this module's wording: a missing file says to run synth_scenes
+    first, any other fault to re-run it."""
+    from brrt.geometry.voxel_grid import load_grid
+
+    return load_grid(scene_dir, missing=SYNTH_MISSING, remedy=SYNTH_REMEDY)
 
 
 PROBLEM_KEYS = ("id", "family", "scene", "start", "goal")

@@ -232,3 +232,38 @@ def test_load_grid_rejects_bad_json_and_save_rejects_bad_grid(tmp_path) -> None:
         load_grid(tmp_path / "nowhere")
     with pytest.raises(BrrtInputError, match="float32"):
         save_grid(tmp_path / "c", np.zeros((32, 32, 32)), SPEC)
+
+
+def test_load_grid_says_the_callers_missing_and_remedy(tmp_path) -> None:
+    kw = {"missing": "missing; run the synth_scenes stage first", "remedy": "re-run synth_scenes"}
+    with pytest.raises(BrrtInputError) as e:
+        load_grid(tmp_path / "nowhere", **kw)
+    assert str(e.value) == f"{tmp_path / 'nowhere' / 'grid.json'}: missing; run the synth_scenes stage first"
+    save_grid(tmp_path, np.zeros((32, 32, 32), np.float32), SPEC)
+    (tmp_path / "grid.npy").unlink()
+    with pytest.raises(BrrtInputError) as e:
+        load_grid(tmp_path, **kw)
+    assert str(e.value) == f"{tmp_path / 'grid.npy'}: missing; run the synth_scenes stage first"
+    np.save(tmp_path / "grid.npy", np.zeros((16, 32, 32), np.float32))
+    with pytest.raises(BrrtInputError, match=r"grid\.npy: shape \(16, 32, 32\) does not match .*; re-run synth_scenes"):
+        load_grid(tmp_path, **kw)
+    (tmp_path / "grid.npy").write_bytes(b"not an array")
+    with pytest.raises(BrrtInputError, match=r"grid\.npy: not a valid \.npy array \(.*\); re-run synth_scenes$"):
+        load_grid(tmp_path, **kw)
+    save_grid(tmp_path, np.zeros((32, 32, 32), np.float32), SPEC)
+    (tmp_path / "grid.json").write_text('{"origin": [0, 0, 0], "voxel_size": 0.05}')  # no shape
+    with pytest.raises(BrrtInputError, match=r"grid\.json.*; re-run synth_scenes$"):
+        load_grid(tmp_path, **kw)
+    with pytest.raises(BrrtInputError) as e:
+        load_grid(tmp_path)  # no remedy: nothing appended
+    assert not str(e.value).endswith("synth_scenes")
+    save_grid(tmp_path, np.zeros((32, 32, 32), np.float32), SPEC)
+    huge = "9" * 400
+    (tmp_path / "grid.json").write_text('{"origin": [0, 0, ' + huge + '], "voxel_size": 0.05, "shape": [32, 32, 32]}')
+    with pytest.raises(BrrtInputError, match=r"grid\.json.*grid origin: expected 3 numbers.*; re-run synth_scenes$"):
+        load_grid(tmp_path, **kw)  # beyond any float: an OverflowError before
+    save_grid(tmp_path, np.zeros((32, 32, 32), np.float32), SPEC)
+    np.savez(tmp_path / "grid.npz", grid=np.zeros((32, 32, 32), np.float32))
+    (tmp_path / "grid.npz").replace(tmp_path / "grid.npy")
+    with pytest.raises(BrrtInputError, match=r"grid\.npy: not a valid \.npy array \(a NpzFile\); re-run synth_scenes$"):
+        load_grid(tmp_path, **kw)

@@ -58,7 +58,7 @@ import numpy as np
 
 from brrt.config import check_seed
 from brrt.errors import BrrtInputError, ConfigError
-from brrt.manifest import read_problems
+from brrt.manifest import read_problems, read_scene_grid
 from brrt.parallel import process_pool
 from brrt.progress import progress_bar
 
@@ -264,13 +264,12 @@ def learned_bottlenecks(problems: Sequence[Mapping[str, Any]], synth_dir: Path, 
     into ``refused`` (problem id -> message) when given. Any other error of the predictor (a checkpoint trained on
     another grid, a corrupt grid) stops the evaluation."""
     from brrt.errors import OutsideGridError
-    from brrt.geometry.voxel_grid import load_grid
 
     grids: dict[str, tuple[np.ndarray, Any]] = {}
     out: dict[str, np.ndarray] = {}
     for p in problems:
         if p["scene"] not in grids:
-            grids[p["scene"]] = load_grid(Path(synth_dir) / "scenes" / p["scene"])
+            grids[p["scene"]] = read_scene_grid(Path(synth_dir) / "scenes" / p["scene"])
         g, spec = grids[p["scene"]]
         try:
             b = np.asarray(predict(g, spec, np.asarray(p["start"], float), np.asarray(p["goal"], float)),

@@ -73,13 +73,13 @@ class GridSpec:
     def __post_init__(self) -> None:
         try:
             origin = tuple(float(v) for v in self.origin)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:  # OverflowError: an integer beyond any float
             raise BrrtInputError(f"grid origin: expected 3 numbers, got {self.origin!r}") from exc
         if len(origin) != 3 or not all(math.isfinite(v) for v in origin):
             raise BrrtInputError(f"grid origin: expected 3 finite numbers, got {self.origin!r}")
         try:
             s = float(self.voxel_size)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise BrrtInputError(f"grid voxel_size: expected a number, got {self.voxel_size!r}") from exc
         if not math.isfinite(s) or s <= 0.0:
             raise BrrtInputError(f"grid voxel_size: must be positive and finite, got {self.voxel_size!r}")
@@ -460,16 +460,28 @@ def save_grid(dir_or_paths: Any, grid: np.ndarray, spec: GridSpec) -> tuple[Path
     return npy_path, json_path
 
 
-def load_grid(dir_or_paths: Any) -> tuple[np.ndarray, GridSpec]:
-    """Read a grid written by :func:`save_grid`; validates dtype, shape and range (``BrrtInputError``)."""
+def load_grid(dir_or_paths: Any, *, missing: str = "file not found", remedy: str | None = None
+              ) -> tuple[np.ndarray, GridSpec]:  # fmt: skip
+    """Read a grid written by :func:`save_grid`; validates dtype, shape and range (``BrrtInputError`` naming the
+    file). A missing file says ``"{path}: {missing}"``; any other fault ends ``"; {remedy}"`` when one is given (a
+    stage reading synth_scenes' grids passes ``brrt.manifest``'s wording)."""
     npy_path, json_path = _grid_paths(dir_or_paths)
-    data = read_json(json_path)
-    spec = GridSpec.from_dict(data, where=str(json_path))
+    tail = f"; {remedy}" if remedy else ""
+    data = read_json(json_path, missing=missing, remedy=remedy)
     try:
         grid = np.load(npy_path, allow_pickle=False)
     except FileNotFoundError as exc:
-        raise BrrtInputError(f"{npy_path}: file not found") from exc
+        raise BrrtInputError(f"{npy_path}: {missing}") from exc
     except (ValueError, OSError, EOFError) as exc:
-        raise BrrtInputError(f"{npy_path}: not a valid .npy array ({exc})") from exc
-    _check_grid(grid, spec, str(npy_path))
+        raise BrrtInputError(f"{npy_path}: not a valid .npy array ({exc}){tail}") from exc
+    if not isinstance(grid, np.ndarray):  # an .npz archive under the name
+        getattr(grid, "close", lambda: None)()
+        raise BrrtInputError(f"{npy_path}: not a valid .npy array (a {type(grid).__name__}){tail}")
+    try:
+        spec = GridSpec.from_dict(data, where=str(json_path))
+        _check_grid(grid, spec, str(npy_path))
+    except BrrtInputError as exc:
+        if not tail:
+            raise
+        raise BrrtInputError(f"{exc}{tail}") from exc
     return grid, spec

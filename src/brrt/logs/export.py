@@ -199,18 +199,18 @@ class SceneData:
 def load_scene_data(scene_dir: str | os.PathLike) -> SceneData:
     """Read ``scene.json``, ``cloud.ply``, ``grid.npy``/``grid.json`` and ``octree.bt`` (the last three optional)."""
     from brrt.geometry.scene_io import load_scene, read_point_cloud
-    from brrt.geometry.voxel_grid import load_grid
+    from brrt.manifest import SYNTH_MISSING, read_scene_grid
 
     d = Path(scene_dir)
     if not (d / "scene.json").is_file():
-        raise BrrtInputError(f"{d / 'scene.json'}: missing; run the synth_scenes stage first")
+        raise BrrtInputError(f"{d / 'scene.json'}: {SYNTH_MISSING}")
     scene = load_scene(d / "scene.json")
     points, colors = (np.zeros((0, 3)), None)
     if (d / "cloud.ply").is_file():
         points, colors = read_point_cloud(d / "cloud.ply")
     grid, spec = (None, None)
     if (d / "grid.npy").is_file():
-        grid, spec = load_grid(d)
+        grid, spec = read_scene_grid(d)
     octree = (d / "octree.bt").read_bytes() if (d / "octree.bt").is_file() else None
     passages = np.asarray((scene.metadata or {}).get("passages") or np.zeros((0, 3)), dtype=np.float64).reshape(-1, 3)
     return SceneData(scene, np.asarray(points, dtype=np.float64), colors, grid, spec, octree, passages)
