@@ -29,7 +29,7 @@ def ensure() -> None:
 
 
 def read_output(path: Path, key: str | None = None, remedy: str = "make run writes it again") -> Any:
-    """A pipeline output's JSON document (``problems.json``, a label split's ``meta.json``); with ``key``, an
+    """A pipeline output's JSON document (a label split's ``meta.json``, a run file); with ``key``, an
     object that holds it. A missing, malformed or other-shaped file is a :class:`~brrt.errors.BrrtInputError`
     naming it (then ``remedy``), which :func:`one_line_errors` prints as one line."""
     if str(_SRC) not in sys.path:
@@ -41,6 +41,25 @@ def read_output(path: Path, key: str | None = None, remedy: str = "make run writ
     if key is not None and (not isinstance(doc, dict) or key not in doc):
         raise BrrtInputError(f"{path}: expected an object with {key!r}; {remedy}")
     return doc
+
+
+def problems_by_id(data: Path, ids: Any, split: str = "train") -> dict[str, dict[str, Any]]:
+    """The ``split`` problems of ``data/synth_scenes/problems.json`` that ``ids`` name (a label dataset's problem
+    ids), by id, read and checked by :func:`brrt.manifest.read_problems`. An id that is not among them (labels made
+    from other problems) is a :class:`~brrt.errors.BrrtInputError` naming it, not a ``KeyError``."""
+    if str(_SRC) not in sys.path:
+        sys.path.insert(0, str(_SRC))
+    from brrt.errors import BrrtInputError
+    from brrt.manifest import read_problems
+
+    synth = Path(data) / "synth_scenes"
+    by_id = {p["id"]: p for p in read_problems(synth, (split,))[split]}
+    ids = [str(i) for i in ids]
+    lost = [i for i in ids if i not in by_id]
+    if lost:
+        raise BrrtInputError(f"{synth / 'problems.json'} lacks {len(lost)} of the labels' {split} problems "
+                             f"({lost[0]!r} first); re-run `dvc repro label_expert`")  # fmt: skip
+    return {i: by_id[i] for i in ids}
 
 
 @contextlib.contextmanager

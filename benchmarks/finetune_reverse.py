@@ -111,8 +111,8 @@ def expert_symmetry(ds, idx: np.ndarray, data: Path, runs: int, workers: int, se
     le = params["label_expert"]
     if seed == int(le["seed"]):
         raise BrrtInputError(f"--seed {seed} is label_expert's own seed: those are the stage's runs, not new ones")
-    problems = {p["id"]: p for p in _portable.read_output(data / "synth_scenes" / "problems.json", "train")["train"]}
     ids = [str(ds.problem_ids[i]) for i in idx]
+    problems = _portable.problems_by_id(data, ids)
     fwd = [problems[i] for i in ids]
     rev = [{**p, "id": p["id"] + ":reversed", "start": p["goal"], "goal": p["start"]} for p in fwd]
     t0 = time.perf_counter()

@@ -152,7 +152,9 @@ def views_new_scenes(big: Any, ds_all: Any, data: Path, views: Path, workers: in
         for f in ("scene.json", "octree.bt"):
             if _sha(mine / "scenes" / name / f) != _sha(theirs / "scenes" / name / f):
                 raise _stale(mine / "scenes" / name / f, "finetune_problems.py's", views / "new_scenes")
-        grids.append(load_grid(mine / "scenes" / name)[0][None].astype(big.grids.dtype))
+        remedy = f"{views / 'new_scenes'} is a damaged cache: delete it and run the study again"
+        grid = load_grid(mine / "scenes" / name, missing=f"missing; {remedy}", remedy=remedy)[0]
+        grids.append(grid[None].astype(big.grids.dtype))
     return dataclasses.replace(big, grids=np.concatenate(grids))
 
 
@@ -341,8 +343,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.expert_runs:
         le = dict(params["label_expert"], runs_per_problem=a.expert_runs)
         ids = [str(x) for x in ds.problem_ids]
-        doc = _portable.read_output(a.data / "synth_scenes" / "problems.json", "train")
-        problems = {p["id"]: p for p in doc["train"]}
+        problems = _portable.problems_by_id(a.data, [ids[i] for i in split.test])
         labels = ds.labels_m()
         from brrt.learning.metrics import even_fractions, segment_baseline
 

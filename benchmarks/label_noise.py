@@ -38,6 +38,7 @@ from brrt.atomic import atomic_write_text  # noqa: E402
 from brrt.errors import BrrtInputError  # noqa: E402
 from brrt.labelling.bottlenecks import combine_runs  # noqa: E402
 from brrt.learning.metrics import even_fractions, matched_error, segment_baseline  # noqa: E402
+from brrt.manifest import read_problems  # noqa: E402
 
 
 def combine(runs: list[dict], method: str, k: int, radius: float, min_sep: float) -> np.ndarray | None:
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"label_expert ran {R} run per problem: nothing to compare (set label_expert.runs_per_problem >= 2)")
         return 2
     work = a.data / ".work" / "label_expert" / meta["settings_key"]
-    problems = _portable.read_output(a.data / "synth_scenes" / "problems.json", a.split)[a.split]
+    problems = read_problems(a.data / "synth_scenes", (a.split,))[a.split]
     runs, sg, fam = [], [], []
     for p in problems:
         f = work / f"{p['id']}.json"

@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     ds = load_label_dataset(a.data / "labels" / "train")
     ids = [str(x) for x in ds.problem_ids]
     model = load_predictor(a.data / "finetune" / "model.pt").model  # before the rerun, which takes minutes
-    problems = {p["id"]: p for p in _portable.read_output(a.data / "synth_scenes" / "problems.json", "train")["train"]}
+    problems = _portable.problems_by_id(a.data, ids)
     t0 = time.perf_counter()
     rec = _label_all([problems[i] for i in ids], params, a.data,
                      a.data / "benchmarks" / "label_predictors" / f"rerun_seed{a.seed}.jsonl", a.workers,

@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--seed {a.seed} is label_expert's own seed: those are the stage's runs, not new ones")
     ds = load_label_dataset(a.data / "labels" / "train")
     ids = [str(x) for x in ds.problem_ids]
-    problems = {p["id"]: p for p in _portable.read_output(a.data / "synth_scenes" / "problems.json", "train")["train"]}
+    problems = _portable.problems_by_id(a.data, ids)
     s = from_mapping(FinetuneSettings, yaml.safe_load((ROOT / "conf" / "finetune" / "default.yaml").read_text()),
                      "finetune")  # fmt: skip
     test = scene_split(ds, s.test_fraction, s.val_fraction, s.seed).test

@@ -116,9 +116,9 @@ def label_runs(job: dict) -> dict:
 
             _CACHE[key] = fcl_octree((here / "octree.bt").read_bytes())
         elif world == "grid":
-            from brrt.geometry.voxel_grid import load_grid
+            from brrt.manifest import read_scene_grid
 
-            grid, spec = load_grid(here)  # checked: a bad grid.json or grid.npy names its file
+            grid, spec = read_scene_grid(here)  # checked: a bad grid.json or grid.npy names its file
             _CACHE[key] = grid_octree(grid, spec.origin, float(spec.voxel_size))
         else:
             _CACHE[key] = load_scene(job["scene_path"])
@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     params = yaml.safe_load((ROOT / "params.yaml").read_text())
     ds = load_label_dataset(a.data / "labels" / "train")
     ids = [str(x) for x in ds.problem_ids]
-    by_id = {p["id"]: p for p in _portable.read_output(a.data / "synth_scenes" / "problems.json", "train")["train"]}
+    by_id = _portable.problems_by_id(a.data, ids)
     t0 = time.perf_counter()
     rec = _label_all([by_id[i] for i in ids], params, a.data, a.data / "benchmarks" / "label_shortcut" / "train.jsonl",
                      a.workers)  # fmt: skip

@@ -121,6 +121,32 @@ def test_read_output_names_a_missing_output_and_a_missing_key(benchmark_module, 
         assert str(info.value) == f"{path}: expected an object with 'train'; delete it"
 
 
+def test_problems_by_id_checks_the_problems_and_names_an_id_the_labels_have_and_they_lack(benchmark_module, tmp_path):
+    import json
+
+    from brrt.errors import BrrtInputError
+
+    problems_by_id = benchmark_module("_portable").problems_by_id
+    synth = tmp_path / "synth_scenes"
+    synth.mkdir()
+    path = synth / "problems.json"
+    point = [0.1, 0.2, 0.3]
+    rows = [{"id": f"p{i}", "family": "clutter", "scene": "s0", "start": point, "goal": point} for i in range(3)]
+    path.write_text(json.dumps({"train": rows, "eval": []}), encoding="utf-8")
+    got = problems_by_id(tmp_path, ["p2", "p0"])
+    assert list(got) == ["p2", "p0"] and got["p0"] is not got["p2"] and got["p2"]["id"] == "p2"
+    with pytest.raises(BrrtInputError) as info:
+        problems_by_id(tmp_path, ["p1", "q9", "q8"])
+    assert str(info.value) == (f"{path} lacks 2 of the labels' train problems ('q9' first); "
+                               "re-run `dvc repro label_expert`")  # fmt: skip
+    with pytest.raises(BrrtInputError, match=r"lacks 1 of the labels' eval problems \('p0' first\)"):
+        problems_by_id(tmp_path, ["p0"], split="eval")
+    rows[1]["goal"] = [0.0, None, 0.0]  # a malformed problem: read_problems' message, not a TypeError later
+    path.write_text(json.dumps({"train": rows}), encoding="utf-8")
+    with pytest.raises(BrrtInputError, match=r"train problem 1 .*goal.*; re-run synth_scenes$"):
+        problems_by_id(tmp_path, ["p0"])
+
+
 def _calls(path: Path) -> list[ast.Call]:
     return [n for n in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(n, ast.Call)]
 

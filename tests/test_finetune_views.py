@@ -98,6 +98,16 @@ def test_views_new_scenes_swaps_in_the_five_camera_grids(benchmark_module, tmp_p
     assert np.all(out.grids[0] == 1.0) and np.all(out.grids[1] == -0.5)  # stage's from ds_all, new re-synthesized
     with pytest.raises(BrrtInputError, match=f"not the stage's, in its order: delete {views}"):
         mod.views_new_scenes(big, DS(ds_all.grids, np.array(["other"])), data, views, workers=1)
+    npy = views / "new_scenes" / "root" / "synth_scenes" / "scenes" / "s0" / "grid.npy"
+    cache = f"{views / 'new_scenes'} is a damaged cache: delete it and run the study again"
+    npy.write_bytes(b"not an array")
+    with pytest.raises(BrrtInputError) as info:
+        mod.views_new_scenes(big, ds_all, data, views, workers=1)
+    assert str(info.value).startswith(f"{npy}: not a valid .npy array (") and str(info.value).endswith(f"; {cache}")
+    npy.unlink()
+    with pytest.raises(BrrtInputError) as info:
+        mod.views_new_scenes(big, ds_all, data, views, workers=1)
+    assert str(info.value) == f"{npy}: missing; {cache}"
 
 
 def test_fit_fields_keeps_each_fit_and_reads_it_back(benchmark_module, tmp_path, monkeypatch):
