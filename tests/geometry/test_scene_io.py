@@ -215,7 +215,12 @@ def test_own_format_nan_and_syntax_errors(tmp_path):
     path.write_text(json.dumps(_own_doc({**GOOD_BOX, "size": [1, float("nan"), 3]})))  # writes NaN
     with pytest.raises(BrrtInputError, match="non-finite") as err:
         load_scene(path)
-    assert str(err.value).startswith(str(path))
+    assert str(err.value) == f"{path}: obstacles[0].size[1]: non-finite number NaN is not allowed"
+    path.write_text(json.dumps({**_own_doc(), "metadata": {"scale": [1.0, float("-inf")]}}))
+    with pytest.raises(BrrtInputError, match=r": metadata.scale\[1\]: non-finite number -Infinity is not allowed$"):
+        load_scene(path)
+    path.write_text(json.dumps({**_own_doc(GOOD_BOX), "name": "NaN"}))  # a string, not the constant
+    assert load_scene(path).name == "NaN"
     path = tmp_path / "broken.json"
     path.write_text('{"format": "brrt-scene", ')
     with pytest.raises(BrrtInputError, match="JSON syntax error") as err:
@@ -344,6 +349,12 @@ def _moveit_text(prim: str, pose: str = "position: [0, 0, 0]\n          orientat
         ("world:\n  collision_objects: {a: 1}\n", "collision_objects"),
         ("name: x\n", "'world'"),
         ("- just\n- a list\n", "mapping"),
+        ("", "empty (expected a MoveIt planning scene with a 'world' mapping)"),
+        ("# only a comment\n", "empty (expected a MoveIt planning scene"),
+        (_moveit_text("{type: box, dimensions: [1, 1, 1]}") + "      operation: 1\n",
+         "object 'thing': operation 1 is not ADD (0): brrt reads whole scenes"),
+        (_moveit_text("{type: box, dimensions: [1, 1, 1]}") + "      operation: remove\n", "operation 'remove'"),
+        (_moveit_text("{type: box, dimensions: [1, 1, 1]}") + "      operation: true\n", "operation True"),
         ("world: {collision_objects: [ {id: a, primitives: [}\n", "YAML syntax error"),
         ("world:\n  collision_objects:\n  - id: a\n\tprimitives: []\n", "YAML syntax error"),
     ],
@@ -586,6 +597,11 @@ _PCD = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {
     # open3d keeps the first POINTS / element-count rows and drops the rest without a word
     ("long.pcd", _PCD.format(n=2, kind="ascii") + "0 0 0\n1 1 1\n2 2 2\n", "declares 2 points, the file holds 3"),
     ("long.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1 1\n2 2 2\n3 3 3\n", "declares 2 points, the file holds 4"),
+    # RPly stops at an inf and leaves the rest of the points zeros; a missing coordinate is uninitialised memory
+    ("inf.ply", _ASCII_PLY.format(n=3) + "0 0 0\n1 inf 1\n2 2 2\n", r"non-finite value \(nan or inf\) in point 1"),
+    ("nan.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1 nan\n", r"non-finite value \(nan or inf\) in point 1"),
+    ("noz.ply", _ASCII_PLY.format(n=2).replace("property float z\n", "") + "0 0\n1 1\n",
+     "PLY vertex element has no 'z' property"),
 ])
 def test_short_or_garbled_ascii_clouds_are_refused(tmp_path, name, content, needle):
     """open3d reads these as zeros or uninitialised memory, with only a warning (RPly: Unexpected end of file)."""

@@ -14,10 +14,10 @@
 * MoveIt planning scenes (``.yaml``/``.yml``) as MotionBenchMaker writes them: ``world.collision_objects[]``
   with ``primitives``/``primitive_poses`` and ``meshes``/``mesh_poses``. An object ``pose``, when present,
   is composed with each shape pose (``world_T_shape = pose * shape_pose``, MoveIt >= 1.1.6 semantics; the 100
-  ``table_pick`` scenes of the MBM UR5 set rely on it). Unknown keys are ignored; ``planes`` and cones are
-  rejected (no such shape here). A capsule is written as one collision object made of a cylinder and two
-  spheres (the same solid), so it reads back as three obstacles ``name``, ``name/1``, ``name/2``; boxes,
-  cylinders, spheres and meshes round-trip exactly.
+  ``table_pick`` scenes of the MBM UR5 set rely on it). Unknown keys are ignored; ``planes``, cones and an
+  ``operation`` other than ADD (0; a scene diff's REMOVE, APPEND or MOVE) are rejected. A capsule is written as
+  one collision object made of a cylinder and two spheres (the same solid), so it reads back as three obstacles
+  ``name``, ``name/1``, ``name/2``; boxes, cylinders, spheres and meshes round-trip exactly.
 * Point clouds (``.ply``, ``.pcd``): read with open3d (imported lazily), written by a small numpy writer
   (binary little-endian; PLY float64 coordinates, PCD float32; 8-bit colours), byte-deterministic and atomic.
 
@@ -30,7 +30,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Optional
 
 import numpy as np
 import yaml
@@ -282,14 +282,35 @@ def scene_from_dict(doc: Any, source: str = "<scene>") -> Scene:
 def _read_own_scene(path: Path) -> Scene:
     text = _read_text(path)
     try:
-        doc = json.loads(text, parse_constant=lambda c: _reject_constant(c, path))
+        doc = json.loads(text, parse_constant=_Constant)
     except json.JSONDecodeError as exc:
         raise BrrtInputError(f"{path}: JSON syntax error: {exc}") from exc
+    where = _first_constant(doc)
+    if where is not None:
+        key, name = where
+        raise BrrtInputError(f"{path}: {key}: non-finite number {name} is not allowed")
     return scene_from_dict(doc, str(path))
 
 
-def _reject_constant(name: str, path: Path) -> float:
-    raise BrrtInputError(f"{path}: non-finite number {name} is not allowed")
+class _Constant(str):
+    """JSON's ``NaN``/``Infinity``/``-Infinity`` as read, so the reader can name where it stands."""
+
+
+def _first_constant(doc: Any, key: str = "") -> Optional[tuple[str, str]]:
+    """``(key path, constant)`` of the first non-finite JSON constant in ``doc`` (``obstacles[2].size[0]``)."""
+    if isinstance(doc, _Constant):
+        return key or "(top level)", str(doc)
+    if isinstance(doc, dict):
+        items: Any = ((f"{key}.{k}" if key else str(k), v) for k, v in doc.items())
+    elif isinstance(doc, list):
+        items = ((f"{key}[{i}]", v) for i, v in enumerate(doc))
+    else:
+        return None
+    for k, v in items:
+        hit = _first_constant(v, k)
+        if hit is not None:
+            return hit
+    return None
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -363,6 +384,8 @@ def _paired(obj: dict[str, Any], shapes_key: str, poses_key: str, where: str) ->
 
 def moveit_scene_from_dict(doc: Any, source: str = "<moveit scene>", default_name: str = "scene") -> Scene:
     """Parse a MoveIt planning-scene document; error messages start with ``source``."""
+    if doc is None:  # YAML reads an empty file (or one of comments only) as null
+        raise BrrtInputError(f"{source}: empty (expected a MoveIt planning scene with a 'world' mapping)")
     doc = _mapping(doc, source)
     world = _mapping(_get(doc, "world", source), f"{source}: world")
     objects = world.get("collision_objects") or []
@@ -378,6 +401,11 @@ def moveit_scene_from_dict(doc: Any, source: str = "<moveit scene>", default_nam
         where = f"{source}: object {oid!r}"
         if obj.get("planes"):
             raise BrrtInputError(f"{where}: planes are not supported")
+        op = obj.get("operation", 0)
+        if isinstance(op, bool) or op not in (0, "0", "ADD", "add"):  # moveit_msgs/CollisionObject's ADD
+            raise BrrtInputError(f"{where}: operation {op!r} is not ADD (0): brrt reads whole scenes, whose "
+                                 "objects are added, not a diff that removes (1), appends to (2) or moves (3) "
+                                 "them")  # fmt: skip
         pose = _moveit_pose(obj["pose"], f"{where}.pose") if obj.get("pose") is not None else Pose()
         shapes: list[tuple[Shape, Pose]] = []
         for s, p, w in _paired(obj, "primitives", "primitive_poses", where):
@@ -512,6 +540,8 @@ def read_moveit_request(path: PathLike, n_joints: int = 6) -> dict[str, Any]:
 def load_scene(path: PathLike) -> Scene:
     """Read a scene: ``.json`` (own format) or ``.yaml``/``.yml`` (MoveIt planning scene)."""
     path = Path(path)
+    if path.is_dir():
+        raise BrrtInputError(f"{path}: is a folder, not a scene file (.json, .yaml or .yml)")
     suffix = path.suffix.lower()
     if suffix == ".json":
         return _read_own_scene(path)
@@ -523,6 +553,8 @@ def load_scene(path: PathLike) -> Scene:
 def save_scene(scene: Scene, path: PathLike) -> None:
     """Write a scene atomically: ``.json`` in the own format (byte-deterministic), ``.yaml``/``.yml`` as MoveIt."""
     path = Path(path)
+    if not isinstance(scene, Scene):
+        raise BrrtInputError(f"{path}: save_scene writes a Scene, got {type(scene).__name__}")
     suffix = path.suffix.lower()
     if suffix == ".json":
         _atomic_write(path, _guard(str(path), lambda: scene_to_json(scene)).encode("utf-8"))
@@ -629,9 +661,12 @@ def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what:
         if len(tokens) != n_values:
             raise BrrtInputError(f"{path}: {what}: point {i} has {len(tokens)} values, the header declares {n_values}")
     try:
-        np.array(b" ".join(lines[:n_rows]).split(), dtype=np.float64)
+        values = np.array(b" ".join(lines[:n_rows]).split(), dtype=np.float64)
     except ValueError as exc:
         raise BrrtInputError(f"{path}: {what}: a value is not a number ({exc})") from None
+    if not np.all(np.isfinite(values)):  # open3d's PLY reader stops at an inf and leaves the rest zeros
+        i = int(np.flatnonzero(~np.isfinite(values))[0]) // n_values
+        raise BrrtInputError(f"{path}: {what}: non-finite value (nan or inf) in point {i}")
 
 
 _HEADER_BYTES = 65536  # where a cloud's header must end
@@ -655,7 +690,7 @@ def _ply_header_check(path: Path) -> None:
         raise BrrtInputError(f"{path}: PLY header has no end_header")
     data_start = raw.index(b"\n", end) + 1 if b"\n" in raw[end:] else size
     fmt = ""
-    elements: list[list] = []  # [name, count, record bytes, n properties, scalar only]
+    elements: list[list] = []  # [name, count, record bytes, n properties, scalar only, property names]
     for i, line in enumerate(raw[:end].decode("ascii", errors="replace").splitlines()):
         if len(line) > _PLY_LINE_BYTES:
             raise BrrtInputError(f"{path}: PLY header line {i + 1} is {len(line)} bytes long, over the "
@@ -667,16 +702,22 @@ def _ply_header_check(path: Path) -> None:
             fmt = parts[1]
         elif parts[0] == "element" and len(parts) == 3:
             try:
-                elements.append([parts[1], int(parts[2]), 0, 0, True])
+                elements.append([parts[1], int(parts[2]), 0, 0, True, []])
             except ValueError as exc:
                 raise BrrtInputError(f"{path}: bad PLY element line {line!r}") from exc
         elif parts[0] == "property" and len(parts) >= 3 and elements:
             el = elements[-1]
             el[3] += 1
+            el[5].append(parts[-1])
             if parts[1] == "list" or parts[1] not in _PLY_SIZES:
                 el[4] = False
             else:
                 el[2] += _PLY_SIZES[parts[1]]
+    vertex = next((el for el in elements if el[0] == "vertex"), None)
+    if vertex is not None:  # open3d reads a missing coordinate as uninitialised memory
+        for axis in "xyz":
+            if axis not in vertex[5]:
+                raise BrrtInputError(f"{path}: PLY vertex element has no {axis!r} property")
     if fmt.startswith("binary") and all(el[4] for el in elements):
         expected = sum(el[1] * el[2] for el in elements)
         if size - data_start < expected:
