@@ -127,6 +127,17 @@ def test_solve_names_a_mapping_or_a_seed_where_it_wants_settings_and_a_generator
         solve(problem, checker, sampler, {"step": 0.05}, np.random.default_rng(0))
     with pytest.raises(BrrtInputError, match="solve rng: expected a numpy Generator .* got int"):
         solve(problem, checker, sampler, RRTStarSettings(), 0)
+    rng, st = np.random.default_rng(0), RRTStarSettings()
+    with pytest.raises(BrrtInputError, match=r"solve problem: expected a PlanningProblem\(start, goal, domain\), "
+                                             "got tuple"):  # fmt: skip
+        solve((problem.start, problem.goal, domain), checker, sampler, st, rng)
+    with pytest.raises(BrrtInputError, match="solve checker: expected a collision checker .* got Scene without "
+                                             "point_free, segment_free, clearance, clearances"):  # fmt: skip
+        solve(problem, POST, sampler, st, rng)
+    with pytest.raises(BrrtInputError, match="solve checker: .* got NoneType without point_free"):
+        solve(problem, None, sampler, st, rng)
+    with pytest.raises(BrrtInputError, match="solve sampler: expected a sampler .* got BoxDomain"):
+        solve(problem, checker, domain, st, rng)
     assert solve(problem, checker, sampler, RRTStarSettings(time_limit_s=2.0), np.random.default_rng(0)).solved
 
 
@@ -179,7 +190,7 @@ def test_a_query_is_checked_against_the_grid_once(predictor, monkeypatch):
     assert len(calls) == 2
     other = GridSpec.centered((0.0, 0.0, 0.5), 0.06, SPEC.shape)
     monkeypatch.setattr(pr, "sense_grid", lambda *a, **k: (grid, other))
-    with pytest.raises(BrrtInputError, match="but the sensed grid is"):
+    with pytest.raises(BrrtInputError, match="but this query.s is"):
         pr.predict_scene(Scene(()), start, goal, predictor)
 
 
@@ -362,3 +373,138 @@ def test_a_negative_seed_is_refused_when_settings_are_built_in_python_too():
         with pytest.raises(ConfigError, match=rf"config key '{key}' must be >= 0, got -1"):
             cls(**{field: -1})
         assert getattr(cls(**{field: 7}), field) == 7
+
+
+def test_plan_scene_names_a_wrong_robot_settings_count_rotation_or_an_unused_bottleneck(ur5):
+    from brrt.planning.pipeline import plan_scene
+
+    start, goal = (0.4, -0.2, 0.4), (0.4, 0.2, 0.4)
+    cases = [
+        (dict(robot=5), "robot: expected a RobotModel, a catalog name (ur5, abb_irb1410) or a URDF path, got int"),
+        (dict(settings="k_nearest=3"), "settings: expected a mapping of setting names to values (a dict) or None, "
+                                       "got str"),
+        (dict(settings=[("k_nearest", 3)]), "settings: expected a mapping"),
+        (dict(sampler_settings=0.1), "sampler_settings: expected a mapping"),
+        (dict(shortcut_iterations="x"), "shortcut iterations: expected an integer >= 0, got 'x'"),
+        (dict(shortcut_iterations=-5), "shortcut iterations: expected an integer >= 0, got -5"),
+        (dict(start_branches=0), "start branches: expected an integer >= 1, got 0"),
+        (dict(rotation="x"), "rotation: expected a finite 3x3 rotation matrix, got 'x'"),
+        (dict(rotation=np.zeros((3, 3))), "rotation: not a proper rotation matrix"),
+        (dict(bottlenecks=[[0.4, 0.0, 0.4]]), "bottlenecks: planner 'rrt_star' samples no bottleneck points"),
+    ]
+    for kwargs, says in cases:
+        kwargs.setdefault("robot", ur5)
+        with pytest.raises(BrrtInputError) as info:
+            plan_scene(Scene(()), start, goal, arm_check=False, **kwargs)
+        assert str(info.value).startswith(says), (kwargs, str(info.value))
+    res = plan_scene(Scene(()), start, goal, robot=ur5, arm_check=False, shortcut_iterations=np.int64(0),
+                     start_branches=1, settings={"k_nearest": 3})  # fmt: skip
+    assert res["solved"] and res["settings"]["k_nearest"] == 3
+
+
+def test_predict_scene_and_sense_grid_check_their_arguments_before_loading_or_sensing(predictor, tmp_path,
+                                                                                    monkeypatch):
+    from brrt.learning.predict import predict_scene, sense_grid
+
+    start, goal = [0.3, 0.25, 0.3], [0.6, 0.25, 0.5]
+    missing = tmp_path / "missing.pt"  # each is refused before the checkpoint would be read
+    for kwargs, says in [
+        (dict(seed=-1), "seed: expected an integer >= 0, got -1"),
+        (dict(seed=1.5), "seed: expected an integer >= 0, got 1.5"),
+        (dict(camera_yaw="x"), "camera yaw: expected a number of degrees or None, got 'x'"),
+        (dict(camera_yaw=float("inf")), "camera yaw: non-finite value inf"),
+        (dict(names=None), "names must be two non-empty strings (start, goal), got None"),
+    ]:
+        with pytest.raises(BrrtInputError) as info:
+            predict_scene(Scene(()), start, goal, missing, **kwargs)
+        assert str(info.value) == says
+    with pytest.raises(BrrtInputError, match=r"^scene: expected a brrt Scene \(read a file with "
+                                             r"brrt.geometry.scene_io.load_scene\), got str$"):  # fmt: skip
+        predict_scene("data/x.json", start, goal, missing)
+    with pytest.raises(BrrtInputError, match="^seed: expected an integer >= 0, got True$"):
+        sense_grid(Scene(()), seed=True)
+    # another robot's grid is refused before the scene is sensed (which takes seconds)
+    import brrt.learning.predict as pr
+
+    def no_sensing(*a, **k):
+        raise AssertionError("sensed before the grid check")
+
+    monkeypatch.setattr(pr, "sense_grid", no_sensing)
+    with pytest.raises(BrrtInputError, match=r"trained on the grid \(origin \[-0.96, -0.96, -0.56\] m, voxel "
+                                             r"0.06 m, shape \[32, 32, 32\]\), but this query's is \(origin "
+                                             r"\[-1.6, -1.6, -0.9\] m, voxel 0.1 m"):  # fmt: skip
+        predict_scene(Scene(()), start, goal, predictor, robot="abb_irb1410")
+
+
+def test_predictor_and_loader_messages_name_the_argument(predictor, tmp_path):
+    from brrt.learning.predict import load_predictor
+    from tests.learning.test_finetune import SPEC
+
+    grid = np.zeros((1, *SPEC.shape), dtype=np.float32)
+    with pytest.raises(BrrtInputError, match=r"^predict: starts: expected \(B, 3\) numbers, got shape \(2,\)$"):
+        predictor.predict_batch(grid, [0.1, 0.2], [[0.3, 0.25, 0.3]])
+    with pytest.raises(BrrtInputError, match=r"^predict: goals: expected \(B, 3\) numbers, got 'x'$"):
+        predictor.predict_batch(grid, [[0.3, 0.25, 0.3]], "x")
+    assert predictor.predict_batch(grid, [0.3, 0.25, 0.3], [[0.6, 0.25, 0.5]]).shape == (1, 3, 3)
+    with pytest.raises(BrrtInputError, match=r"^names must be two non-empty strings"):
+        predictor.check_query([0.3, 0.25, 0.3], [0.6, 0.25, 0.5], names=None)
+    missing = tmp_path / "none.pt"
+    with pytest.raises(BrrtInputError) as info:
+        load_predictor(missing)
+    assert str(info.value) == f"{missing}: checkpoint file not found"  # was "... not found ...)"
+
+
+def test_checkers_worlds_settings_and_sensing_name_a_value_of_the_wrong_kind(ur5, tmp_path):
+    from brrt.config import ConfigError
+    from brrt.geometry.scene_io import load_scene, save_scene
+    from brrt.planning.pipeline import sensed_world
+    from brrt.reachability import load_reach_map
+    from brrt.sensing.sense import sense_scene
+    from brrt.settings import GridSettings, OctreeSettings, PreprocessSettings, RobotSettings, SensorSettings
+
+    tree = coal.makeOctree(np.array([[0.5, 0.0, 0.3]]), 0.02)
+    for make in (lambda r: SceneChecker(POST, r), lambda r: OctreeChecker(tree, r)):
+        with pytest.raises(BrrtInputError, match=r"^tool_radius: expected a number \(m\), got 'abc'$"):
+            make("abc")
+        with pytest.raises(BrrtInputError, match="^tool_radius: must be a finite number >= 0, got -0.1$"):
+            make(-0.1)
+    for points, says in [(np.zeros((4, 2)), r"expected \(N, 3\) point coordinates, got shape \(4, 2\)"),
+                         ([[0.0, 0.0, NAN]], "non-finite point coordinates"),
+                         (np.zeros((0, 3)), "no points"),
+                         ("cloud", r"expected \(N, 3\) point coordinates, got str")]:  # fmt: skip
+        with pytest.raises(BrrtInputError, match=f"^point cloud: {says}$"):
+            sensed_world(points, 0.02)
+    with pytest.raises(BrrtInputError, match="^octree resolution: must be a positive finite number, got nan$"):
+        sensed_world(np.zeros((4, 3)), NAN)
+    with pytest.raises(BrrtInputError, match=r"^far.ply: octree points: coordinates must lie within"):
+        sensed_world([[1000.0, 0.0, 0.0]], 0.02, source="far.ply")
+    with pytest.raises(BrrtInputError, match="^sensed margin: expected a finite number >= 0"):
+        sensed_world(np.zeros((4, 3)), 0.02, margin=-1.0)
+    bad_settings = [
+        (lambda: OctreeSettings(resolution=NAN), "'octree.resolution' must be a positive number, got nan"),
+        (lambda: OctreeSettings(resolution="a"), "'octree.resolution' must be a positive number, got 'a'"),
+        (lambda: GridSettings(voxel_size=NAN), "'grid.voxel_size' must be a positive number"),
+        (lambda: GridSettings(shape=(32, 32)), "'grid.shape' must be three positive integers"),
+        (lambda: GridSettings(center=(0.0, NAN, 0.4)), "'grid.center' must be three finite numbers"),
+        (lambda: SensorSettings(width="a"), "'sensor.width' must be an integer >= 1, got 'a'"),
+        (lambda: SensorSettings(position=(1.0, 2.0)), "'sensor.position' must be three finite"),
+        (lambda: PreprocessSettings(voxel_size=NAN), "'preprocess.voxel_size' must be a positive"),
+        (lambda: RobotSettings(tool_radius=float("inf")), "'robot.tool_radius' must be a positive"),
+    ]
+    for make, says in bad_settings:
+        with pytest.raises(ConfigError, match=f"^config key {says}"):
+            make()
+    rng, args = np.random.default_rng(0), (SensorSettings(), PreprocessSettings(), GridSettings(), OctreeSettings())
+    with pytest.raises(BrrtInputError, match=r"^sense_scene robot: expected a RobotModel .* got str$"):
+        sense_scene(POST, "ur5", ur5.q_home, *args, rng)
+    with pytest.raises(BrrtInputError, match="^sense_scene sensor: expected SensorSettings, got GridSettings$"):
+        sense_scene(POST, ur5, ur5.q_home, args[2], args[1], args[0], args[3], rng)
+    with pytest.raises(BrrtInputError, match="^sense_scene rng: expected a numpy Generator"):
+        sense_scene(POST, ur5, ur5.q_home, *args, 0)
+    with pytest.raises(BrrtInputError, match=r"s.json: save_scene writes a Scene, got dict$"):
+        save_scene({"a": 1}, tmp_path / "s.json")
+    assert not (tmp_path / "s.json").exists()
+    with pytest.raises(BrrtInputError, match=r": is a folder, not a scene file \(.json, .yaml or .yml\)$"):
+        load_scene(tmp_path)
+    with pytest.raises(BrrtInputError, match=r": is a folder, not a reach map file"):
+        load_reach_map(tmp_path)

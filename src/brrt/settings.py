@@ -24,8 +24,7 @@ class RobotSettings:
     home: Optional[tuple[float, ...]] = None
 
     def __post_init__(self) -> None:
-        if self.tool_radius <= 0:
-            raise ConfigError(f"config key 'robot.tool_radius' must be positive, got {self.tool_radius}")
+        _check_positive(self.tool_radius, "robot.tool_radius")
 
 
 @dataclass(frozen=True)
@@ -35,10 +34,11 @@ class GridSettings:
     shape: tuple[int, int, int] = (32, 32, 32)
 
     def __post_init__(self) -> None:
-        if self.voxel_size <= 0:
-            raise ConfigError(f"config key 'grid.voxel_size' must be positive, got {self.voxel_size}")
-        if any(n <= 0 for n in self.shape):
-            raise ConfigError(f"config key 'grid.shape' must be positive, got {list(self.shape)}")
+        _check_positive(self.voxel_size, "grid.voxel_size")
+        _check_point(self.center, "grid.center")
+        shape = self.shape if isinstance(self.shape, (tuple, list)) else ()
+        if len(shape) != 3 or any(isinstance(n, bool) or not isinstance(n, numbers.Integral) or n <= 0 for n in shape):
+            raise ConfigError(f"config key 'grid.shape' must be three positive integers, got {self.shape!r}")
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,7 @@ class OctreeSettings:
     unknown: Literal["free", "occupied"] = "free"
 
     def __post_init__(self) -> None:
-        if self.resolution <= 0:
-            raise ConfigError(f"config key 'octree.resolution' must be positive, got {self.resolution}")
+        _check_positive(self.resolution, "octree.resolution")
         if self.unknown not in ("free", "occupied"):
             raise ConfigError(f"config key 'octree.unknown' must be free or occupied, got {self.unknown!r}")
 
@@ -89,6 +88,29 @@ class CameraView:
 def _real(v: Any) -> Optional[float]:
     """``v`` as a float when it is a real number (numpy's too, not a bool), else None."""
     return None if isinstance(v, bool) or not isinstance(v, numbers.Real) else float(v)
+
+
+def _check_positive(v: Any, key: str) -> None:
+    """ConfigError unless ``v`` is a positive finite real number (``key`` the dotted config key)."""
+    x = _real(v)
+    if x is None or not (math.isfinite(x) and x > 0):
+        raise ConfigError(f"config key '{key}' must be a positive number, got {v!r}")
+
+
+def _check_count(v: Any, key: str, minimum: int = 1) -> None:
+    """ConfigError unless ``v`` is an integer (numpy's too, not a bool) >= ``minimum``."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < minimum:
+        raise ConfigError(f"config key '{key}' must be an integer >= {minimum}, got {v!r}")
+
+
+def _check_point(v: Any, key: str) -> None:
+    """ConfigError unless ``v`` is three finite real numbers (a position in m)."""
+    try:
+        xs = [_real(x) for x in v]
+    except TypeError:
+        xs = []
+    if len(xs) != 3 or any(x is None or not math.isfinite(x) for x in xs):
+        raise ConfigError(f"config key '{key}' must be three finite numbers (m), got {v!r}")
 
 
 # The default rig: the paper's camera (in front of the robot) plus one on either side and one behind the robot, 90
@@ -129,8 +151,12 @@ class SensorSettings:
     def __post_init__(self) -> None:
         if self.grid_views not in ("primary", "all"):
             raise ConfigError(f"config key 'sensor.grid_views' must be primary or all, got {self.grid_views!r}")
-        if self.width <= 0 or self.height <= 0:
-            raise ConfigError("config keys 'sensor.width'/'sensor.height' must be positive")
+        _check_count(self.width, "sensor.width")
+        _check_count(self.height, "sensor.height")
+        _check_positive(self.min_range, "sensor.min_range")
+        _check_positive(self.max_range, "sensor.max_range")
+        _check_point(self.position, "sensor.position")
+        _check_point(self.look_at, "sensor.look_at")
         if not 0 < self.min_range < self.max_range:
             raise ConfigError("config keys 'sensor.min_range' < 'sensor.max_range' must both be positive, got "
                               f"{self.min_range} and {self.max_range}")  # fmt: skip
@@ -160,8 +186,7 @@ class PreprocessSettings:
     kinematic_padding: float = 0.02
 
     def __post_init__(self) -> None:
-        if self.voxel_size <= 0:
-            raise ConfigError(f"config key 'preprocess.voxel_size' must be positive, got {self.voxel_size}")
+        _check_positive(self.voxel_size, "preprocess.voxel_size")
         if self.self_filter not in ("kinematic", "colour"):
             raise ConfigError("config key 'preprocess.self_filter' must be kinematic or colour, "
                               f"got {self.self_filter!r}")
@@ -191,9 +216,8 @@ class SceneSettings:
                 if fam not in FAMILY_NAMES:
                     raise ConfigError(f"config key 'scene.{key}': unknown family {fam!r} (known: {list(FAMILY_NAMES)})")
         for key in ("n_train", "n_eval_per_family", "problems_per_scene", "max_tries"):
-            if getattr(self, key) < 1:
-                raise ConfigError(f"config key 'scene.{key}' must be at least 1, got {getattr(self, key)}")
-        if not (math.isfinite(self.min_distance) and self.min_distance >= 0):
+            _check_count(getattr(self, key), f"scene.{key}")
+        if _real(self.min_distance) is None or not (math.isfinite(self.min_distance) and self.min_distance >= 0):
             raise ConfigError(f"config key 'scene.min_distance' must be a number >= 0, got {self.min_distance}")
         if self.train_seed == self.eval_seed:
             raise ConfigError("config keys 'scene.train_seed' and 'scene.eval_seed' must differ")

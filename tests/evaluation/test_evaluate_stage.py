@@ -350,6 +350,6 @@ def test_a_model_trained_on_another_grid_still_stops_the_stage(tmp_path):
     m = BottleneckNet(BottleneckNetConfig())
     save_checkpoint(data / "finetune" / "model.pt", m, m.config,
                     predictor_extra(LabelFrame.from_grid_spec(other), other))  # fmt: skip
-    with pytest.raises(BrrtInputError, match="but the sensed grid is"):
+    with pytest.raises(BrrtInputError, match="but this query.s is"):
         evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_learned"], n_seeds=1, n_bootstrap=20),
                      Path("/"))  # fmt: skip

@@ -387,7 +387,7 @@ def test_segment_offset_mirror_and_feature_norm_train_and_round_trip(ds, tmp_pat
     # the planners' signature checks the grid first: the trained one predicts the same, another is refused
     np.testing.assert_array_equal(p.predict_on(ds.grid(i), SPEC, *ds.starts_goals_m()[i]), got)
     other = GridSpec(SPEC.origin, SPEC.voxel_size * 2, SPEC.shape)
-    with pytest.raises(BrrtInputError, match="trained on grid"):
+    with pytest.raises(BrrtInputError, match="trained on the grid"):
         p.predict_on(ds.grid(i), other, *ds.starts_goals_m()[i])
     with pytest.raises(ConfigError):
         FinetuneSettings(output_offset="middle")

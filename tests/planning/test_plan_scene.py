@@ -27,6 +27,33 @@ def test_another_robots_reach_map_is_refused(ur5):
         plan_scene(Scene(()), START, GOAL, robot=ur5, domain=other, arm_check=False)
 
 
+def _ur5_map(ur5, q=None) -> ReachMap:
+    """Two 0.05 m voxels around START whose stored solutions are the UR5's IK at their centres (or ``q``)."""
+    origin, res = np.array(START) - [0.025, 0.025, 0.025], 0.05
+    reach = np.ones((1, 1, 2), bool)
+    if q is None:
+        centres = origin + (np.argwhere(reach) + 0.5) * res
+        q = np.array([ur5.ik_position(c, ur5.default_tool_rotation(), rng=np.random.default_rng(0))[0]
+                      for c in centres], np.float32)  # fmt: skip
+    return ReachMap(origin=origin, resolution=res, reachable=reach, rotation=np.eye(3), robot="ur5", q=q)
+
+
+def test_a_reach_map_of_another_robot_of_the_same_name_is_refused(ur5):
+    """Its name alone does not tell: a renamed URDF's map stores joint solutions that put this arm's tool
+    elsewhere, or has another number of joints."""
+    good = _ur5_map(ur5)
+    good.check_robot(ur5)  # the UR5's own solutions: within half a voxel
+    tool = ur5.tool_pose_batch(good.q.astype(float))[:, :3, 3]
+    assert np.allclose(tool, good.points(), atol=1e-3)
+    with pytest.raises(BrrtInputError, match=r"reach map of robot 'ur5': its stored joint solutions put this "
+                                             r"robot's tool up to \d\.\d{3} m from their voxels \(tolerance "
+                                             r"0.025 m\): the map was made for another robot"):  # fmt: skip
+        plan_scene(Scene(()), START, GOAL, robot=ur5, domain=_ur5_map(ur5, np.zeros((2, 6), np.float32)),
+                   arm_check=False)  # fmt: skip
+    with pytest.raises(BrrtInputError, match="holds 7-joint solutions, but this robot 'ur5' has 6 joints"):
+        _ur5_map(ur5, np.zeros((2, 7), np.float32)).check_robot(ur5)
+
+
 def test_names_are_what_the_messages_call_the_points(ur5):
     with pytest.raises(BrrtInputError, match=r"^goal \[0.0, 0.0, 0.3\] is outside the reachable workspace"):
         plan_scene(Scene(()), START, (0.0, 0.0, 0.3), robot=ur5, arm_check=False)  # the base column: no IK

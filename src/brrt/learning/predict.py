@@ -7,7 +7,7 @@ was trained on (``grid``: a GridSpec dict). So::
 
     p = load_predictor("data/finetune/model.pt")
     points = p.predict(grid, start, goal)            # (3, 3) metres
-    points = predict_scene(scene, start, goal, p)    # senses the scene first (robot at home)
+    points = predict_scene(scene, start, goal, p)    # senses the scene first (the sensing pose)
 
 Bad input (missing or foreign checkpoint, a grid of another shape or spec, a non-finite start or goal) is a
 :class:`~brrt.errors.BrrtInputError` naming the file or value; a start or goal outside the network's grid is its
@@ -31,7 +31,7 @@ from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import load_checkpoint
 from brrt.learning.heatmap import BOTTLENECK_MODELS, BottleneckModel
-from brrt.planning.problem import as_point
+from brrt.planning.problem import as_count, as_point
 
 __all__ = ["Predictor", "check_inside", "load_predictor", "predictor_extra", "sense_grid", "predict_scene"]
 
@@ -70,17 +70,14 @@ class Predictor:
                 and np.allclose(spec.origin, self.spec.origin, atol=1e-9)
                 and math.isclose(spec.voxel_size, self.spec.voxel_size, abs_tol=1e-12))  # fmt: skip
         if not same:
-            raise BrrtInputError(
-                f"{self.source or 'model'}: trained on grid {self.spec.to_dict()}, but the sensed grid is "
-                f"{spec.to_dict()} (another robot or grid setting?)"
-            )
+            raise BrrtInputError(f"{self.source or 'model'}: trained on the grid {_spec_text(self.spec)}, but this "
+                                 f"query's is {_spec_text(spec)} (another robot or grid setting?)")  # fmt: skip
 
     @torch.inference_mode()
     def predict_batch(self, grids: Any, starts: Any, goals: Any) -> np.ndarray:
         """``(B, X, Y, Z)`` grids, ``(B, 3)`` starts and goals (m) -> ``(B, k, 3)`` points (m, base frame)."""
         g = self._check_grids(grids)
-        s = np.asarray(starts, dtype=np.float64).reshape(-1, 3)
-        e = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+        s, e = _rows3(starts, "starts"), _rows3(goals, "goals")
         if not (len(s) == len(e) == len(g)):
             raise BrrtInputError(f"predict: {len(g)} grids, {len(s)} starts and {len(e)} goals")
         if not (np.all(np.isfinite(s)) and np.all(np.isfinite(e))):
@@ -99,6 +96,7 @@ class Predictor:
         """The checks a query can have before its scene is sensed (which takes seconds): the start and goal as
         finite 3-vectors, inside the network's grid when the checkpoint records it. ``names`` name them in the
         errors (the CLI's ``("--start", "--goal")``); :meth:`predict_on` then runs the query on the sensed grid."""
+        names = _names(names)
         s, e = as_point(start, names[0]), as_point(goal, names[1])
         if self.spec is not None:
             check_inside(self.spec, s, e, names)
@@ -111,6 +109,7 @@ class Predictor:
         the planners' bottleneck predictors (``evaluate``'s ``model_predictor``), and the second half of a query
         :meth:`check_query` passed before sensing (the check here costs microseconds)."""
         self.check_spec(spec)
+        names = _names(names)
         s, e = as_point(start, names[0]), as_point(goal, names[1])
         check_inside(spec, s, e, names)  # the spec is the network's (check_spec): once is enough
         return self._predict_one(grid, s, e)
@@ -118,6 +117,32 @@ class Predictor:
     def _predict_one(self, grid: Any, s: np.ndarray, e: np.ndarray) -> np.ndarray:
         """One query whose start and goal (finite 3-vectors) were checked against the grid already."""
         return self.predict_batch(np.asarray(grid)[None], s[None], e[None])[0]
+
+
+def _spec_text(spec: GridSpec) -> str:
+    """A grid for a message: its origin and voxel size rounded to a micrometre (not -0.5599999999999999)."""
+    origin = ", ".join(f"{round(float(v), 6):g}" for v in spec.origin)
+    return f"(origin [{origin}] m, voxel {round(float(spec.voxel_size), 6):g} m, shape {list(spec.shape)})"
+
+
+def _names(names: Any) -> tuple[str, str]:
+    """What the errors call the start and goal: two non-empty strings, as :func:`brrt.planning.plan_scene` takes."""
+    if not (isinstance(names, (tuple, list)) and len(names) == 2 and all(isinstance(n, str) and n for n in names)):
+        raise BrrtInputError(f"names must be two non-empty strings (start, goal), got {names!r}")
+    return names[0], names[1]
+
+
+def _rows3(value: Any, what: str) -> np.ndarray:
+    """``value`` as ``(B, 3)`` float64 rows (one point as ``(3,)`` too), or :class:`BrrtInputError` naming ``what``."""
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BrrtInputError(f"predict: {what}: expected (B, 3) numbers, got {value!r}") from None
+    if a.shape == (3,):
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise BrrtInputError(f"predict: {what}: expected (B, 3) numbers, got shape {a.shape}")
+    return a
 
 
 def check_inside(spec: GridSpec, start: Any, goal: Any, names: tuple[str, str] = ("start", "goal")) -> None:
@@ -138,8 +163,11 @@ def load_predictor(path: str | os.PathLike) -> Predictor:
     try:
         model, config, extra = load_checkpoint(path, map_location="cpu")
     except BrrtInputError as exc:  # torch's unpickling errors run over several lines: keep the first
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else str(exc)
-        raise BrrtInputError(first if first.endswith(")") else first + " ...)") from exc
+        lines = str(exc).strip().splitlines()
+        if len(lines) < 2:
+            raise
+        first = lines[0]  # closing the parenthesis torch's text opened
+        raise BrrtInputError(first + (" ...)" if first.count("(") > first.count(")") else " ...")) from exc
     if not isinstance(model, BOTTLENECK_MODELS):
         raise BrrtInputError(f"{path}: a {type(model).__name__} checkpoint, not a fine-tuned bottleneck model "
                              "(data/finetune/model.pt)")  # fmt: skip
@@ -159,6 +187,37 @@ def load_predictor(path: str | os.PathLike) -> Predictor:
     return Predictor(model=model, frame=frame, spec=spec, n_labels=k, source=str(path))
 
 
+def _sensing_args(scene: Any, seed: Any, camera_yaw: Any) -> tuple[Any, int, Optional[float]]:
+    """:func:`sense_grid`'s scene, seed and camera yaw checked (before a checkpoint loads or sensing starts)."""
+    from brrt.geometry.scene import Scene
+
+    if not isinstance(scene, Scene):
+        hint = " (read a file with brrt.geometry.scene_io.load_scene)" if isinstance(scene, (str, os.PathLike)) else ""
+        raise BrrtInputError(f"scene: expected a brrt Scene{hint}, got {type(scene).__name__}")
+    seed = as_count(seed, "seed")
+    if camera_yaw is None:
+        return scene, seed, None
+    if isinstance(camera_yaw, bool) or not isinstance(camera_yaw, (int, float, np.integer, np.floating)):
+        raise BrrtInputError(f"camera yaw: expected a number of degrees or None, got {camera_yaw!r}")
+    if not math.isfinite(float(camera_yaw)):
+        raise BrrtInputError(f"camera yaw: non-finite value {camera_yaw!r}")
+    return scene, seed, float(camera_yaw)
+
+
+def robot_grid(robot: Any = "ur5") -> tuple[Any, GridSpec]:
+    """``(RobotModel, GridSpec)``: the robot (a catalog name, a URDF path or a RobotModel) and the grid
+    :func:`sense_grid` senses for it (its defaults' ``grid`` section), known before any sensing: a checkpoint
+    trained on another grid is refused by :meth:`Predictor.check_spec` without the seconds a sensing takes."""
+    from brrt.config import from_mapping
+    from brrt.robots.catalog import load_robot
+    from brrt.robots.model import RobotModel
+    from brrt.sensing.sense import grid_spec
+    from brrt.settings import GridSettings, model_defaults
+
+    model = robot if isinstance(robot, RobotModel) else load_robot(robot)
+    return model, grid_spec(from_mapping(GridSettings, model_defaults(model)["grid"], "grid"))
+
+
 def sense_grid(scene: Any, robot: Any = "ur5", seed: int = 0, camera_yaw: Optional[float] = None
                ) -> tuple[np.ndarray, GridSpec]:  # fmt: skip
     """Sense ``scene`` as ``brrt sense`` does (the robot in its sensing configuration, the robot's default camera,
@@ -173,6 +232,7 @@ def sense_grid(scene: Any, robot: Any = "ur5", seed: int = 0, camera_yaw: Option
 
     from brrt.robots.model import RobotModel
 
+    scene, seed, camera_yaw = _sensing_args(scene, seed, camera_yaw)
     model = robot if isinstance(robot, RobotModel) else load_robot(robot)
     sections = model_defaults(model)
     sensor = from_mapping(SensorSettings, sections["sensor"], "sensor")
@@ -181,9 +241,7 @@ def sense_grid(scene: Any, robot: Any = "ur5", seed: int = 0, camera_yaw: Option
     octree = dataclasses.replace(from_mapping(OctreeSettings, sections["octree"], "octree"), unknown="free")
     home = sections["robot"].get("home")
     q_sense = model.q_home if home is None else np.asarray(home, dtype=float)  # as synth_scenes sensed the training set
-    yaw = facing_yaw_deg(scene, grid_spec(grid)) if camera_yaw is None else float(camera_yaw)
-    if not math.isfinite(yaw):
-        raise BrrtInputError(f"camera yaw: non-finite value {camera_yaw!r}")
+    yaw = facing_yaw_deg(scene, grid_spec(grid)) if camera_yaw is None else camera_yaw
     sensor = dataclasses.replace(sensor, yaw_deg=yaw)
     if sensor.grid_views == "primary":
         sensor = dataclasses.replace(sensor, extra_views=())  # the grid is the primary camera's: skip the rig
@@ -201,12 +259,16 @@ def predict_scene(scene: Any, start: Any, goal: Any, predictor: Predictor | str 
 
     The start and goal are checked before sensing (:meth:`Predictor.check_query`; ``names`` name them in the
     errors). ``timings``, when given, receives ``sense_s`` and ``inference_s`` (seconds)."""
+    names = _names(names)
     for point, name in ((start, names[0]), (goal, names[1])):  # before loading a checkpoint (torch: seconds)
         as_point(point, name)
+    _sensing_args(scene, seed, camera_yaw)
     p = predictor if isinstance(predictor, Predictor) else load_predictor(predictor)
     s, e = p.check_query(start, goal, names)
+    model, expected = robot_grid(robot)
+    p.check_spec(expected)  # another robot's grid: refused before sensing
     t0 = time.perf_counter()
-    grid, spec = sense_grid(scene, robot=robot, seed=seed, camera_yaw=camera_yaw)
+    grid, spec = sense_grid(scene, robot=model, seed=seed, camera_yaw=camera_yaw)
     t1 = time.perf_counter()
     points = p.predict_on(grid, spec, s, e, names)
     if timings is not None:

@@ -79,6 +79,17 @@ _MEMO_MIN = 6  # scenes with more obstacles than this use the memo
 _TOUCH_BAND = 1e-7
 
 
+def _tool_radius(value: Any) -> float:
+    """A checker's tool radius: a finite number >= 0 (m), or :class:`BrrtInputError` naming what was given."""
+    try:
+        r = float(value)
+    except (TypeError, ValueError):
+        raise BrrtInputError(f"tool_radius: expected a number (m), got {value!r}") from None
+    if not math.isfinite(r) or r < 0:
+        raise BrrtInputError(f"tool_radius: must be a finite number >= 0, got {value!r}")
+    return r
+
+
 @runtime_checkable
 class CollisionChecker(Protocol):
     tool_radius: float
@@ -262,9 +273,7 @@ class _BroadPhaseChecker:
     ) -> None:
         """``frames[j]`` (optional): obstacle ``j``'s oriented box ``(rotation, centre, half_extents)`` in world
         coordinates (local axes are the rotation's columns), or ``None`` where its AABB is all there is."""
-        r = float(tool_radius)
-        if not math.isfinite(r) or r < 0:
-            raise BrrtInputError(f"tool_radius: must be a finite number >= 0, got {tool_radius!r}")
+        r = _tool_radius(tool_radius)
         self.tool_radius = r
         self.n_checks = 0
         self.n_narrow = 0
@@ -791,7 +800,7 @@ class OctreeChecker(_BroadPhaseChecker):
     """
 
     def __init__(self, octree: Any, tool_radius: float) -> None:
-        r_fcl = max(float(tool_radius), 1e-9)
+        r_fcl = max(_tool_radius(tool_radius), 1e-9)
         if isinstance(octree, fcl.OcTree):
             self._backend = "fcl"
             self._tree_obj = fcl.CollisionObject(octree, fcl.Transform())

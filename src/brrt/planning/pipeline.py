@@ -50,7 +50,7 @@ import numpy as np
 
 from brrt.errors import BrrtInputError
 from brrt.geometry.scene import Scene
-from brrt.planning.problem import BoxDomain, PlanningProblem, as_point
+from brrt.planning.problem import BoxDomain, PlanningProblem, as_count, as_point
 
 __all__ = [
     "PLANNERS",
@@ -128,12 +128,27 @@ def sensed_world(points: Any, resolution: float, scene: Optional[Scene] = None, 
     planned in with the tool sphere inflated by ``margin`` (see :func:`default_sensed_margin`)."""
     from brrt.geometry.octree import octree_bytes
 
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if len(p) == 0:
-        raise BrrtInputError(f"{source or 'point cloud'}: no points")
-    tree = octree if octree is not None else octree_bytes(p, resolution)
-    return World("sensed", scene=scene, points=p, octree=tree, resolution=float(resolution), source=source,
-                 margin=margin)  # fmt: skip
+    where = source or "point cloud"
+    try:
+        p = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise BrrtInputError(f"{where}: expected (N, 3) point coordinates, got {type(points).__name__}") from None
+    if p.size == 0:
+        raise BrrtInputError(f"{where}: no points")
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise BrrtInputError(f"{where}: expected (N, 3) point coordinates, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise BrrtInputError(f"{where}: non-finite point coordinates")
+    res = _positive(resolution, "octree resolution")
+    m = float(margin) if isinstance(margin, (int, float, np.integer, np.floating)) else float("nan")
+    if isinstance(margin, bool) or not (math.isfinite(m) and m >= 0):
+        raise BrrtInputError(f"sensed margin: expected a finite number >= 0 (m), got {margin!r}")
+    try:
+        tree = octree if octree is not None else octree_bytes(p, res)
+    except BrrtInputError as exc:  # points beyond what an OctoMap of this resolution holds
+        raise BrrtInputError(f"{where}: {exc}") from exc
+    return World("sensed", scene=scene, points=p, octree=tree, resolution=res, source=source,
+                 margin=m)  # fmt: skip
 
 
 def workspace_domain(robot: Any) -> BoxDomain:
@@ -290,6 +305,9 @@ def plan_scene(
     B = parse_bottlenecks(bottlenecks)
     if planner == "b_rrt_star" and len(B) == 0:
         raise BrrtInputError("bottlenecks: b_rrt_star needs at least one bottleneck point")
+    if planner != "b_rrt_star" and len(B):
+        raise BrrtInputError(f"bottlenecks: planner {planner!r} samples no bottleneck points (they are "
+                             "b_rrt_star's): pass planner='b_rrt_star' or no bottlenecks")  # fmt: skip
     if not (isinstance(names, (tuple, list)) and len(names) == 2 and all(isinstance(n, str) and n for n in names)):
         raise BrrtInputError(f"plan_scene: names must be two non-empty strings (start, goal), got {names!r}")
     p_start = as_point(start, names[0])
@@ -297,8 +315,13 @@ def plan_scene(
     d = _positive(step, "step")
     tl = _positive(time_limit, "time limit")
     spacing = _positive(path_spacing, "path spacing")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise BrrtInputError(f"seed: expected an integer >= 0, got {seed!r}")
+    seed = as_count(seed, "seed")
+    shortcut_iterations = as_count(shortcut_iterations, "shortcut iterations")
+    start_branches = as_count(start_branches, "start branches", 1)
+    for what, given in (("settings", settings), ("sampler_settings", sampler_settings)):
+        if given is not None and not isinstance(given, Mapping):
+            raise BrrtInputError(f"{what}: expected a mapping of setting names to values (a dict) or None, got "
+                                 f"{type(given).__name__}")  # fmt: skip
     overrides = dict(settings or {})
     for key in ("step", "time_limit_s"):
         if key in overrides:
@@ -309,12 +332,17 @@ def plan_scene(
         from brrt.robots.catalog import load_robot
 
         robot = load_robot("ur5" if robot is None else robot)
+    from brrt.robots.model import RobotModel
+
+    if not isinstance(robot, RobotModel):
+        raise BrrtInputError(f"robot: expected a RobotModel, a catalog name (ur5, abb_irb1410) or a URDF path, got "
+                             f"{type(robot).__name__}")  # fmt: skip
     if tool_radius is None:
         from brrt.settings import default_tool_radius
 
         tool_radius = default_tool_radius(robot)
     r = _positive(tool_radius, "tool radius")
-    R = robot.default_tool_rotation() if rotation is None else np.asarray(rotation, dtype=np.float64)
+    R = robot.default_tool_rotation() if rotation is None else RobotModel._check_rotation(rotation, "rotation")
 
     checker = planning_checker(world, r)
     for what, p in ((names[0], p_start), (names[1], p_goal)):
@@ -331,10 +359,8 @@ def plan_scene(
             )
     if domain is None:
         domain = workspace_domain(robot)
-    domain_robot = getattr(domain, "robot", None)  # a reach map knows whose it is
-    if isinstance(domain_robot, str) and domain_robot != robot.name:
-        raise BrrtInputError(f"domain: a reach map of robot {domain_robot!r} cannot plan for robot {robot.name!r} "
-                             "(its voxels and IK seeds are the other robot's)")  # fmt: skip
+    if callable(getattr(domain, "check_robot", None)):  # a reach map knows whose it is
+        domain.check_robot(robot)
     problem = PlanningProblem(p_start, p_goal, domain, names)  # checks the endpoints lie in an exact domain
     q_start = _ik_at(robot, p_start, R, domain, names[0])
     _ik_at(robot, p_goal, R, domain, names[1])

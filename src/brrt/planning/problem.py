@@ -40,6 +40,14 @@ def as_point(value: Any, what: str) -> np.ndarray:
     return p
 
 
+def as_count(value: Any, what: str, minimum: int = 0) -> int:
+    """An integer >= ``minimum`` (a NumPy integer too; not a bool, a float or a string) as an ``int``, or
+    :class:`BrrtInputError` naming ``what``: a seed (``minimum`` 0), a number of iterations or branches."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise BrrtInputError(f"{what}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
 class BoxDomain:
     """Axis-aligned box ``[lo, hi]`` sampled uniformly (convex: the planner skips ``contains`` on steered points)."""
 

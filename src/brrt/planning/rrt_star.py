@@ -137,6 +137,19 @@ def solve(
     loop's small allocations, scan every object of the calling process (a benchmark's or a pipeline stage's
     whole heap) and cost a large share of a short search.
     """
+    if not isinstance(problem, PlanningProblem):
+        raise BrrtInputError(f"solve problem: expected a PlanningProblem(start, goal, domain), got "
+                             f"{type(problem).__name__}")  # fmt: skip
+    lacks = [m for m in ("point_free", "segment_free", "clearance", "clearances")
+             if not callable(getattr(checker, m, None))]  # fmt: skip
+    count = getattr(checker, "n_checks", None)
+    if lacks or isinstance(count, bool) or not isinstance(count, int):
+        raise BrrtInputError(f"solve checker: expected a collision checker (SceneChecker, OctreeChecker: point_free, "
+                             f"segment_free, clearance(s) and an n_checks count), got {type(checker).__name__} "
+                             + (f"without {', '.join(lacks)}" if lacks else "without an integer n_checks"))  # fmt: skip
+    if not callable(getattr(sampler, "sample_n", None)):
+        raise BrrtInputError(f"solve sampler: expected a sampler (UniformSampler, GoalBiasedSampler, "
+                             f"BottleneckSampler: sample_n(rng, n)), got {type(sampler).__name__}")  # fmt: skip
     if not isinstance(settings, RRTStarSettings):
         raise BrrtInputError(f"solve settings: expected RRTStarSettings (RRTStarSettings.from_dict(...) for a "
                              f"mapping), got {type(settings).__name__}")  # fmt: skip

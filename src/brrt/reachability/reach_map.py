@@ -278,6 +278,29 @@ class ReachMap:
         Q = self.q[nearest].astype(np.float64)
         return Q[0] if single else Q
 
+    def check_robot(self, robot: Any, n_probe: int = 8) -> None:
+        """Refuse (:class:`BrrtInputError`) a ``robot`` (a :class:`~brrt.robots.model.RobotModel`) this map was not
+        made for: another name, another number of joints, or (a URDF renamed, or edited since) stored solutions
+        whose forward kinematics put the tool more than half a voxel from their voxels' centres, probed at
+        ``n_probe`` voxels spread over the map (microseconds)."""
+        what = f"domain: a reach map of robot {self.robot!r}"
+        if self.robot != robot.name:
+            raise BrrtInputError(f"{what} cannot plan for robot {robot.name!r} (its voxels and IK seeds are the "
+                                 "other robot's)")  # fmt: skip
+        if self.q.shape[1] != int(robot.nq):
+            raise BrrtInputError(f"{what} holds {self.q.shape[1]}-joint solutions, but this robot {robot.name!r} "
+                                 f"has {robot.nq} joints: another robot of that name (re-run reachability for "
+                                 "it)")  # fmt: skip
+        if self.n_reachable == 0:
+            return
+        rows = np.unique(np.linspace(0, self.n_reachable - 1, max(1, int(n_probe))).astype(np.int64))
+        tool = robot.tool_pose_batch(self.q[rows].astype(np.float64))[:, :3, 3]
+        err = float(np.max(np.linalg.norm(tool - self.points()[rows], axis=1)))
+        if not err <= 0.5 * self.resolution:
+            raise BrrtInputError(f"{what}: its stored joint solutions put this robot's tool up to {err:.3f} m from "
+                                 f"their voxels (tolerance {0.5 * self.resolution:g} m): the map was made for another "
+                                 f"robot of that name or an older URDF (re-run reachability for it)")  # fmt: skip
+
     def __repr__(self) -> str:
         return (
             f"ReachMap(robot={self.robot!r}, shape={self.shape}, resolution={self.resolution}, "
@@ -320,6 +343,8 @@ def load_reach_map(path: str | os.PathLike) -> ReachMap:
     """Read a map written by :meth:`ReachMap.save`; :class:`BrrtInputError` naming the file if it is missing,
     not a reach map, or damaged."""
     path = Path(path)
+    if path.is_dir():
+        raise BrrtInputError(f"{path}: is a folder, not a reach map file (data/reachability/reach_map.npz)")
     if not path.is_file():
         raise BrrtInputError(f"{path}: reach map file not found")
     if not zipfile.is_zipfile(path):  # np.load would take any other file for a pickle and say so

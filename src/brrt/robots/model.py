@@ -303,7 +303,10 @@ class RobotModel:
     def _check_rotation(rotation, what: str = "rotation") -> np.ndarray:
         if rotation is None:
             return DEFAULT_TOOL_ROTATION.copy()
-        r = np.asarray(rotation, dtype=np.float64)
+        try:
+            r = np.asarray(rotation, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise BrrtInputError(f"{what}: expected a finite 3x3 rotation matrix, got {rotation!r}") from None
         if r.shape != (3, 3) or not np.all(np.isfinite(r)):
             raise BrrtInputError(f"{what}: expected a finite 3x3 rotation matrix")
         if not np.allclose(r @ r.T, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:

@@ -129,6 +129,24 @@ class SensedScene:
     n_unknown: int = 0          # octree leaves added as unknown (octree.unknown: occupied; 0 with "free")
 
 
+def _check_sense_args(scene: Any, robot: Any, sensor: Any, pre: Any, grid: Any, octree: Any, rng: Any) -> None:
+    """:func:`sense_scene`'s arguments of the right kinds (a misplaced one named, not an AttributeError later)."""
+    from brrt.robots.model import RobotModel
+
+    if not isinstance(scene, Scene):
+        raise BrrtInputError(f"sense_scene scene: expected a Scene, got {type(scene).__name__}")
+    if not isinstance(robot, RobotModel):
+        raise BrrtInputError(f"sense_scene robot: expected a RobotModel (brrt.robots.catalog.load_robot(name)), "
+                             f"got {type(robot).__name__}")  # fmt: skip
+    for what, value, kind in (("sensor", sensor, SensorSettings), ("pre", pre, PreprocessSettings),
+                              ("grid", grid, GridSettings), ("octree", octree, OctreeSettings)):  # fmt: skip
+        if not isinstance(value, kind):
+            raise BrrtInputError(f"sense_scene {what}: expected {kind.__name__}, got {type(value).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise BrrtInputError(f"sense_scene rng: expected a numpy Generator (np.random.default_rng(seed)), got "
+                             f"{type(rng).__name__}")  # fmt: skip
+
+
 def sense_scene(
     scene: Scene,
     robot: Any,
@@ -146,6 +164,7 @@ def sense_scene(
     decides which points are removed. The clouds are fused for ``points`` and ``octree``; ``grid`` follows
     ``sensor.grid_views`` (see the module notes).
     """
+    _check_sense_args(scene, robot, sensor, pre, grid, octree, rng)
     timings: dict[str, float] = {k: 0.0 for k in ("capture_s", "preprocess_s", "colour_filter_s",
                                                    "kinematic_filter_s")}  # fmt: skip
     spec = grid_spec(grid)
