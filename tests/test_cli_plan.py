@@ -140,7 +140,10 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     assert r["bottlenecks_moved_m"] == [0.0, 0.0, 0.0]  # --project-radius 0 by default: the points as given
     # the hole's centre is free; the other two lie within the tool radius of the wall at the hole's edge
     assert r["bottlenecks_blocked"] == [False, True, True]
-    assert r["bottlenecks_outside_domain"] == [False, False, False] and "warning" not in err
+    assert r["bottlenecks_outside_domain"] == [False, False, False] and "outside the sampling domain" not in err
+    warned = [ln for ln in err.splitlines() if "warning: bottleneck" in ln]  # each blocked point said, not the free
+    assert warned == [f"brrt plan: warning: bottleneck {i} {pt} is inside an obstacle of the planner's map (kept "
+                      "there: --project-radius 0)" for i, pt in ((2, [0.4, 0.1, 0.35]), (3, [0.5, 0.1, 0.45]))]
     assert dense_path_check(np.array(r["waypoints"]), wall_with_hole(), 0.05).free
 
     out = tmp_path / "far.json"  # a point 3 m up, above any workspace: planned with, and said
@@ -158,6 +161,9 @@ def test_same_seed_same_waypoints_and_b_rrt_star(files, tmp_path, capsys):
     p = json.loads(out.read_text())
     assert (p["bottlenecks_given"] == given and p["bottlenecks_moved_m"][0] == 0.0
             and min(p["bottlenecks_moved_m"][1:]) > 0)
+    for i in (2, 3):
+        assert (f"warning: bottleneck {i} {given[i - 1]} is inside an obstacle of the planner's map (moved "
+                f"{p['bottlenecks_moved_m'][i - 1]:.3f} m to free space)") in err
 
 
 def test_a_step_longer_than_the_workspace_is_planned_with_a_warning(files, tmp_path, capsys):
@@ -166,7 +172,7 @@ def test_a_step_longer_than_the_workspace_is_planned_with_a_warning(files, tmp_p
                      "--max-iterations", "3000", "--out", str(out))  # fmt: skip
     assert rc in (0, 3), err  # planned (a straight-line tree may not get through the hole in 3000 iterations)
     assert json.loads(out.read_text())["solved"] == (rc == 0)
-    assert "warning: --step 5 m is longer than robot 'ur5''s workspace box is across (" in err
+    assert "warning: --step 5 m is longer than the workspace box of robot 'ur5' is across (" in err
     assert "(the goal tolerance is the step; the default step is 0.05 m)" in err
     for step, warned in (("2.8", False), ("2.9", True)):  # the UR5's box is 2.88 m across
         rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--step", step,
@@ -389,6 +395,14 @@ def test_options_that_would_do_nothing_or_crash_are_bad_input(files, tmp_path, c
 def test_out_naming_a_folder_is_bad_input(files, tmp_path, capsys):
     rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(tmp_path))
     assert rc == 2 and "is a folder" in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("flag", ["--out", "--mcap", "--rrd"])
+def test_an_empty_output_name_is_named_not_read_as_the_current_folder(files, tmp_path, capsys, flag):
+    args = ["--out", str(tmp_path / "r.json")] if flag != "--out" else []
+    rc, _, err = run(capsys, str(files["hole"]), "--start", START, "--goal", GOAL, *args, flag, "")
+    assert rc == 2 and err == f"brrt plan: error: {flag}: empty; give the name of the file to write\n", err
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("option", ["--single-camera", "--unknown free", "--unknown occupied"])

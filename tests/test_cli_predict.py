@@ -105,11 +105,15 @@ def test_plan_with_model_samples_the_predicted_bottlenecks(capsys, files, tmp_pa
     result = json.loads(out.read_text())
     assert result["solved"] and result["bottlenecks_used"] and result["model"] == str(files["model"])
     assert np.allclose(result["bottlenecks"], [[0.45, 0.0, 0.4]] * 3, atol=1e-5)
-    # --bottlenecks wins over --model; --model with plain RRT* is an error
+    # --bottlenecks and --model together are an error (one would go unused: a text file as --model went unread);
+    # --model with plain RRT* is one too
+    before = out.read_bytes()
     rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--planner", "b_rrt_star",
-               "--model", str(files["model"]), "--bottlenecks", "0.45,0.01,0.4", "--out", str(out)])  # fmt: skip
-    assert rc == 0 and np.allclose(json.loads(out.read_text())["bottlenecks"], [[0.45, 0.01, 0.4]])
-    assert "model" not in json.loads(out.read_text())
+               "--model", str(files["corrupt"]), "--bottlenecks", "0.45,0.01,0.4", "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and err == ("brrt plan: error: --model and --bottlenecks: give one (--bottlenecks plans with the "
+                               "points given, --model predicts them for the scene)\n")  # fmt: skip
+    assert out.read_bytes() == before
     rc = main(["plan", str(files["scene"]), "--start", START, "--goal", GOAL, "--model", str(files["model"]),
                "--out", str(tmp_path / "x.json")])  # fmt: skip
     assert rc == 2 and "only b_rrt_star" in capsys.readouterr().err and not (tmp_path / "x.json").exists()
@@ -178,6 +182,12 @@ def test_plan_with_model_refuses_a_query_outside_the_networks_grid_by_its_option
         rc = main(argv)
         err = capsys.readouterr().err
         assert rc == 2 and says in err and err.count("\n") == 1, err
+    # a query inside the network's grid, but the grid is not the one this robot senses: refused before sensing too
+    rc = main(["plan", str(files["scene"]), "--start", "0.3,0.25,0.3", "--goal", "0.6,0.25,0.5", "--planner",
+               "b_rrt_star", "--model", str(tmp_path / "small.pt"), "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "small.pt: trained on the grid (origin [0.13, -0.22, 0.08] m, voxel 0.02 m" in err, err
+    assert "but this query's is (origin [-0.96, -0.96, -0.56] m, voxel 0.06 m" in err and err.count("\n") == 1
     assert not out.exists()
 
 

@@ -260,9 +260,9 @@ def _warn_long_step(box: Any, robot: Any, step: float) -> None:
 
     diagonal = float(np.linalg.norm(box.hi - box.lo))
     if step > diagonal:
-        print(f"brrt plan: warning: --step {step:g} m is longer than robot {robot.name!r}'s workspace box is across "
-              f"({diagonal:.2f} m): every extension goes straight to its sample, and every new vertex tries the goal "
-              f"(the goal tolerance is the step; the default step is {RRTStarSettings().step:g} m)",
+        print(f"brrt plan: warning: --step {step:g} m is longer than the workspace box of robot {robot.name!r} is "
+              f"across ({diagonal:.2f} m): every extension goes straight to its sample, and every new vertex tries "
+              f"the goal (the goal tolerance is the step; the default step is {RRTStarSettings().step:g} m)",
               file=sys.stderr)  # fmt: skip
 
 
@@ -293,6 +293,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise BrrtInputError(f"--bottlenecks: only b_rrt_star samples bottleneck points (got --planner {args.planner})")
     model_path = Path(args.model) if args.model is not None else None
     if model_path is not None:
+        if bottlenecks is not None:
+            raise BrrtInputError("--model and --bottlenecks: give one (--bottlenecks plans with the points given, "
+                                 "--model predicts them for the scene)")  # fmt: skip
         if args.planner != "b_rrt_star":
             raise BrrtInputError(f"--model: only b_rrt_star uses predicted bottlenecks (got --planner {args.planner})")
         if not model_path.is_file():
@@ -374,7 +377,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     robot = load_robot(args.robot)
     if domain is not None and domain.robot != robot.name:  # plan_scene refuses it too; here with the options' names
-        raise BrrtInputError(f"--reach-map: {args.reach_map} is robot {domain.robot!r}'s reach map, but this plan "
+        raise BrrtInputError(f"--reach-map: {args.reach_map} is a reach map of robot {domain.robot!r}, but this plan "
                              f"is for --robot {args.robot} (make one with the reachability stage for that robot)")
     box = workspace_domain(robot)
     if domain is None:  # plan_scene refuses an endpoint outside the default box too; here before torch and sensing
@@ -384,9 +387,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if use_model:  # torch only here, and only when a model is asked for
         from brrt.learning.predict import load_predictor
 
+        from brrt.learning.predict import robot_grid
+
         predictor = load_predictor(model_path)
         # the network knows the scene inside its grid only: the start and goal are checked before sensing
         query = predictor.check_query(start, goal, ("--start", "--goal"))
+        predictor.check_spec(robot_grid(robot)[1])  # a checkpoint of another robot's grid: before sensing too
     if radius is None:
         radius = default_tool_radius(robot)
     sensed = None
@@ -433,6 +439,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     )  # fmt: skip
     tree = result.pop("tree", None)  # the search tree, for the logs only (not JSON)
     box = result["domain"]["type"] == "box"  # convex: the tree may leave it; the reach map's tree cannot
+    for i, (blocked, point) in enumerate(zip(result["bottlenecks_blocked"], result["bottlenecks_given"])):
+        if blocked:
+            moved = result["bottlenecks_moved_m"][i]
+            fate = (f"moved {moved:.3f} m to free space" if moved > 0 else "kept there: --project-radius 0"
+                    if project == 0 else "kept there: no free space within --project-radius")  # fmt: skip
+            print(f"brrt plan: warning: bottleneck {i + 1} {[round(v, 4) for v in point]} is inside an obstacle of "
+                  f"the planner's map ({fate})", file=sys.stderr)  # fmt: skip
     for i, (outside, point) in enumerate(zip(result["bottlenecks_outside_domain"], result["bottlenecks_given"])):
         if outside:
             print(f"brrt plan: warning: bottleneck {i + 1} {[round(v, 4) for v in point]} is outside the sampling "
@@ -652,6 +665,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
     func: Callable[[argparse.Namespace], int] = args.func
     try:
+        for flag in ("out", "mcap", "rrd"):  # Path("") is ".", the current folder: name the option instead
+            if getattr(args, flag, None) == "":
+                raise BrrtInputError(f"--{flag}: empty; give the name of the file to write")
         return func(args)
     except BrrtInputError as exc:
         print(f"brrt {args.command}: error: {exc}", file=sys.stderr)
