@@ -77,6 +77,21 @@ def test_missing_and_broken_urdf_paths_raise(tmp_path):
         load_robot(str(bad))
 
 
+def test_a_urdf_the_parser_refuses_is_one_line_of_ours_with_what_the_parser_printed(tmp_path):
+    """urdfdom prints its reason on file descriptor 2 (two lines before ours, earlier): it goes into our message."""
+    import subprocess
+    import sys
+
+    empty = tmp_path / "empty.urdf"
+    empty.write_text("<robot name='x'></robot>")
+    code = ("import sys\nfrom brrt.robots import load_robot\nfrom brrt.errors import BrrtInputError\n"
+            f"try:\n    load_robot({str(empty)!r})\nexcept BrrtInputError as e:\n    print(e, file=sys.stderr)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith(f"{empty}: Pinocchio could not build the URDF model (")
+    assert "the parser said: Error:" in res.stderr and "No link elements found" in res.stderr
+
+
 def test_urdf_path_with_continuous_joints_gets_finite_limits(tmp_path):
     urdf = tmp_path / "two_link.urdf"
     urdf.write_text(

@@ -13,9 +13,12 @@ Models are cached (one shared, read-mostly instance per robot name or resolved U
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from importlib import resources
 from pathlib import Path
@@ -103,6 +106,29 @@ def _package_dirs(path: Path) -> list[str]:
     return dirs
 
 
+@contextlib.contextmanager
+def _native_stderr(into: list[str]):
+    """Collect what C++ code writes to file descriptor 2 meanwhile (urdfdom's ``Error: No link elements found``)
+    into ``into``, so that a URDF it refuses is one line, ours; the caller passes it on when the parse succeeds."""
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stderr (captured by a test runner): nothing to catch
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            into.append(tmp.read().decode("utf-8", errors="replace"))
+
+
 def _robot_from_urdf(path: Path, *, name: str | None = None, q_home=None, source: str | None = None) -> RobotModel:
     if not path.is_file():
         raise BrrtInputError(f"{path}: URDF file not found")
@@ -111,11 +137,18 @@ def _robot_from_urdf(path: Path, *, name: str | None = None, q_home=None, source
     except (OSError, UnicodeDecodeError) as exc:
         raise BrrtInputError(f"{path}: cannot read URDF ({exc})") from exc
     xml = _prepare_urdf(text, path)
+    said: list[str] = []
     try:
-        model = pin.buildModelFromXML(xml)
-        geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION, package_dirs=_package_dirs(path))
+        with _native_stderr(said):
+            model = pin.buildModelFromXML(xml)
+            geom = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION,
+                                               package_dirs=_package_dirs(path))  # fmt: skip
     except (RuntimeError, ValueError) as exc:
-        raise BrrtInputError(f"{path}: Pinocchio could not build the URDF model ({exc})") from exc
+        parser = next((ln.strip() for ln in "".join(said).splitlines() if ln.strip()), "")
+        why = f"{exc}; the parser said: {parser}" if parser and parser not in str(exc) else str(exc)
+        raise BrrtInputError(f"{path}: Pinocchio could not build the URDF model ({why})") from exc
+    if "".join(said):
+        sys.stderr.write("".join(said))  # the parser's warnings on a URDF it read
     if model.nq == 0:
         raise BrrtInputError(f"{path}: URDF has no movable joints")
     tool = "tool0" if model.existFrame("tool0") else model.frames[len(model.frames) - 1].name
