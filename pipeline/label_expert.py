@@ -211,11 +211,15 @@ def label_expert(
             )
         from brrt.reachability import load_reach_map
 
-        map_robot = load_reach_map(reach_map_path).robot
-        scene_robot = manifest.get("robot", {}).get("name", map_robot)
-        if map_robot != scene_robot:
-            raise BrrtInputError(f"{reach_map_path}: a reach map of robot {map_robot!r}, but the scenes of "
-                                 f"{synth_dir} are robot {scene_robot!r}'s; re-run the reachability stage")  # fmt: skip
+        reach = load_reach_map(reach_map_path)
+        scene_robot = manifest.get("robot", {}).get("name", reach.robot)
+        if reach.robot != scene_robot:
+            raise BrrtInputError(f"{reach_map_path}: a reach map of robot {reach.robot!r}, but the scenes of "
+                                 f"{synth_dir} were made for robot {scene_robot!r}; re-run the reachability "
+                                 "stage")  # fmt: skip
+        from brrt.robots.catalog import load_robot
+
+        reach.check_robot(load_robot(scene_robot))  # its joints and IK solutions too: once, before any job
         domain: list = ["reach_map", str(Path(reach_map_path).resolve())]
         domain_id = "reach_map:" + _sha256(Path(reach_map_path))
     else:

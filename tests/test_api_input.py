@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, BrrtTypeError
 import coal
 from brrt.geometry.scene import Box, Cylinder, Obstacle, Pose, Scene
 from brrt.geometry.voxel_grid import GridSpec
@@ -123,20 +123,20 @@ def test_solve_names_a_mapping_or_a_seed_where_it_wants_settings_and_a_generator
     problem = PlanningProblem(np.array([0.2, 0.0, 0.3]), np.array([0.2, 0.3, 0.3]), domain)
     checker = SceneChecker(Scene((), name="empty"), 0.05)
     sampler = GoalBiasedSampler(domain, problem.goal, 0.1)
-    with pytest.raises(BrrtInputError, match="solve settings: expected RRTStarSettings .* got dict"):
+    with pytest.raises(BrrtTypeError, match="solve settings: expected RRTStarSettings .* got dict"):
         solve(problem, checker, sampler, {"step": 0.05}, np.random.default_rng(0))
-    with pytest.raises(BrrtInputError, match="solve rng: expected a numpy Generator .* got int"):
+    with pytest.raises(BrrtTypeError, match="solve rng: expected a numpy Generator .* got int"):
         solve(problem, checker, sampler, RRTStarSettings(), 0)
     rng, st = np.random.default_rng(0), RRTStarSettings()
-    with pytest.raises(BrrtInputError, match=r"solve problem: expected a PlanningProblem\(start, goal, domain\), "
+    with pytest.raises(BrrtTypeError, match=r"solve problem: expected a PlanningProblem\(start, goal, domain\), "
                                              "got tuple"):  # fmt: skip
         solve((problem.start, problem.goal, domain), checker, sampler, st, rng)
-    with pytest.raises(BrrtInputError, match="solve checker: expected a collision checker .* got Scene without "
+    with pytest.raises(BrrtTypeError, match="solve checker: expected a collision checker .* got Scene without "
                                              "point_free, segment_free, clearance, clearances"):  # fmt: skip
         solve(problem, POST, sampler, st, rng)
-    with pytest.raises(BrrtInputError, match="solve checker: .* got NoneType without point_free"):
+    with pytest.raises(BrrtTypeError, match="solve checker: .* got NoneType without point_free"):
         solve(problem, None, sampler, st, rng)
-    with pytest.raises(BrrtInputError, match="solve sampler: expected a sampler .* got BoxDomain"):
+    with pytest.raises(BrrtTypeError, match="solve sampler: expected a sampler .* got BoxDomain"):
         solve(problem, checker, domain, st, rng)
     assert solve(problem, checker, sampler, RRTStarSettings(time_limit_s=2.0), np.random.default_rng(0)).solved
 
@@ -379,6 +379,7 @@ def test_plan_scene_names_a_wrong_robot_settings_count_rotation_or_an_unused_bot
     from brrt.planning.pipeline import plan_scene
 
     start, goal = (0.4, -0.2, 0.4), (0.4, 0.2, 0.4)
+    kinds = ("robot: ", "settings: ", "sampler_settings: ")  # an argument of the wrong kind: a TypeError, not data
     cases = [
         (dict(robot=5), "robot: expected a RobotModel, a catalog name (ur5, abb_irb1410) or a URDF path, got int"),
         (dict(settings="k_nearest=3"), "settings: expected a mapping of setting names to values (a dict) or None, "
@@ -388,15 +389,18 @@ def test_plan_scene_names_a_wrong_robot_settings_count_rotation_or_an_unused_bot
         (dict(shortcut_iterations="x"), "shortcut iterations: expected an integer >= 0, got 'x'"),
         (dict(shortcut_iterations=-5), "shortcut iterations: expected an integer >= 0, got -5"),
         (dict(start_branches=0), "start branches: expected an integer >= 1, got 0"),
+        (dict(start_branches=True), "start branches: expected an integer >= 1, got True"),
+        (dict(shortcut_iterations=2.0), "shortcut iterations: expected an integer >= 0, got 2.0"),
         (dict(rotation="x"), "rotation: expected a finite 3x3 rotation matrix, got 'x'"),
         (dict(rotation=np.zeros((3, 3))), "rotation: not a proper rotation matrix"),
         (dict(bottlenecks=[[0.4, 0.0, 0.4]]), "bottlenecks: planner 'rrt_star' samples no bottleneck points"),
     ]
     for kwargs, says in cases:
         kwargs.setdefault("robot", ur5)
-        with pytest.raises(BrrtInputError) as info:
+        with pytest.raises(BrrtTypeError if says.startswith(kinds) else BrrtInputError) as info:
             plan_scene(Scene(()), start, goal, arm_check=False, **kwargs)
         assert str(info.value).startswith(says), (kwargs, str(info.value))
+        assert isinstance(info.value, BrrtInputError) != says.startswith(kinds)
     res = plan_scene(Scene(()), start, goal, robot=ur5, arm_check=False, shortcut_iterations=np.int64(0),
                      start_branches=1, settings={"k_nearest": 3})  # fmt: skip
     assert res["solved"] and res["settings"]["k_nearest"] == 3
@@ -413,12 +417,13 @@ def test_predict_scene_and_sense_grid_check_their_arguments_before_loading_or_se
         (dict(seed=1.5), "seed: expected an integer >= 0, got 1.5"),
         (dict(camera_yaw="x"), "camera yaw: expected a number of degrees or None, got 'x'"),
         (dict(camera_yaw=float("inf")), "camera yaw: non-finite value inf"),
+        (dict(camera_yaw=True), "camera yaw: expected a number of degrees or None, got True"),
         (dict(names=None), "names must be two non-empty strings (start, goal), got None"),
     ]:
         with pytest.raises(BrrtInputError) as info:
             predict_scene(Scene(()), start, goal, missing, **kwargs)
         assert str(info.value) == says
-    with pytest.raises(BrrtInputError, match=r"^scene: expected a brrt Scene \(read a file with "
+    with pytest.raises(BrrtTypeError, match=r"^scene: expected a brrt Scene \(read a file with "
                                              r"brrt.geometry.scene_io.load_scene\), got str$"):  # fmt: skip
         predict_scene("data/x.json", start, goal, missing)
     with pytest.raises(BrrtInputError, match="^seed: expected an integer >= 0, got True$"):
@@ -443,7 +448,7 @@ def test_predictor_and_loader_messages_name_the_argument(predictor, tmp_path):
     grid = np.zeros((1, *SPEC.shape), dtype=np.float32)
     with pytest.raises(BrrtInputError, match=r"^predict: starts: expected \(B, 3\) numbers, got shape \(2,\)$"):
         predictor.predict_batch(grid, [0.1, 0.2], [[0.3, 0.25, 0.3]])
-    with pytest.raises(BrrtInputError, match=r"^predict: goals: expected \(B, 3\) numbers, got 'x'$"):
+    with pytest.raises(BrrtInputError, match=r"^predict: goals: expected \(B, 3\) numbers, got str$"):
         predictor.predict_batch(grid, [[0.3, 0.25, 0.3]], "x")
     assert predictor.predict_batch(grid, [0.3, 0.25, 0.3], [[0.6, 0.25, 0.5]]).shape == (1, 3, 3)
     with pytest.raises(BrrtInputError, match=r"^names must be two non-empty strings"):
@@ -468,6 +473,10 @@ def test_checkers_worlds_settings_and_sensing_name_a_value_of_the_wrong_kind(ur5
             make("abc")
         with pytest.raises(BrrtInputError, match="^tool_radius: must be a finite number >= 0, got -0.1$"):
             make(-0.1)
+        for kind in (True, "0.05"):
+            with pytest.raises(BrrtInputError, match=r"^tool_radius: expected a number \(m\), got "):
+                make(kind)
+        assert make(np.float32(0.05)).tool_radius == pytest.approx(0.05)
     for points, says in [(np.zeros((4, 2)), r"expected \(N, 3\) point coordinates, got shape \(4, 2\)"),
                          ([[0.0, 0.0, NAN]], "non-finite point coordinates"),
                          (np.zeros((0, 3)), "no points"),
@@ -478,8 +487,10 @@ def test_checkers_worlds_settings_and_sensing_name_a_value_of_the_wrong_kind(ur5
         sensed_world(np.zeros((4, 3)), NAN)
     with pytest.raises(BrrtInputError, match=r"^far.ply: octree points: coordinates must lie within"):
         sensed_world([[1000.0, 0.0, 0.0]], 0.02, source="far.ply")
-    with pytest.raises(BrrtInputError, match="^sensed margin: expected a finite number >= 0"):
-        sensed_world(np.zeros((4, 3)), 0.02, margin=-1.0)
+    for margin in (-1.0, True, "0.01", [0.01]):
+        with pytest.raises(BrrtInputError, match="^sensed margin: expected a finite number >= 0"):
+            sensed_world(np.zeros((4, 3)), 0.02, margin=margin)
+    assert sensed_world(np.zeros((4, 3)), 0.02, margin=np.array(0.01)).margin == 0.01  # a 0-d array reads
     bad_settings = [
         (lambda: OctreeSettings(resolution=NAN), "'octree.resolution' must be a positive number, got nan"),
         (lambda: OctreeSettings(resolution="a"), "'octree.resolution' must be a positive number, got 'a'"),
@@ -495,13 +506,21 @@ def test_checkers_worlds_settings_and_sensing_name_a_value_of_the_wrong_kind(ur5
         with pytest.raises(ConfigError, match=f"^config key {says}"):
             make()
     rng, args = np.random.default_rng(0), (SensorSettings(), PreprocessSettings(), GridSettings(), OctreeSettings())
-    with pytest.raises(BrrtInputError, match=r"^sense_scene robot: expected a RobotModel .* got str$"):
+    with pytest.raises(BrrtTypeError, match=r"^sense_scene robot: expected a RobotModel .* got str$"):
         sense_scene(POST, "ur5", ur5.q_home, *args, rng)
-    with pytest.raises(BrrtInputError, match="^sense_scene sensor: expected SensorSettings, got GridSettings$"):
+    with pytest.raises(BrrtTypeError, match="^sense_scene sensor: expected SensorSettings, got GridSettings$"):
         sense_scene(POST, ur5, ur5.q_home, args[2], args[1], args[0], args[3], rng)
-    with pytest.raises(BrrtInputError, match="^sense_scene rng: expected a numpy Generator"):
+    with pytest.raises(BrrtTypeError, match="^sense_scene rng: expected a numpy Generator"):
         sense_scene(POST, ur5, ur5.q_home, *args, 0)
-    with pytest.raises(BrrtInputError, match=r"s.json: save_scene writes a Scene, got dict$"):
+    with pytest.raises(BrrtTypeError, match="^sense_scene scene: expected a Scene, got dict$"):
+        sense_scene({}, ur5, ur5.q_home, *args, rng)
+    for i, name in enumerate(("pre", "grid", "octree")):
+        wrong = list(args)
+        wrong[i + 1] = args[0]
+        with pytest.raises(BrrtTypeError, match=f"^sense_scene {name}: expected .* got SensorSettings$"):
+            sense_scene(POST, ur5, ur5.q_home, *wrong, rng)
+    assert not issubclass(BrrtTypeError, BrrtInputError)  # a stage stops at it, not records it as bad data
+    with pytest.raises(BrrtTypeError, match=r"s.json: save_scene writes a Scene, got dict$"):
         save_scene({"a": 1}, tmp_path / "s.json")
     assert not (tmp_path / "s.json").exists()
     with pytest.raises(BrrtInputError, match=r": is a folder, not a scene file \(.json, .yaml or .yml\)$"):

@@ -10,6 +10,13 @@ class BrrtInputError(ValueError):
     """
 
 
+class BrrtTypeError(TypeError):
+    """A library function was given an argument of the wrong kind (a tuple for a PlanningProblem, a robot's name
+    for a RobotModel): a caller's bug, not bad data. A :class:`TypeError` whose message names the argument and what
+    it takes; not a :class:`BrrtInputError`, so that a stage, which records bad data (an invalid problem, a
+    rejected scene) and goes on, stops at it instead."""
+
+
 class ConfigError(BrrtInputError):
     """An unknown, missing or mistyped configuration key (the message names the key)."""
 

@@ -353,3 +353,28 @@ def test_a_model_trained_on_another_grid_still_stops_the_stage(tmp_path):
     with pytest.raises(BrrtInputError, match="but this query.s is"):
         evaluate.run(_cfg(tmp_path, planners=["rrt_star", "b_rrt_star_learned"], n_seeds=1, n_bootstrap=20),
                      Path("/"))  # fmt: skip
+
+
+def test_the_stage_refuses_a_reach_map_that_does_not_fit_its_robot_before_any_job(tmp_path, ur5):
+    """Inside a job plan_scene's refusal would be recorded as every row's invalid problem: the jobs are not made."""
+    import dataclasses
+
+    import pytest
+
+    from brrt.errors import BrrtInputError
+    from brrt.evaluation.benchmark import EvaluateSettings, _jobs
+    from brrt.reachability import ReachSettings, compute_reach_map
+
+    reach = compute_reach_map(ur5, ReachSettings(resolution=0.25, seed=3), progress=False)
+    path = tmp_path / "reach_map.npz"
+    problem = {"id": "p0", "scene": "s0", "family": "f", "start": [0.4, -0.2, 0.4], "goal": [0.4, 0.2, 0.4]}
+    kwargs = dict(synth_dir=tmp_path, robot="ur5", tool_radius=0.05, octree_resolution=0.02, reach_map_path=path,
+                  bottlenecks={})
+    reach.save(path)
+    assert len(_jobs([problem], EvaluateSettings(n_seeds=2), **kwargs)) == 2
+    dataclasses.replace(reach, q=np.zeros_like(reach.q)).save(path)
+    with pytest.raises(BrrtInputError, match="reach map of robot 'ur5': its stored joint solutions put this robot's"):
+        _jobs([problem], EvaluateSettings(n_seeds=2), **kwargs)
+    dataclasses.replace(reach, robot="abb_irb1410").save(path)
+    with pytest.raises(BrrtInputError, match="reach map of robot 'abb_irb1410' cannot plan for robot 'ur5'"):
+        _jobs([problem], EvaluateSettings(n_seeds=2), **kwargs)

@@ -326,6 +326,13 @@ def _moveit_text(prim: str, pose: str = "position: [0, 0, 0]\n          orientat
 """
 
 
+def test_an_add_operation_in_any_spelling_or_none_reads(tmp_path):
+    path = tmp_path / "ops.yaml"
+    for op in ("", "0", "Add", "ADD", "null"):
+        path.write_text(_moveit_text("{type: box, dimensions: [1, 1, 1]}") + (f"      operation: {op}\n" if op else ""))
+        assert [o.name for o in load_scene(path).obstacles] == ["thing"], op
+
+
 @pytest.mark.parametrize(
     "text, needle",
     [
@@ -588,6 +595,20 @@ _PCD = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {
         "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {kind}\n")
 
 
+def test_a_nan_outside_the_coordinates_reads_as_it_did(tmp_path):
+    """PCL writes NaN normals and curvature: a cloud that holds them reads, its points as they are."""
+    ply = tmp_path / "normals.ply"
+    ply.write_text(_ASCII_PLY.format(n=2).replace("end_header", "property float nx\nproperty float ny\n"
+                                                  "property float nz\nend_header")
+                   + "0 0 0 nan nan nan\n1 1 1 0 0 1\n")  # fmt: skip
+    pcd = tmp_path / "curvature.pcd"
+    pcd.write_text(_PCD.format(n=2, kind="ascii").replace("FIELDS x y z", "FIELDS x y z curvature")
+                   .replace("SIZE 4 4 4", "SIZE 4 4 4 4").replace("TYPE F F F", "TYPE F F F F")
+                   .replace("COUNT 1 1 1", "COUNT 1 1 1 1") + "0 0 0 nan\n1 1 1 0.5\n")  # fmt: skip
+    for path in (ply, pcd):
+        np.testing.assert_allclose(read_point_cloud(path)[0], [[0, 0, 0], [1, 1, 1]], atol=1e-6)
+
+
 @pytest.mark.parametrize("name,content,needle", [
     ("short.ply", _ASCII_PLY.format(n=4) + "0 0 0\n1 1 1\n", "declares 4 points, the file holds 2 rows"),
     ("junk.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 abc 1\n", "not a number"),
@@ -598,8 +619,11 @@ _PCD = ("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {
     ("long.pcd", _PCD.format(n=2, kind="ascii") + "0 0 0\n1 1 1\n2 2 2\n", "declares 2 points, the file holds 3"),
     ("long.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1 1\n2 2 2\n3 3 3\n", "declares 2 points, the file holds 4"),
     # RPly stops at an inf and leaves the rest of the points zeros; a missing coordinate is uninitialised memory
-    ("inf.ply", _ASCII_PLY.format(n=3) + "0 0 0\n1 inf 1\n2 2 2\n", r"non-finite value \(nan or inf\) in point 1"),
-    ("nan.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1 nan\n", r"non-finite value \(nan or inf\) in point 1"),
+    ("inf.ply", _ASCII_PLY.format(n=3) + "0 0 0\n1 inf 1\n2 2 2\n", "point 1 property 'y' is infinite"),
+    ("infn.ply", _ASCII_PLY.format(n=3).replace("end_header", "property float nx\nend_header")
+     + "0 0 0 1\n1 1 1 -inf\n2 2 2 0\n", "point 1 property 'nx' is infinite"),
+    ("nan.ply", _ASCII_PLY.format(n=2) + "0 0 0\n1 1 nan\n", "non-finite point coordinates"),
+    ("nan.pcd", _PCD.format(n=2, kind="ascii") + "0 0 0\n1 nan 1\n", "non-finite point coordinates"),
     ("noz.ply", _ASCII_PLY.format(n=2).replace("property float z\n", "") + "0 0\n1 1\n",
      "PLY vertex element has no 'z' property"),
 ])

@@ -185,7 +185,13 @@ def test_a_reach_map_of_another_robot_is_refused(synth, ur5):
 
     reach = compute_reach_map(ur5, ReachSettings(resolution=0.2, seed=3), progress=False)
     dataclasses.replace(reach, robot="abb_irb1410").save(synth / "data" / "reachability" / "reach_map.npz")
-    with pytest.raises(BrrtInputError, match="robot 'abb_irb1410', but the scenes of .* are robot 'ur5'"):
+    with pytest.raises(BrrtInputError, match="robot 'abb_irb1410', but the scenes of .* were made for robot 'ur5'"):
+        label_expert.run(_cfg(synth, domain="reach_map"), synth)
+    # the UR5's name on solutions that are not the UR5's (a renamed or edited URDF's map): refused before any job,
+    # not every problem's "invalid problem"
+    dataclasses.replace(reach, q=np.zeros_like(reach.q)).save(synth / "data" / "reachability" / "reach_map.npz")
+    with pytest.raises(BrrtInputError, match="reach map of robot 'ur5': its stored joint solutions put this robot's "
+                                             "tool up to"):  # fmt: skip
         label_expert.run(_cfg(synth, domain="reach_map"), synth)
 
 

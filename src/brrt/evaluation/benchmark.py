@@ -626,6 +626,10 @@ def _jobs(problems: Sequence[Mapping[str, Any]], s: EvaluateSettings, *, synth_d
         if reach_map_path is None or not Path(reach_map_path).is_file():
             raise BrrtInputError(f"{reach_map_path}: reach map missing; run the reachability stage first "
                                  "(or set evaluate.domain=workspace_box)")  # fmt: skip
+        from brrt.reachability.reach_map import load_reach_map
+
+        # once, here: inside a job plan_scene's refusal would be every row's invalid problem
+        load_reach_map(reach_map_path).check_robot(_robot(robot))
         domain: list[str] = ["reach_map", str(Path(reach_map_path).resolve())]
     else:
         domain = ["workspace_box"]

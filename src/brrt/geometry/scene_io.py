@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 
 from brrt.atomic import atomic_write_bytes
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, BrrtTypeError
 from brrt.geometry.scene import SHAPE_TYPES, Box, Capsule, Cylinder, Mesh, Obstacle, Pose, Scene, Shape, Sphere
 
 PathLike = str | os.PathLike[str]
@@ -401,8 +401,8 @@ def moveit_scene_from_dict(doc: Any, source: str = "<moveit scene>", default_nam
         where = f"{source}: object {oid!r}"
         if obj.get("planes"):
             raise BrrtInputError(f"{where}: planes are not supported")
-        op = obj.get("operation", 0)
-        if isinstance(op, bool) or op not in (0, "0", "ADD", "add"):  # moveit_msgs/CollisionObject's ADD
+        op = obj.get("operation")  # moveit_msgs/CollisionObject's byte, or its name (robowflex: any case)
+        if op is not None and (isinstance(op, bool) or str(op).strip().upper() not in ("0", "ADD")):
             raise BrrtInputError(f"{where}: operation {op!r} is not ADD (0): brrt reads whole scenes, whose "
                                  "objects are added, not a diff that removes (1), appends to (2) or moves (3) "
                                  "them")  # fmt: skip
@@ -554,7 +554,7 @@ def save_scene(scene: Scene, path: PathLike) -> None:
     """Write a scene atomically: ``.json`` in the own format (byte-deterministic), ``.yaml``/``.yml`` as MoveIt."""
     path = Path(path)
     if not isinstance(scene, Scene):
-        raise BrrtInputError(f"{path}: save_scene writes a Scene, got {type(scene).__name__}")
+        raise BrrtTypeError(f"{path}: save_scene writes a Scene, got {type(scene).__name__}")
     suffix = path.suffix.lower()
     if suffix == ".json":
         _atomic_write(path, _guard(str(path), lambda: scene_to_json(scene)).encode("utf-8"))
@@ -649,10 +649,14 @@ _PLY_SIZES = {
 }
 
 
-def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what: str, exact: bool) -> None:
+def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what: str, exact: bool,
+                      names: list[str] | None = None) -> None:
     """The first ``n_rows`` non-empty lines of ``data`` hold ``n_values`` numbers each: open3d reads a short or
     garbled ASCII body as zeros or uninitialised memory, with only a warning. ``exact``: there are no other lines
-    (open3d drops rows past the header's count without a word; a PLY with more elements has their rows after)."""
+    (open3d drops rows past the header's count without a word; a PLY with more elements has their rows after).
+    ``names`` (a PLY's vertex properties): none may be infinite, as RPly stops at an infinite value in any property
+    and open3d reads the rest of the cloud as zeros (a ``nan`` reads as it is: a NaN normal is PCL's habit, a NaN
+    coordinate is refused after reading)."""
     lines = [ln for ln in data.split(b"\n") if ln.strip()]
     if len(lines) < n_rows or (exact and len(lines) > n_rows):
         raise BrrtInputError(f"{path}: {what}: the header declares {n_rows} points, the file holds {len(lines)} rows")
@@ -664,9 +668,11 @@ def _check_ascii_rows(path: Path, data: bytes, n_rows: int, n_values: int, what:
         values = np.array(b" ".join(lines[:n_rows]).split(), dtype=np.float64)
     except ValueError as exc:
         raise BrrtInputError(f"{path}: {what}: a value is not a number ({exc})") from None
-    if not np.all(np.isfinite(values)):  # open3d's PLY reader stops at an inf and leaves the rest zeros
-        i = int(np.flatnonzero(~np.isfinite(values))[0]) // n_values
-        raise BrrtInputError(f"{path}: {what}: non-finite value (nan or inf) in point {i}")
+    if names is not None and np.isinf(values).any():
+        k = int(np.flatnonzero(np.isinf(values))[0])
+        prop = names[k % n_values] if k % n_values < len(names) else f"value {k % n_values}"
+        raise BrrtInputError(f"{path}: {what}: point {k // n_values} property {prop!r} is infinite (open3d's reader "
+                             "stops there and reads the rest of the cloud as zeros)")  # fmt: skip
 
 
 _HEADER_BYTES = 65536  # where a cloud's header must end
@@ -725,7 +731,7 @@ def _ply_header_check(path: Path) -> None:
                                  f"{expected})")  # fmt: skip
     elif fmt == "ascii" and elements and elements[0][0] == "vertex" and elements[0][4]:
         _check_ascii_rows(path, path.read_bytes()[data_start:], elements[0][1], elements[0][3], "ASCII PLY",
-                          exact=len(elements) == 1)  # fmt: skip
+                          exact=len(elements) == 1, names=elements[0][5])  # fmt: skip
 
 
 def _pcd_header_check(path: Path) -> None:

@@ -26,7 +26,7 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-from brrt.errors import BrrtInputError, OutsideGridError
+from brrt.errors import BrrtInputError, BrrtTypeError, OutsideGridError
 from brrt.geometry.voxel_grid import GridSpec
 from brrt.labelling.dataset import LabelFrame
 from brrt.learning.checkpoint import load_checkpoint
@@ -137,7 +137,7 @@ def _rows3(value: Any, what: str) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise BrrtInputError(f"predict: {what}: expected (B, 3) numbers, got {value!r}") from None
+        raise BrrtInputError(f"predict: {what}: expected (B, 3) numbers, got {type(value).__name__}") from None
     if a.shape == (3,):
         a = a[None]
     if a.ndim != 2 or a.shape[1] != 3:
@@ -193,7 +193,7 @@ def _sensing_args(scene: Any, seed: Any, camera_yaw: Any) -> tuple[Any, int, Opt
 
     if not isinstance(scene, Scene):
         hint = " (read a file with brrt.geometry.scene_io.load_scene)" if isinstance(scene, (str, os.PathLike)) else ""
-        raise BrrtInputError(f"scene: expected a brrt Scene{hint}, got {type(scene).__name__}")
+        raise BrrtTypeError(f"scene: expected a brrt Scene{hint}, got {type(scene).__name__}")
     seed = as_count(seed, "seed")
     if camera_yaw is None:
         return scene, seed, None

@@ -82,6 +82,8 @@ _TOUCH_BAND = 1e-7
 def _tool_radius(value: Any) -> float:
     """A checker's tool radius: a finite number >= 0 (m), or :class:`BrrtInputError` naming what was given."""
     try:
+        if isinstance(value, (bool, str, bytes)):
+            raise TypeError
         r = float(value)
     except (TypeError, ValueError):
         raise BrrtInputError(f"tool_radius: expected a number (m), got {value!r}") from None

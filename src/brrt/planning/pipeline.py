@@ -48,7 +48,7 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, BrrtTypeError
 from brrt.geometry.scene import Scene
 from brrt.planning.problem import BoxDomain, PlanningProblem, as_count, as_point
 
@@ -140,8 +140,11 @@ def sensed_world(points: Any, resolution: float, scene: Optional[Scene] = None, 
     if not np.all(np.isfinite(p)):
         raise BrrtInputError(f"{where}: non-finite point coordinates")
     res = _positive(resolution, "octree resolution")
-    m = float(margin) if isinstance(margin, (int, float, np.integer, np.floating)) else float("nan")
-    if isinstance(margin, bool) or not (math.isfinite(m) and m >= 0):
+    try:
+        m = float("nan") if isinstance(margin, (bool, str)) else float(margin)  # a 0-d array too
+    except (TypeError, ValueError):
+        m = float("nan")
+    if not (math.isfinite(m) and m >= 0):
         raise BrrtInputError(f"sensed margin: expected a finite number >= 0 (m), got {margin!r}")
     try:
         tree = octree if octree is not None else octree_bytes(p, res)
@@ -320,7 +323,7 @@ def plan_scene(
     start_branches = as_count(start_branches, "start branches", 1)
     for what, given in (("settings", settings), ("sampler_settings", sampler_settings)):
         if given is not None and not isinstance(given, Mapping):
-            raise BrrtInputError(f"{what}: expected a mapping of setting names to values (a dict) or None, got "
+            raise BrrtTypeError(f"{what}: expected a mapping of setting names to values (a dict) or None, got "
                                  f"{type(given).__name__}")  # fmt: skip
     overrides = dict(settings or {})
     for key in ("step", "time_limit_s"):
@@ -335,7 +338,7 @@ def plan_scene(
     from brrt.robots.model import RobotModel
 
     if not isinstance(robot, RobotModel):
-        raise BrrtInputError(f"robot: expected a RobotModel, a catalog name (ur5, abb_irb1410) or a URDF path, got "
+        raise BrrtTypeError(f"robot: expected a RobotModel, a catalog name (ur5, abb_irb1410) or a URDF path, got "
                              f"{type(robot).__name__}")  # fmt: skip
     if tool_radius is None:
         from brrt.settings import default_tool_radius

@@ -24,13 +24,14 @@ from __future__ import annotations
 
 import gc
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtTypeError
 from brrt.planning.collision import CollisionChecker, _rrtcore
 from brrt.planning.nearest import NearestIndex
 from brrt.planning.problem import PlanningProblem
@@ -138,23 +139,23 @@ def solve(
     whole heap) and cost a large share of a short search.
     """
     if not isinstance(problem, PlanningProblem):
-        raise BrrtInputError(f"solve problem: expected a PlanningProblem(start, goal, domain), got "
+        raise BrrtTypeError(f"solve problem: expected a PlanningProblem(start, goal, domain), got "
                              f"{type(problem).__name__}")  # fmt: skip
     lacks = [m for m in ("point_free", "segment_free", "clearance", "clearances")
              if not callable(getattr(checker, m, None))]  # fmt: skip
     count = getattr(checker, "n_checks", None)
-    if lacks or isinstance(count, bool) or not isinstance(count, int):
-        raise BrrtInputError(f"solve checker: expected a collision checker (SceneChecker, OctreeChecker: point_free, "
+    if lacks or isinstance(count, bool) or not isinstance(count, numbers.Integral):
+        raise BrrtTypeError(f"solve checker: expected a collision checker (SceneChecker, OctreeChecker: point_free, "
                              f"segment_free, clearance(s) and an n_checks count), got {type(checker).__name__} "
                              + (f"without {', '.join(lacks)}" if lacks else "without an integer n_checks"))  # fmt: skip
     if not callable(getattr(sampler, "sample_n", None)):
-        raise BrrtInputError(f"solve sampler: expected a sampler (UniformSampler, GoalBiasedSampler, "
+        raise BrrtTypeError(f"solve sampler: expected a sampler (UniformSampler, GoalBiasedSampler, "
                              f"BottleneckSampler: sample_n(rng, n)), got {type(sampler).__name__}")  # fmt: skip
     if not isinstance(settings, RRTStarSettings):
-        raise BrrtInputError(f"solve settings: expected RRTStarSettings (RRTStarSettings.from_dict(...) for a "
+        raise BrrtTypeError(f"solve settings: expected RRTStarSettings (RRTStarSettings.from_dict(...) for a "
                              f"mapping), got {type(settings).__name__}")  # fmt: skip
     if not isinstance(rng, np.random.Generator):
-        raise BrrtInputError(f"solve rng: expected a numpy Generator (np.random.default_rng(seed)), got "
+        raise BrrtTypeError(f"solve rng: expected a numpy Generator (np.random.default_rng(seed)), got "
                              f"{type(rng).__name__}")  # fmt: skip
     return _gc_paused(problem, checker, sampler, settings, rng, clearance_spacing, compiled=True)
 

@@ -295,7 +295,8 @@ class ReachMap:
             return
         rows = np.unique(np.linspace(0, self.n_reachable - 1, max(1, int(n_probe))).astype(np.int64))
         tool = robot.tool_pose_batch(self.q[rows].astype(np.float64))[:, :3, 3]
-        err = float(np.max(np.linalg.norm(tool - self.points()[rows], axis=1)))
+        centres = self.origin + (self._indices[rows] + 0.5) * self.resolution  # not all of points(): ~1 ms
+        err = float(np.max(np.linalg.norm(tool - centres, axis=1)))
         if not err <= 0.5 * self.resolution:
             raise BrrtInputError(f"{what}: its stored joint solutions put this robot's tool up to {err:.3f} m from "
                                  f"their voxels (tolerance {0.5 * self.resolution:g} m): the map was made for another "

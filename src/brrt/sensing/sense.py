@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from brrt.errors import BrrtInputError
+from brrt.errors import BrrtInputError, BrrtTypeError
 from brrt.geometry.meshing import scene_meshes
 from brrt.geometry.octree import octree_bytes
 from brrt.geometry.scene import Scene
@@ -134,16 +134,16 @@ def _check_sense_args(scene: Any, robot: Any, sensor: Any, pre: Any, grid: Any, 
     from brrt.robots.model import RobotModel
 
     if not isinstance(scene, Scene):
-        raise BrrtInputError(f"sense_scene scene: expected a Scene, got {type(scene).__name__}")
+        raise BrrtTypeError(f"sense_scene scene: expected a Scene, got {type(scene).__name__}")
     if not isinstance(robot, RobotModel):
-        raise BrrtInputError(f"sense_scene robot: expected a RobotModel (brrt.robots.catalog.load_robot(name)), "
+        raise BrrtTypeError(f"sense_scene robot: expected a RobotModel (brrt.robots.catalog.load_robot(name)), "
                              f"got {type(robot).__name__}")  # fmt: skip
     for what, value, kind in (("sensor", sensor, SensorSettings), ("pre", pre, PreprocessSettings),
                               ("grid", grid, GridSettings), ("octree", octree, OctreeSettings)):  # fmt: skip
         if not isinstance(value, kind):
-            raise BrrtInputError(f"sense_scene {what}: expected {kind.__name__}, got {type(value).__name__}")
+            raise BrrtTypeError(f"sense_scene {what}: expected {kind.__name__}, got {type(value).__name__}")
     if not isinstance(rng, np.random.Generator):
-        raise BrrtInputError(f"sense_scene rng: expected a numpy Generator (np.random.default_rng(seed)), got "
+        raise BrrtTypeError(f"sense_scene rng: expected a numpy Generator (np.random.default_rng(seed)), got "
                              f"{type(rng).__name__}")  # fmt: skip
 
 
