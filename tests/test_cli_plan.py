@@ -397,6 +397,23 @@ def test_out_naming_a_folder_is_bad_input(files, tmp_path, capsys):
     assert rc == 2 and "is a folder" in err and "Traceback" not in err, err
 
 
+def test_version_prints_the_package_version(capsys):
+    from brrt import __version__
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out == f"brrt {__version__}\n"
+
+
+def test_an_unknown_option_is_said_by_the_subcommand_with_its_help(files, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["plan", str(files["hole"]), "--start", START, "--goal", GOAL, "--out", str(tmp_path / "r.json"),
+              "--bogus", "1"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and not (tmp_path / "r.json").exists()
+    assert err == "brrt plan: error: unrecognized arguments: --bogus 1 (see brrt plan --help)\n", err
+
+
 @pytest.mark.parametrize("flag", ["--out", "--mcap", "--rrd"])
 def test_an_empty_output_name_is_named_not_read_as_the_current_folder(files, tmp_path, capsys, flag):
     args = ["--out", str(tmp_path / "r.json")] if flag != "--out" else []

@@ -584,6 +584,9 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="brrt", description="Bottleneck-guided RRT* for manipulators in clutter.")
+    from brrt import __version__
+
+    parser.add_argument("--version", action="version", version=f"brrt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("sense", help="simulate the RGB-D camera on a scene: cloud, 32³ grid, OctoMap")
@@ -598,7 +601,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--unknown", default=None, choices=("free", "occupied"),
                    help="space no camera saw to be empty: occupied (the default, octree.unknown: added to octree.bt) "
                         "or free (the octree holds the cloud only, as in the paper)")  # fmt: skip
-    p.set_defaults(func=cmd_sense)
+    p.set_defaults(func=cmd_sense, subparser=p)
 
     p = sub.add_parser("plan", help="plan a tool-sphere path (RRT* or b-RRT*), its joint trajectory and arm check")
     p.add_argument("scene", help="brrt scene .json or MoveIt .yaml (geometry world), or a point cloud .ply/.pcd "
@@ -642,7 +645,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default=None, metavar="CKPT",
                    help="fine-tuned checkpoint (data/finetune/model.pt): b_rrt_star samples the bottlenecks it "
                         "predicts for the sensed scene (when --bottlenecks is not given)")  # fmt: skip
-    p.set_defaults(func=cmd_plan)
+    p.set_defaults(func=cmd_plan, subparser=p)
 
     p = sub.add_parser("predict", help="predict the bottleneck points of a query with a fine-tuned network")
     p.add_argument("scene",
@@ -656,13 +659,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-yaw", default="auto", metavar="DEG|auto",
                    help="camera heading about the base z axis; auto (default) faces the scene's obstacles")
     p.add_argument("--out", required=True, help='output JSON {"bottlenecks": [[x,y,z], ...]} (written atomically)')
-    p.set_defaults(func=cmd_predict)
+    p.set_defaults(func=cmd_predict, subparser=p)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
+    args, extra = parser.parse_known_args(_join_negative_coordinates(sys.argv[1:] if argv is None else argv))
+    if extra:  # said by the subcommand's parser, as its other errors are: "brrt plan: error: ... brrt plan --help"
+        getattr(args, "subparser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         for flag in ("out", "mcap", "rrd"):  # Path("") is ".", the current folder: name the option instead
