@@ -533,8 +533,8 @@ def test_an_output_that_names_an_input_is_refused_and_the_input_kept(files, tmp_
 
 
 def test_argparse_errors_are_one_line_and_integers_may_be_written_as_floats(files, tmp_path, capsys):
-    for extra, needle in ((["--seed", "1.5"], "argument --seed: expected an integer, got '1.5'"),
-                          (["--max-iterations", "1e5x"], "argument --max-iterations: expected an integer"),
+    for extra, needle in ((["--seed", "1.5"], "brrt plan: error: --seed: expected an integer, got '1.5'"),
+                          (["--max-iterations", "1e5x"], "brrt plan: error: --max-iterations: expected an integer"),
                           (["--star", "0.3,0.25,0.3"], "brrt plan: error:")):  # whole option names only
         with pytest.raises(SystemExit) as exc:
             main(["plan", str(files["hole"]), "--goal", GOAL, *(["--start", START] if "--star" not in extra else []),
