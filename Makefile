@@ -4,7 +4,7 @@ BIN    := $(VENV)/bin
 PROFILE ?= default
 export PATH := $(CURDIR)/$(BIN):$(PATH)
 
-.PHONY: install run test test-slow params check-params bench clean
+.PHONY: install run test test-slow lint params check-params bench clean
 
 install:                      ## create .venv with pinned dependencies (idempotent)
 	@bash scripts/install.sh
