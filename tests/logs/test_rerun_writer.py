@@ -152,6 +152,12 @@ def test_run_without_trajectory_is_static_and_verifies(tmp_path, ur5, demo_run):
     home = rb.column("Transform3D:translation").to_pylist()[0][0]
     np.testing.assert_allclose(home, ur5.tool_position(ur5.q_home), atol=1e-6)
     assert "/plan/path" not in chunks and not any(p.startswith("/joints") for p in chunks)
+    # the tool sphere in one static chunk, with its position: two static writes were two chunks that rerun kept or
+    # merged by the order it stamped them, so the same run's .rrd failed `rerun rrd compare` between runs
+    tool = chunks["/world/robot/tool"]
+    assert len(tool) == 1 and tool[0][0] and "Points3D:positions" in tool[0][2].schema.names
+    np.testing.assert_allclose(tool[0][2].column("Points3D:positions").to_pylist()[0][0],
+                               ur5.tool_position(ur5.q_home), atol=1e-6)  # fmt: skip
 
 
 def test_robot_mismatch_is_an_input_error(tmp_path, ur5, demo_run):

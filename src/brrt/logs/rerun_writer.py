@@ -95,7 +95,11 @@ def _blueprint() -> "rrb.Blueprint":
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(name="scene", origin="/", contents=["/world/**", "/plan/**"]),
-            rrb.TimeSeriesView(name="joints", origin="/joints"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="joints", origin="/joints"),
+                rrb.TextDocumentView(name="run", origin="/run/metadata"),  # solved? arm free? the planner's message
+                row_shares=[2, 1],
+            ),
             column_shares=[3, 1],
         ),
         collapse_panels=True,
@@ -135,10 +139,10 @@ def _log_robot(rec: "rr.RecordingStream", run: RunLog, robot: "RobotModel") -> N
             )
     tool = poses[:, frames.index(robot.tool_frame), :3, 3]  # the tool sphere's centre (link_frames has it)
     radius = run.tool_radius if run.tool_radius > 0.0 else _BOTTLENECK_RADIUS
-    rec.log("world/robot/tool", rr.Points3D.from_fields(radii=radius, colors=_TOOL_RGBA), static=True)
-    if static:
+    if static:  # one static write: two would be two chunks whose order rerun may merge either way (not the same file)
         rec.log("world/robot/tool", rr.Points3D(tool[:1], radii=radius, colors=_TOOL_RGBA), static=True)
         return
+    rec.log("world/robot/tool", rr.Points3D.from_fields(radii=radius, colors=_TOOL_RGBA), static=True)
     rec.send_columns("world/robot/tool", indexes=times, columns=rr.Points3D.columns(positions=tool))
     rec.log("world/robot/tool_trace", rr.LineStrips3D([tool], radii=_LINE_RADIUS, colors=_TOOL_RGBA), static=True)
     for k, name in enumerate(robot.joint_names):
