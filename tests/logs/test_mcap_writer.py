@@ -105,6 +105,11 @@ def test_joint_states(decoded, ur5, demo_run):
     js = msgs["/joint_states"][17][2]
     assert [j.name for j in js.joints] == list(ur5.joint_names)
     np.testing.assert_allclose([j.position for j in js.joints], demo_run.Q[17], atol=0)
+    # velocities toward the next sample (the motion between samples), at rest at the last
+    t, Q = np.asarray(demo_run.t), np.asarray(demo_run.Q)
+    V = np.array([[j.velocity for j in m.joints] for _, _, m in msgs["/joint_states"]])
+    np.testing.assert_allclose(V[:-1], np.diff(Q, axis=0) / np.diff(t)[:, None], rtol=1e-12, atol=1e-12)
+    assert np.all(V[-1] == 0.0) and np.abs(V[:-1]).max() > 0
 
 
 def test_point_cloud_decodes_to_the_cloud(decoded, demo_run):

@@ -7,7 +7,8 @@ topic                           schema                      content
 ==============================  ==========================  =================================================
 ``/tf``                         ``foxglove.FrameTransforms``  base frame -> every link frame, one message per
                                                             trajectory sample (``robot.q_home`` if none)
-``/joint_states``               ``foxglove.JointStates``    joint names and positions, one per sample
+``/joint_states``               ``foxglove.JointStates``    joint names, positions and velocities (toward the
+                                                            next sample; 0 at the last), one per sample
 ``/world/robot``                ``foxglove.SceneUpdate``    one entity per link frame (``frame_id`` = the
                                                             link, ``frame_locked``): the collision meshes as
                                                             triangle lists, so they move with ``/tf``; plus
@@ -310,6 +311,11 @@ def _messages(run: RunLog, robot: "RobotModel") -> Iterable[tuple[str, Any, int]
     poses = link_poses(robot, Q, frames)
     quats = rotation_to_quaternion(poses[:, :, :3, :3])
     names = list(robot.joint_names)
+    # each sample's velocity (rad/s) toward the next sample, the piecewise-linear motion the samples describe; the
+    # last sample, where the arm stops, and a trajectory of one sample (the home pose) at rest
+    V = np.zeros_like(Q)
+    if len(Q) > 1:
+        V[:-1] = np.diff(Q, axis=0) / np.diff(np.asarray(t, dtype=np.float64))[:, None]
     for i, ns in enumerate(stamps):
         ts = _stamp(ns)
         tfs = [
@@ -323,7 +329,7 @@ def _messages(run: RunLog, robot: "RobotModel") -> Iterable[tuple[str, Any, int]
             for j, (frame, (x, y, z, w)) in enumerate(zip(frames, quats[i]))
         ]
         yield "/tf", FrameTransforms(transforms=tfs), ns
-        joints = [JointState(name=n, position=float(v)) for n, v in zip(names, Q[i])]
+        joints = [JointState(name=n, position=float(v), velocity=float(w)) for n, v, w in zip(names, Q[i], V[i])]
         yield "/joint_states", JointStates(timestamp=ts, joints=joints), ns
 
 
