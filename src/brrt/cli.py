@@ -388,9 +388,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     _warn_long_step(box, robot, step)
     predictor = None
     if use_model:  # torch only here, and only when a model is asked for
-        from brrt.learning.predict import load_predictor
-
-        from brrt.learning.predict import robot_grid
+        from brrt.learning.predict import load_predictor, robot_grid
 
         predictor = load_predictor(model_path)
         # the network knows the scene inside its grid only: the start and goal are checked before sensing
@@ -429,7 +427,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if sensed is not None:
             grid_values, spec = sensed.grid, sensed.spec
         else:
-            grid_values, spec = sense_grid(scene, robot=args.robot, seed=args.seed, camera_yaw=yaw)
+            grid_values, spec = sense_grid(scene, robot=robot, seed=args.seed, camera_yaw=yaw)
         bottlenecks = predictor.predict_on(grid_values, spec, *query, ("--start", "--goal"))
 
     want_logs = args.mcap is not None or args.rrd is not None
